@@ -1,0 +1,1 @@
+"""Adapters at the edge: they own sockets, tasks and clocks."""

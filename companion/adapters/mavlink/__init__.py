@@ -1,0 +1,1 @@
+"""MAVLink adapter: codec per peer, asyncio transports, vehicle state, command sender."""

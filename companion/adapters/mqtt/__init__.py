@@ -1,0 +1,1 @@
+"""MQTT adapter: peer state and detections over aiomqtt."""

@@ -1,0 +1,1 @@
+"""coordination (see the module docstrings)."""

@@ -1,0 +1,1 @@
+"""guidance (see the module docstrings)."""

@@ -1,0 +1,129 @@
+"""Small frozen value types that cross layer boundaries.
+
+Units are in the field names; frame is local NED (see ``companion.core``).
+Time ``t_s`` is monotonic seconds from one injected clock.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.core.geometry import FloatArray
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleState:
+    """Own-aircraft state as the service sees it (from telemetry)."""
+
+    t_s: float
+    north_m: float
+    east_m: float
+    alt_m: float
+    course_rad: float
+    groundspeed_m_s: float
+    airspeed_m_s: float
+    roll_rad: float
+    heading_rad: float = math.nan
+    vel_north_m_s: float = math.nan
+    vel_east_m_s: float = math.nan
+    mode: str = ""
+    armed: bool = False
+
+    def is_finite(self) -> bool:
+        return all(
+            math.isfinite(v)
+            for v in (
+                self.t_s,
+                self.north_m,
+                self.east_m,
+                self.alt_m,
+                self.course_rad,
+                self.groundspeed_m_s,
+                self.airspeed_m_s,
+                self.roll_rad,
+            )
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class Detection:
+    """A range-bearing detection of the target from an observer.
+
+    ``bearing_rad`` is the NED bearing of the target from the observer (from
+    north, clockwise). The observer position is the one at ``t_s``.
+    """
+
+    t_s: float
+    range_m: float
+    bearing_rad: float
+    sigma_range_m: float
+    sigma_bearing_rad: float
+    observer_north_m: float
+    observer_east_m: float
+    sensor_id: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class TargetEstimate:
+    """Target estimate handed to guidance: mean ``[north, east, heading, speed]``.
+
+    ``covariance`` is the 4x4 covariance of the mean; ``turn_rate_rad_s`` is the
+    estimated turn rate (the OTSCKF bias) and ``turn_rate_var`` its variance.
+    """
+
+    t_s: float
+    mean: FloatArray
+    covariance: FloatArray
+    turn_rate_rad_s: float = 0.0
+    turn_rate_var: float = 0.0
+
+    @property
+    def north_m(self) -> float:
+        return float(self.mean[0])
+
+    @property
+    def east_m(self) -> float:
+        return float(self.mean[1])
+
+    @property
+    def heading_rad(self) -> float:
+        return float(self.mean[2])
+
+    @property
+    def speed_m_s(self) -> float:
+        return float(self.mean[3])
+
+    @property
+    def vel_north_m_s(self) -> float:
+        return float(self.mean[3] * math.cos(self.mean[2]))
+
+    @property
+    def vel_east_m_s(self) -> float:
+        return float(self.mean[3] * math.sin(self.mean[2]))
+
+    def is_finite(self) -> bool:
+        return bool(
+            np.all(np.isfinite(self.mean))
+            and np.all(np.isfinite(self.covariance))
+            and math.isfinite(self.turn_rate_rad_s)
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class GuidanceCommand:
+    """Output of a guidance law after limits."""
+
+    t_s: float
+    lateral_accel_m_s2: float
+    bank_rad: float
+    turn_rate_rad_s: float
+    airspeed_m_s: float | None = None
+
+    def is_finite(self) -> bool:
+        vals = [self.t_s, self.lateral_accel_m_s2, self.bank_rad, self.turn_rate_rad_s]
+        if self.airspeed_m_s is not None:
+            vals.append(self.airspeed_m_s)
+        return all(math.isfinite(v) for v in vals)

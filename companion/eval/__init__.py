@@ -1,0 +1,1 @@
+"""Offline evaluation: the paper's scenarios, Monte Carlo, metrics, plots, reports."""

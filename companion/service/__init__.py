@@ -1,0 +1,1 @@
+"""The onboard daemon: settings, tracking loop, safety supervisor, flight recorder."""

@@ -1,0 +1,1 @@
+"""Autopilot personalities: ArduPlane and PX4."""

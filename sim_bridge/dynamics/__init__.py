@@ -1,0 +1,1 @@
+"""Fixed-wing dynamics: kinematic model with inner-loop lags."""

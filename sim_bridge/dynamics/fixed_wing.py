@@ -1,0 +1,161 @@
+"""Kinematic fixed-wing model with inner-loop lags (paper eq. 1 plus autopilot).
+
+Frame: local NED. ``heading_rad`` is the air-relative heading (from north,
+clockwise); the ground velocity is airspeed along the heading plus the wind.
+Bank is positive right-wing-down; a coordinated turn gives
+``heading' = g tan(bank) / airspeed``. The inner loops an autopilot closes are
+modelled as first-order lags: bank (time constant ``bank_time_constant_s``,
+rate- and angle-limited), airspeed and altitude.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+GRAVITY_M_S2 = 9.80665
+
+
+def _wrap(angle_rad: float) -> float:
+    return math.atan2(math.sin(angle_rad), math.cos(angle_rad))
+
+
+@dataclass(frozen=True, slots=True)
+class AirframeParams:
+    """Airframe and inner-loop parameters (units in the names, ranges checked)."""
+
+    bank_time_constant_s: float = 0.5  # (0, 5]
+    bank_limit_rad: float = math.radians(45.0)  # (0, 80 deg]
+    roll_rate_limit_rad_s: float = math.radians(60.0)  # > 0
+    airspeed_time_constant_s: float = 3.0  # > 0
+    airspeed_min_m_s: float = 15.0
+    airspeed_max_m_s: float = 35.0
+    altitude_time_constant_s: float = 5.0  # > 0
+    climb_rate_limit_m_s: float = 5.0  # > 0
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.bank_time_constant_s <= 5.0:
+            raise ValueError(f"bank_time_constant_s {self.bank_time_constant_s} not in (0, 5]")
+        if not 0.0 < self.bank_limit_rad <= math.radians(80.0):
+            raise ValueError(f"bank_limit_rad {self.bank_limit_rad} not in (0, 80 deg]")
+        for name in (
+            "roll_rate_limit_rad_s",
+            "airspeed_time_constant_s",
+            "altitude_time_constant_s",
+            "climb_rate_limit_m_s",
+        ):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"{name} must be > 0")
+        if not 0.0 < self.airspeed_min_m_s < self.airspeed_max_m_s:
+            raise ValueError("need 0 < airspeed_min_m_s < airspeed_max_m_s")
+
+
+@dataclass(frozen=True, slots=True)
+class AircraftState:
+    """Truth state of one aircraft."""
+
+    t_s: float
+    north_m: float
+    east_m: float
+    alt_m: float
+    heading_rad: float
+    airspeed_m_s: float
+    bank_rad: float = 0.0
+    climb_rate_m_s: float = 0.0
+    roll_rate_rad_s: float = 0.0
+    wind_north_m_s: float = 0.0
+    wind_east_m_s: float = 0.0
+
+    @property
+    def vel_north_m_s(self) -> float:
+        return self.airspeed_m_s * math.cos(self.heading_rad) + self.wind_north_m_s
+
+    @property
+    def vel_east_m_s(self) -> float:
+        return self.airspeed_m_s * math.sin(self.heading_rad) + self.wind_east_m_s
+
+    @property
+    def groundspeed_m_s(self) -> float:
+        return math.hypot(self.vel_north_m_s, self.vel_east_m_s)
+
+    @property
+    def course_rad(self) -> float:
+        return math.atan2(self.vel_east_m_s, self.vel_north_m_s)
+
+    @property
+    def heading_rate_rad_s(self) -> float:
+        return GRAVITY_M_S2 * math.tan(self.bank_rad) / max(self.airspeed_m_s, 1.0)
+
+
+@dataclass(frozen=True, slots=True)
+class Controls:
+    """Inner-loop set-points: bank, airspeed and altitude."""
+
+    bank_rad: float
+    airspeed_m_s: float
+    alt_m: float
+
+
+def step(
+    state: AircraftState,
+    controls: Controls,
+    wind_ne_m_s: tuple[float, float],
+    dt_s: float,
+    params: AirframeParams,
+) -> AircraftState:
+    """Advance the aircraft by ``dt_s`` under ``controls`` and the given wind.
+
+    Bank follows the (clamped) command through a rate-limited first-order lag;
+    heading integrates the coordinated-turn rate exactly over the step (constant
+    turn rate), so the path is a circular arc rather than a chord.
+    """
+    if dt_s <= 0.0:
+        raise ValueError(f"dt_s must be > 0, got {dt_s}")
+    bank_cmd = min(max(controls.bank_rad, -params.bank_limit_rad), params.bank_limit_rad)
+    if not math.isfinite(bank_cmd):
+        bank_cmd = state.bank_rad
+    roll_rate = (bank_cmd - state.bank_rad) / params.bank_time_constant_s
+    roll_rate = min(max(roll_rate, -params.roll_rate_limit_rad_s), params.roll_rate_limit_rad_s)
+    bank = state.bank_rad + roll_rate * dt_s
+    # Never overshoot the command through the discrete step.
+    if (bank - bank_cmd) * (state.bank_rad - bank_cmd) < 0.0:
+        bank = bank_cmd
+    bank = min(max(bank, -params.bank_limit_rad), params.bank_limit_rad)
+
+    va_cmd = min(max(controls.airspeed_m_s, params.airspeed_min_m_s), params.airspeed_max_m_s)
+    if not math.isfinite(va_cmd):
+        va_cmd = state.airspeed_m_s
+    alpha_v = 1.0 - math.exp(-dt_s / params.airspeed_time_constant_s)
+    va = state.airspeed_m_s + alpha_v * (va_cmd - state.airspeed_m_s)
+
+    alt_cmd = controls.alt_m if math.isfinite(controls.alt_m) else state.alt_m
+    climb = (alt_cmd - state.alt_m) / params.altitude_time_constant_s
+    climb = min(max(climb, -params.climb_rate_limit_m_s), params.climb_rate_limit_m_s)
+    alt = state.alt_m + climb * dt_s
+
+    # Exact integration of a constant-rate turn over the step at the mean airspeed.
+    va_mid = 0.5 * (va + state.airspeed_m_s)
+    omega = GRAVITY_M_S2 * math.tan(0.5 * (bank + state.bank_rad)) / max(va_mid, 1.0)
+    psi0 = state.heading_rad
+    psi1 = psi0 + omega * dt_s
+    if abs(omega * dt_s) > 1e-9:
+        dn_air = va_mid / omega * (math.sin(psi1) - math.sin(psi0))
+        de_air = va_mid / omega * (math.cos(psi0) - math.cos(psi1))
+    else:
+        dn_air = va_mid * dt_s * math.cos(psi0)
+        de_air = va_mid * dt_s * math.sin(psi0)
+    wn, we = wind_ne_m_s
+    return replace(
+        state,
+        t_s=state.t_s + dt_s,
+        north_m=state.north_m + dn_air + wn * dt_s,
+        east_m=state.east_m + de_air + we * dt_s,
+        alt_m=alt,
+        heading_rad=_wrap(psi1),
+        airspeed_m_s=va,
+        bank_rad=bank,
+        climb_rate_m_s=climb,
+        roll_rate_rad_s=(bank - state.bank_rad) / dt_s,
+        wind_north_m_s=wn,
+        wind_east_m_s=we,
+    )

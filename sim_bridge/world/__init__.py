@@ -1,0 +1,1 @@
+"""World: ground-target motion scripts, wind, target-detection sensor."""
