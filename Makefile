@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench lint typecheck clean
+.PHONY: demo test bench lint clean dialect
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -28,3 +28,8 @@ bench: $(STAMP)
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .mypy_cache .ruff_cache
+
+# Regenerate the MAVLink dialect module from its XML (committed; rarely needed).
+dialect: $(STAMP)
+	$(BIN)/python -m pymavlink.tools.mavgen --lang=Python3 --wire-protocol=2.0 \
+		--output=tracking_dialect/tracking.py tracking_dialect/message_definitions/tracking.xml
