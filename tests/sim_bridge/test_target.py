@@ -1,0 +1,142 @@
+"""Target scripts: exact kinematics, step-size independence, the paper's presets."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.integrate import solve_ivp
+
+from sim_bridge.world.target import (
+    ManoeuvringTarget,
+    TargetTruth,
+    TurnSegment,
+    WeavingTarget,
+    make_target,
+    paper_5_1_target,
+    sample,
+)
+
+
+def _ode_reference(script: ManoeuvringTarget, t_end_s: float) -> tuple[float, float, float]:
+    """Independent oracle: integrate n' = v cos psi, e' = v sin psi, psi' = omega(t)."""
+    def rhs(t: float, y: list[float]) -> list[float]:
+        return [script.speed_m_s * math.cos(y[2]), script.speed_m_s * math.sin(y[2]),
+                script.turn_rate_at(t)]
+
+    breaks = [0.0, 100.0, 150.0, 180.0, 250.0, 300.0, 380.0, t_end_s]
+    y = [script.start_north_m, script.start_east_m, script.start_heading_rad]
+    for a, b in itertools.pairwise(breaks):
+        if b <= a:
+            continue
+        sol = solve_ivp(rhs, (a, min(b, t_end_s)), y, rtol=1e-12, atol=1e-10, method="DOP853")
+        y = [float(v) for v in sol.y[:, -1]]
+        if b >= t_end_s:
+            break
+    return y[0], y[1], y[2]
+
+
+def test_paper_5_1_matches_an_ode_integration_over_400_s() -> None:
+    script = paper_5_1_target()
+    end = script.state_at(400.0)
+    n, e, psi = _ode_reference(script, 400.0)
+    assert math.hypot(end.north_m - n, end.east_m - e) < 1e-6
+    assert abs(math.remainder(end.heading_rad - psi, 2 * math.pi)) < 1e-9
+
+
+def test_paper_5_1_turn_rate_law() -> None:
+    script = paper_5_1_target()
+    assert script.turn_rate_at(50.0) == 0.0
+    assert script.turn_rate_at(120.0) == pytest.approx(-0.0349)
+    assert script.turn_rate_at(200.0) == pytest.approx(0.005 * 20.0)
+    assert script.turn_rate_at(310.0) == pytest.approx(0.08 * math.sin(0.04 * math.pi * 10.0))
+    assert script.turn_rate_at(390.0) == 0.0
+    s0 = script.initial()
+    assert (s0.north_m, s0.east_m, s0.speed_m_s) == (500.0, 500.0, 8.0)
+    assert s0.heading_rad == pytest.approx(math.pi / 4)
+    # Straight for the first 100 s at 45 degrees.
+    s = script.state_at(100.0)
+    assert s.north_m == pytest.approx(500.0 + 800.0 / math.sqrt(2.0), abs=1e-9)
+    assert s.east_m == pytest.approx(500.0 + 800.0 / math.sqrt(2.0), abs=1e-9)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.floats(0.01, 7.0), min_size=1, max_size=60))
+def test_arbitrary_steps_agree_with_state_at(steps: list[float]) -> None:
+    script = paper_5_1_target()
+    truth = script.initial()
+    for dt in steps:
+        truth = script.advance(truth, dt)
+    ref = script.state_at(truth.t_s)
+    assert math.hypot(truth.north_m - ref.north_m, truth.east_m - ref.east_m) < 1e-8
+    assert abs(math.remainder(truth.heading_rad - ref.heading_rad, 2 * math.pi)) < 1e-12
+    assert truth.turn_rate_rad_s == ref.turn_rate_rad_s
+
+
+def test_constant_turn_closes_its_circle() -> None:
+    rate = 2 * math.pi / 100.0
+    script = ManoeuvringTarget(0.0, 0.0, 0.3, 5.0, (TurnSegment(0.0, 1000.0, rate_rad_s=rate),))
+    end = script.state_at(100.0)
+    assert math.hypot(end.north_m, end.east_m) < 1e-9
+    quarter = script.state_at(25.0)
+    radius = 5.0 / rate
+    assert math.hypot(quarter.north_m, quarter.east_m) == pytest.approx(radius * math.sqrt(2))
+
+
+def test_weave_matches_its_velocity_law() -> None:
+    script = WeavingTarget()
+    for t in (0.0, 37.0, 125.0, 250.0, 333.3):
+        s = script.state_at(t)
+        assert s.vel_north_m_s == pytest.approx(8.0)
+        assert s.vel_east_m_s == pytest.approx(4 * math.pi * math.cos(math.pi * t / 250.0))
+    # Position by central difference equals the velocity law.
+    h = 1e-3
+    a, b = script.state_at(60.0 - h), script.state_at(60.0 + h)
+    assert (b.east_m - a.east_m) / (2 * h) == pytest.approx(
+        4 * math.pi * math.cos(math.pi * 60.0 / 250.0), rel=1e-6)
+    psi_a, psi_b = a.heading_rad, b.heading_rad
+    assert (psi_b - psi_a) / (2 * h) == pytest.approx(script.state_at(60.0).turn_rate_rad_s,
+                                                      rel=1e-5)
+    assert script.initial().north_m == 200.0 and script.initial().east_m == 200.0
+
+
+def test_static_and_straight_presets() -> None:
+    st0 = make_target("static", north_m=600.0, east_m=600.0)
+    assert st0.state_at(123.0).north_m == 600.0
+    line = make_target("straight", heading_rad=math.pi / 2, speed_m_s=10.0)
+    s = line.state_at(10.0)
+    assert s.east_m == pytest.approx(100.0) and abs(s.north_m) < 1e-9
+
+
+def test_random_target_is_seeded_and_bounded() -> None:
+    a = make_target("random", seed=3).state_at(300.0)
+    b = make_target("random", seed=3).state_at(300.0)
+    c = make_target("random", seed=4).state_at(300.0)
+    assert a == b
+    assert a != c
+    traj = sample(make_target("random", seed=3, max_turn_rate_rad_s=0.05), 1.0, 300.0)
+    assert max(abs(t.turn_rate_rad_s) for t in traj) <= 0.05
+    assert all(t.speed_m_s == 8.0 for t in traj)
+
+
+def test_sample_hits_the_grid_and_unknown_preset_fails() -> None:
+    traj = sample(paper_5_1_target(), 0.1, 400.0)
+    assert len(traj) == 4001
+    assert traj[-1].t_s == pytest.approx(400.0, abs=1e-9)
+    assert isinstance(traj[0], TargetTruth)
+    with pytest.raises(ValueError, match="unknown target preset"):
+        make_target("nope")
+    with pytest.raises(ValueError):
+        paper_5_1_target().advance(traj[0], -1.0)
+
+
+def test_heading_is_wrapped_but_continuous_in_vector_form() -> None:
+    traj = sample(paper_5_1_target(), 0.5, 400.0)
+    psi = np.array([t.heading_rad for t in traj])
+    assert np.all(psi > -math.pi) and np.all(psi <= math.pi)
+    d = np.abs(np.angle(np.exp(1j * np.diff(psi))))
+    assert d.max() < 0.5 * 0.36 + 1e-9  # max turn rate 0.35 rad/s over 0.5 s
