@@ -1,0 +1,265 @@
+"""The swarm bus: peer state and detections over MQTT (aiomqtt 2.x).
+
+One :class:`MqttBus` per companion. ``run()`` is the adapter's outer loop: it
+connects, announces itself with a retained ``online`` status (the broker keeps
+an ``offline`` last will for when it vanishes), subscribes to its peers, and
+on any :class:`aiomqtt.MqttError` waits with jittered exponential back-off and
+connects again. The tracking loop never waits on the network: it hands the
+latest own state to :meth:`MqttBus.publish_state`, which keeps only the newest
+one while disconnected, and it receives peers' messages through callbacks
+called from the bus task with the local receive time.
+
+Malformed or inconsistent payloads are refused with a reason and counted in
+``stats.rejected``; nothing a peer sends can raise out of the bus.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import random
+import ssl
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import aiomqtt
+
+from companion.adapters.mqtt.payloads import (
+    DetectionPayload,
+    PayloadError,
+    PeerState,
+    decode_detection,
+    decode_state,
+    decode_status,
+    encode_detection,
+    encode_state,
+    encode_status,
+    topic_prefix,
+)
+
+log = logging.getLogger("companion.mqtt")
+
+
+@dataclass(frozen=True, slots=True)
+class MqttSettings:
+    """Connection settings; every field has a default and a unit."""
+
+    uav_id: str
+    swarm_id: str = "swarm"
+    host: str = "127.0.0.1"
+    port: int = 1883
+    username: str | None = None
+    password: str | None = None
+    tls_ca_file: str | None = None
+    tls_cert_file: str | None = None
+    tls_key_file: str | None = None
+    keepalive_s: int = 5
+    connect_timeout_s: float = 3.0
+    reconnect_min_s: float = 0.2
+    reconnect_max_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        topic_prefix(self.swarm_id)  # validates the id
+        topic_prefix(self.uav_id)
+        if not 0 < self.port < 65536:
+            raise ValueError(f"mqtt.port {self.port} not in 1..65535")
+        if self.keepalive_s < 1:
+            raise ValueError("mqtt.keepalive_s must be >= 1")
+        if not 0.0 < self.reconnect_min_s <= self.reconnect_max_s:
+            raise ValueError("mqtt: need 0 < reconnect_min_s <= reconnect_max_s")
+        if self.connect_timeout_s <= 0.0:
+            raise ValueError("mqtt.connect_timeout_s must be > 0")
+        if (self.tls_cert_file is None) != (self.tls_key_file is None):
+            raise ValueError("mqtt: tls_cert_file and tls_key_file go together")
+
+
+@dataclass
+class BusStats:
+    connects: int = 0
+    connection_failures: int = 0
+    published: int = 0
+    superseded: int = 0  # own states replaced by a newer one before they could be sent
+    received: Counter[str] = field(default_factory=Counter)
+    rejected: Counter[str] = field(default_factory=Counter)
+
+
+StateHandler = Callable[[PeerState, float], None]
+StatusHandler = Callable[[str, bool, float], None]
+DetectionHandler = Callable[[DetectionPayload, float], None]
+
+
+def backoff_delay_s(attempt: int, min_s: float, max_s: float, rng: random.Random) -> float:
+    """Full-jitter exponential back-off: uniform in [min, min * 2**attempt], capped."""
+    ceiling = min(max_s, min_s * (2.0 ** min(attempt, 30)))
+    return rng.uniform(min_s, max(min_s, ceiling))
+
+
+class MqttBus:
+    """Peer-state and detection exchange for one companion."""
+
+    def __init__(
+        self,
+        settings: MqttSettings,
+        clock: Callable[[], float],
+        on_state: StateHandler | None = None,
+        on_status: StatusHandler | None = None,
+        on_detection: DetectionHandler | None = None,
+        rng: random.Random | None = None,
+    ) -> None:
+        self.settings = settings
+        self.stats = BusStats()
+        self._clock = clock
+        self._on_state = on_state
+        self._on_status = on_status
+        self._on_detection = on_detection
+        self._rng = rng or random.Random()
+        self._prefix = topic_prefix(settings.swarm_id)
+        self._pending_state: bytes | None = None
+        self._pending_detections: list[bytes] = []
+        self._wake = asyncio.Event()
+        self._connected = asyncio.Event()
+
+    @property
+    def connected(self) -> bool:
+        return self._connected.is_set()
+
+    def own_topic(self, kind: str) -> str:
+        return f"{self._prefix}/{self.settings.uav_id}/{kind}"
+
+    # -- outgoing, called from the tracking loop; never blocks ------------------------
+    def publish_state(self, state: PeerState) -> None:
+        if state.uav_id != self.settings.uav_id:
+            raise ValueError(
+                f"state of {state.uav_id!r} handed to the bus of {self.settings.uav_id!r}")
+        if self._pending_state is not None:
+            self.stats.superseded += 1
+        self._pending_state = encode_state(state)
+        self._wake.set()
+
+    def publish_detection(self, det: DetectionPayload) -> None:
+        if len(self._pending_detections) >= 100:
+            self._pending_detections.pop(0)
+            self.stats.superseded += 1
+        self._pending_detections.append(encode_detection(det))
+        self._wake.set()
+
+    # -- the outer loop ---------------------------------------------------------------
+    async def run(self) -> None:
+        """Connect, serve, and reconnect forever (cancel the task to stop)."""
+        attempt = 0
+        while True:
+            try:
+                async with self._client() as client:
+                    attempt = 0
+                    self.stats.connects += 1
+                    await self._serve(client)
+            except aiomqtt.MqttError as exc:
+                self.stats.connection_failures += 1
+                log.warning("mqtt event=disconnected uav=%s error=%s", self.settings.uav_id, exc)
+            finally:
+                self._connected.clear()
+            delay = backoff_delay_s(attempt, self.settings.reconnect_min_s,
+                                    self.settings.reconnect_max_s, self._rng)
+            attempt += 1
+            await asyncio.sleep(delay)
+
+    def _client(self) -> aiomqtt.Client:
+        s = self.settings
+        tls = None
+        if s.tls_ca_file is not None:
+            tls = aiomqtt.TLSParameters(ca_certs=s.tls_ca_file, certfile=s.tls_cert_file,
+                                        keyfile=s.tls_key_file, cert_reqs=ssl.CERT_REQUIRED)
+        will = aiomqtt.Will(self.own_topic("status"), encode_status(s.uav_id, False),
+                            qos=1, retain=True)
+        return aiomqtt.Client(
+            s.host, s.port, username=s.username, password=s.password,
+            identifier=f"companion-{s.swarm_id}-{s.uav_id}", will=will, tls_params=tls,
+            keepalive=s.keepalive_s, timeout=s.connect_timeout_s, clean_session=True,
+        )
+
+    async def _serve(self, client: aiomqtt.Client) -> None:
+        await client.publish(self.own_topic("status"), encode_status(self.settings.uav_id, True),
+                             qos=1, retain=True)
+        await client.subscribe(f"{self._prefix}/+/state", qos=0)
+        await client.subscribe(f"{self._prefix}/+/status", qos=1)
+        await client.subscribe(f"{self._prefix}/+/detections", qos=0)
+        self._connected.set()
+        log.info("mqtt event=connected uav=%s broker=%s:%d", self.settings.uav_id,
+                 self.settings.host, self.settings.port)
+        tasks = {asyncio.create_task(self._receive_loop(client)),
+                 asyncio.create_task(self._send_loop(client))}
+        try:
+            done, _ = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+        except asyncio.CancelledError:
+            # A clean stop suppresses the last will, so say goodbye ourselves.
+            with contextlib.suppress(Exception):
+                await asyncio.wait_for(client.publish(
+                    self.own_topic("status"), encode_status(self.settings.uav_id, False),
+                    qos=1, retain=True), timeout=1.0)
+            raise
+        finally:
+            for task in tasks:
+                task.cancel()
+            for task in tasks:
+                with contextlib.suppress(asyncio.CancelledError):
+                    await task
+        for task in done:
+            task.result()  # re-raises the MqttError that ended the session
+
+    async def _receive_loop(self, client: aiomqtt.Client) -> None:
+        async for message in client.messages:
+            self._dispatch(str(message.topic), message.payload)
+
+    async def _send_loop(self, client: aiomqtt.Client) -> None:
+        while True:
+            await self._wake.wait()
+            self._wake.clear()
+            while self._pending_detections:
+                payload = self._pending_detections.pop(0)
+                await client.publish(self.own_topic("detections"), payload, qos=0)
+                self.stats.published += 1
+            if self._pending_state is not None:
+                payload, self._pending_state = self._pending_state, None
+                await client.publish(self.own_topic("state"), payload, qos=0)
+                self.stats.published += 1
+
+    # -- incoming ---------------------------------------------------------------------
+    def _dispatch(self, topic: str, raw: object) -> None:
+        now_s = self._clock()
+        parts = topic.split("/")
+        if len(parts) != 5 or "/".join(parts[:3]) != self._prefix:
+            self.stats.rejected["bad_topic"] += 1
+            return
+        sender, kind = parts[3], parts[4]
+        if not isinstance(raw, bytes | bytearray):
+            self.stats.rejected["bad_payload_type"] += 1
+            return
+        data = bytes(raw)
+        try:
+            if kind == "state":
+                if sender == self.settings.uav_id:
+                    return  # our own echo
+                state = decode_state(data, sender)
+                self.stats.received["state"] += 1
+                if self._on_state is not None:
+                    self._on_state(state, now_s)
+            elif kind == "status":
+                if not data:
+                    return  # a retained status being cleared
+                uav_id, online = decode_status(data, sender)
+                self.stats.received["status"] += 1
+                if self._on_status is not None and uav_id != self.settings.uav_id:
+                    self._on_status(uav_id, online, now_s)
+            elif kind == "detections":
+                det = decode_detection(data, sender)
+                self.stats.received["detections"] += 1
+                if self._on_detection is not None:
+                    self._on_detection(det, now_s)
+            else:
+                self.stats.rejected["bad_topic"] += 1
+        except PayloadError as exc:
+            self.stats.rejected[exc.reason] += 1
+            log.warning("mqtt event=rejected uav=%s from=%s topic=%s reason=%s detail=%s",
+                        self.settings.uav_id, sender, topic, exc.reason, exc)

@@ -1,0 +1,51 @@
+from __future__ import annotations
+
+import pytest
+
+from companion.adapters.mqtt.payloads import PeerState
+from companion.adapters.mqtt.peers import ClockOffset, PeerTable
+
+
+def _state(uav: str, seq: int, stamp: float) -> PeerState:
+    return PeerState(uav, seq, stamp, 0.5, 200.0, 47.0, 8.0, 500.0, 25.0, 25.0, False, True, None)
+
+
+def test_clock_offset_is_the_minimum_over_the_window() -> None:
+    off = ClockOffset(window=3)
+    # remote clock 100 s behind ours; latencies 0.05, 0.30, 0.02 s
+    off.add(1000.05, 900.0)
+    off.add(1001.30, 901.0)
+    assert off.offset_s == pytest.approx(100.05)
+    off.add(1002.02, 902.0)
+    assert off.offset_s == pytest.approx(100.02)
+    for k in range(3):  # the old minimum slides out
+        off.add(1010.5 + k, 910.0 + k)
+    assert off.offset_s == pytest.approx(100.5)
+
+
+def test_peer_time_is_mapped_onto_our_clock() -> None:
+    table = PeerTable("uav1")
+    table.on_state(_state("uav2", 1, 5000.0), now_s=10.1)  # peer clock offset by -4990 s
+    (view,) = table.active(10.2)
+    assert view.state_t_s == pytest.approx(10.1)
+
+
+def test_stale_and_offline_peers_drop_out() -> None:
+    table = PeerTable("uav1", timeout_s=2.0)
+    table.on_state(_state("uav2", 1, 100.0), now_s=0.0)
+    table.on_state(_state("uav3", 1, 100.0), now_s=0.0)
+    table.on_state(_state("uav1", 1, 100.0), now_s=0.0)  # own echo ignored
+    assert [v.state.uav_id for v in table.active(1.0)] == ["uav2", "uav3"]
+    table.on_status("uav3", False, 1.0)  # last will
+    assert [v.state.uav_id for v in table.active(1.0)] == ["uav2"]
+    assert table.active(2.5) == []
+    table.on_state(_state("uav3", 2, 103.0), now_s=3.0)  # back again
+    assert [v.state.uav_id for v in table.active(3.0)] == ["uav3"]
+
+
+def test_out_of_order_states_are_ignored() -> None:
+    table = PeerTable("uav1")
+    assert table.on_state(_state("uav2", 5, 105.0), now_s=1.0)
+    assert not table.on_state(_state("uav2", 4, 104.0), now_s=1.1)
+    assert table.out_of_order == 1
+    assert table.active(1.2)[0].state.seq == 5
