@@ -10,7 +10,6 @@ from collections.abc import AsyncIterator, Callable
 
 import aiomqtt
 import pytest
-from conftest import USERS
 
 from companion.adapters.mqtt.broker import MosquittoBroker
 from companion.adapters.mqtt.bus import MqttBus, MqttSettings, backoff_delay_s
@@ -45,7 +44,7 @@ async def _running(bus: MqttBus) -> AsyncIterator[MqttBus]:
 def _bus(broker: MosquittoBroker, uav: str, table: PeerTable | None = None,
          password: str | None = None) -> MqttBus:
     settings = MqttSettings(uav_id=uav, host=broker.host, port=broker.port, username=uav,
-                            password=password or USERS[uav], reconnect_min_s=0.05,
+                            password=password or broker.users[uav], reconnect_min_s=0.05,
                             reconnect_max_s=0.5, keepalive_s=2)
     return MqttBus(settings, clock=time.monotonic,
                    on_state=table.on_state if table else None,
@@ -96,13 +95,13 @@ def test_a_vanished_peer_is_announced_by_its_last_will_and_a_stopped_one_says_go
     async def main() -> None:
         status: dict[str, bool] = {}
         obs = MqttBus(MqttSettings("uav3", host=broker.host, port=broker.port, username="uav3",
-                                   password=USERS["uav3"]), clock=time.monotonic,
+                                   password=broker.users["uav3"]), clock=time.monotonic,
                       on_status=lambda u, online, _t: status.__setitem__(u, online))
         async with _running(obs):
             await _until(lambda: obs.connected)
             proc = await asyncio.create_subprocess_exec(
                 sys.executable, "-c", _VANISHING_PEER, broker.host, str(broker.port),
-                USERS["uav2"], stdout=asyncio.subprocess.PIPE)
+                broker.users["uav2"], stdout=asyncio.subprocess.PIPE)
             assert proc.stdout is not None
             assert (await asyncio.wait_for(proc.stdout.readline(), 20.0)).strip() == b"up"
             await _until(lambda: status.get("uav2") is True)
@@ -136,7 +135,7 @@ def test_a_companion_cannot_publish_into_another_ones_topics(broker: MosquittoBr
         async with _running(b3):
             await _until(lambda: b3.connected)
             async with aiomqtt.Client(broker.host, broker.port, username="uav2",
-                                      password=USERS["uav2"]) as rogue:
+                                      password=broker.users["uav2"]) as rogue:
                 await rogue.publish("companion/v1/swarm/uav1/state",
                                     encode_state(_state("uav1", 9)), qos=1)
                 await rogue.publish("companion/v1/swarm/uav2/state",
