@@ -1,0 +1,221 @@
+"""Vehicle state tracker: a sans-io view of one autopilot, fed message by message.
+
+Mode and armed state come from the autopilot's own heartbeats only (same
+sysid, compid 1, as MAVSDK reads them); link health is the age of the last of
+those heartbeats. GLOBAL_POSITION_INT is converted to local NED around a
+configured origin, or, when none is configured, around the vehicle's
+HOME_POSITION (nothing is reported until one of them is known). Degrees,
+1e7 lat/lon, millimetres, centidegrees and ``time_boot_ms`` stop here: what
+leaves this module is SI, radians and service-clock seconds.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+from companion.adapters.mavlink.modes import (
+    Personality,
+    is_external_control_mode,
+    mode_name,
+    personality_of,
+)
+from companion.core.geometry import GeodeticOrigin
+from companion.core.types import VehicleState
+from tracking_dialect import mavlink
+
+AUTOPILOT_COMPID = 1
+
+# Roll-limit parameters and their scale to radians, per personality.
+ROLL_LIMIT_PARAMS: dict[Personality, tuple[tuple[str, float], ...]] = {
+    # ArduPlane 4.5+ ROLL_LIMIT_DEG; older builds LIM_ROLL_CD (centidegrees).
+    "ardupilot": (("ROLL_LIMIT_DEG", math.radians(1.0)), ("LIM_ROLL_CD", math.radians(0.01))),
+    "px4": (("FW_R_LIM", math.radians(1.0)),),
+}
+
+
+@dataclass(frozen=True, slots=True)
+class PositionFix:
+    """One GLOBAL_POSITION_INT in local NED, stamped on the service clock."""
+
+    t_s: float
+    north_m: float
+    east_m: float
+    down_m: float
+    vel_north_m_s: float
+    vel_east_m_s: float
+    vel_down_m_s: float
+
+
+class VehicleTracker:
+    """What the service knows of its vehicle (sysid ``sysid``, autopilot compid 1).
+
+    Drive it with ``handle(msg, t_s)``; read ``state(t_s)``, ``link_alive(t_s)``,
+    ``in_external_control`` and friends. It never reads a clock.
+    """
+
+    def __init__(self, sysid: int, personality: Personality | None = None,
+                 origin: GeodeticOrigin | None = None, heartbeat_timeout_s: float = 3.0,
+                 history: int = 64) -> None:
+        if not heartbeat_timeout_s > 0.0:
+            raise ValueError("heartbeat_timeout_s must be > 0")
+        self.sysid = sysid
+        self.configured_personality = personality
+        self.personality: Personality | None = personality
+        self.origin = origin
+        self.origin_from_home = origin is None
+        self.heartbeat_timeout_s = heartbeat_timeout_s
+        self.custom_mode: int | None = None
+        self.base_mode = 0
+        self.armed = False
+        self.last_heartbeat_t_s: float | None = None
+        self.heartbeats = 0
+        self.mode_changes = 0
+        self.fixes: deque[PositionFix] = deque(maxlen=history)
+        self.roll_rad = math.nan
+        self.yaw_rad = math.nan
+        self.airspeed_m_s = math.nan
+        self.home: tuple[float, float, float] | None = None  # lat_rad, lon_rad, alt_m
+        self.params: dict[str, float] = {}
+        self.acks: dict[int, tuple[int, float]] = {}  # command -> (result, t_s)
+        self.wrong_personality = False
+
+    # -- input -----------------------------------------------------------
+    def handle(self, msg: Any, t_s: float) -> bool:
+        """Take one message; True if it changed the mode seen (first heartbeat too)."""
+        if msg.get_srcSystem() != self.sysid:
+            return False
+        mtype = msg.get_type()
+        if mtype == "HEARTBEAT":
+            return self._heartbeat(msg, t_s)
+        if msg.get_srcComponent() != AUTOPILOT_COMPID:
+            return False
+        if mtype == "GLOBAL_POSITION_INT":
+            self._position(msg, t_s)
+        elif mtype == "ATTITUDE":
+            self.roll_rad = float(msg.roll)
+            self.yaw_rad = float(msg.yaw)
+        elif mtype == "VFR_HUD":
+            self.airspeed_m_s = float(msg.airspeed)
+        elif mtype == "HOME_POSITION":
+            self._home(msg)
+        elif mtype == "PARAM_VALUE":
+            name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode()
+            self.params[name.rstrip("\x00")] = float(msg.param_value)
+        elif mtype == "COMMAND_ACK":
+            self.acks[int(msg.command)] = (int(msg.result), t_s)
+        return False
+
+    def _heartbeat(self, msg: Any, t_s: float) -> bool:
+        if msg.get_srcComponent() != AUTOPILOT_COMPID:
+            return False
+        if msg.type in (mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_ONBOARD_CONTROLLER):
+            return False
+        seen = personality_of(int(msg.autopilot))
+        if seen is None:
+            return False
+        if self.configured_personality is not None and seen != self.configured_personality:
+            # The config names one autopilot and another answers: never command it.
+            self.wrong_personality = True
+            return False
+        self.personality = seen
+        self.last_heartbeat_t_s = t_s
+        self.heartbeats += 1
+        self.base_mode = int(msg.base_mode)
+        self.armed = bool(self.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        changed = self.custom_mode != int(msg.custom_mode)
+        if changed:
+            self.mode_changes += 1
+        self.custom_mode = int(msg.custom_mode)
+        return changed
+
+    def _home(self, msg: Any) -> None:
+        self.home = (math.radians(msg.latitude * 1e-7), math.radians(msg.longitude * 1e-7),
+                     msg.altitude * 1e-3)
+        if self.origin_from_home and self.origin is None:
+            self.origin = GeodeticOrigin(*self.home)
+
+    def _position(self, msg: Any, t_s: float) -> None:
+        if self.origin is None:
+            return
+        n, e, d = self.origin.to_ned(math.radians(msg.lat * 1e-7), math.radians(msg.lon * 1e-7),
+                                     msg.alt * 1e-3)
+        fix = PositionFix(t_s, n, e, d, msg.vx * 0.01, msg.vy * 0.01, msg.vz * 0.01)
+        if self.fixes and t_s < self.fixes[-1].t_s:
+            return
+        self.fixes.append(fix)
+
+    # -- output ----------------------------------------------------------
+    def link_alive(self, t_s: float) -> bool:
+        return (self.last_heartbeat_t_s is not None
+                and t_s - self.last_heartbeat_t_s <= self.heartbeat_timeout_s)
+
+    @property
+    def in_external_control(self) -> bool:
+        """The last heartbeat shows GUIDED (ArduPlane) or OFFBOARD (PX4)."""
+        if self.personality is None or self.custom_mode is None:
+            return False
+        return is_external_control_mode(self.personality, self.custom_mode)
+
+    @property
+    def mode(self) -> str:
+        if self.personality is None or self.custom_mode is None:
+            return ""
+        return mode_name(self.personality, self.custom_mode)
+
+    def roll_limit_rad(self) -> float | None:
+        """The autopilot's own roll limit, once its parameter has been read."""
+        if self.personality is None:
+            return None
+        for name, scale in ROLL_LIMIT_PARAMS[self.personality]:
+            value = self.params.get(name)
+            if value is not None and math.isfinite(value) and value > 0.0:
+                return value * scale
+        return None
+
+    def position_at(self, t_s: float) -> tuple[float, float] | None:
+        """Own (north_m, east_m) at ``t_s``: interpolated between fixes, else extrapolated
+        with the nearest fix's velocity (detections are stamped between fixes)."""
+        if not self.fixes:
+            return None
+        fixes = self.fixes
+        if t_s >= fixes[-1].t_s or len(fixes) == 1:
+            f = fixes[-1] if t_s >= fixes[-1].t_s else fixes[0]
+            dt = t_s - f.t_s
+            return f.north_m + f.vel_north_m_s * dt, f.east_m + f.vel_east_m_s * dt
+        if t_s <= fixes[0].t_s:
+            f = fixes[0]
+            dt = t_s - f.t_s
+            return f.north_m + f.vel_north_m_s * dt, f.east_m + f.vel_east_m_s * dt
+        for a, b in zip(reversed(fixes), list(reversed(fixes))[1:], strict=False):
+            # a is later than b
+            if b.t_s <= t_s <= a.t_s:
+                span = a.t_s - b.t_s
+                w = (t_s - b.t_s) / span if span > 0.0 else 1.0
+                return (b.north_m + w * (a.north_m - b.north_m),
+                        b.east_m + w * (a.east_m - b.east_m))
+        return None  # pragma: no cover - the bracketing loop always finds a pair
+
+    def fix_age_s(self, t_s: float) -> float:
+        return t_s - self.fixes[-1].t_s if self.fixes else math.inf
+
+    def state(self, t_s: float) -> VehicleState | None:
+        """Own state propagated to ``t_s`` from the latest fix (None before the first)."""
+        if not self.fixes:
+            return None
+        f = self.fixes[-1]
+        dt = t_s - f.t_s
+        vn, ve = f.vel_north_m_s, f.vel_east_m_s
+        gs = math.hypot(vn, ve)
+        course = math.atan2(ve, vn) if gs > 0.1 else (self.yaw_rad if math.isfinite(
+            self.yaw_rad) else 0.0)
+        airspeed = self.airspeed_m_s if math.isfinite(self.airspeed_m_s) else gs
+        return VehicleState(
+            t_s=t_s, north_m=f.north_m + vn * dt, east_m=f.east_m + ve * dt,
+            alt_m=-(f.down_m + f.vel_down_m_s * dt), course_rad=course, groundspeed_m_s=gs,
+            airspeed_m_s=airspeed, roll_rad=self.roll_rad if math.isfinite(self.roll_rad) else 0.0,
+            heading_rad=self.yaw_rad, vel_north_m_s=vn, vel_east_m_s=ve, mode=self.mode,
+            armed=self.armed,
+        )
