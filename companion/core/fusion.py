@@ -1,0 +1,75 @@
+"""Fusing target estimates shared between UAVs: covariance intersection.
+
+Two companions tracking the same target from their own detections produce
+estimates whose errors are correlated in ways neither knows (common process
+noise, past exchanges). Adding information as if independent would make the
+fused covariance over-confident; covariance intersection (Julier & Uhlmann,
+1997) is consistent for any cross-correlation:
+
+    P^-1 = w Pa^-1 + (1 - w) Pb^-1,   P^-1 x = w Pa^-1 xa + (1 - w) Pb^-1 xb,
+
+with w in [0, 1] chosen to minimise trace(P). State ``[north, east, heading,
+speed]`` (NED, rad, m/s); angle components are aligned to the first estimate
+before fusing and wrapped after.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import scipy.linalg
+import scipy.optimize
+
+from companion.core.geometry import FloatArray, wrap_angle
+
+
+def _spd_inverse(p: FloatArray) -> FloatArray:
+    c = scipy.linalg.cho_factor(0.5 * (p + p.T), lower=True)
+    return np.asarray(scipy.linalg.cho_solve(c, np.eye(p.shape[0])), dtype=np.float64)
+
+
+def covariance_intersection(
+    x_a: FloatArray,
+    p_a: FloatArray,
+    x_b: FloatArray,
+    p_b: FloatArray,
+    angle_indices: Sequence[int] = (2,),
+) -> tuple[FloatArray, FloatArray, float]:
+    """Fuse two estimates of one state; returns ``(x, P, w)`` with w the weight of ``a``."""
+    x_a = np.asarray(x_a, dtype=np.float64)
+    x_b = np.array(x_b, dtype=np.float64)
+    for i in angle_indices:
+        x_b[i] = x_a[i] + wrap_angle(float(x_b[i] - x_a[i]))
+    ia, ib = _spd_inverse(np.asarray(p_a, dtype=np.float64)), _spd_inverse(
+        np.asarray(p_b, dtype=np.float64))
+
+    def trace_of(w: float) -> float:
+        return float(np.trace(_spd_inverse(w * ia + (1.0 - w) * ib)))
+
+    res = scipy.optimize.minimize_scalar(trace_of, bounds=(0.0, 1.0), method="bounded",
+                                         options={"xatol": 1e-4})
+    w = float(res.x)
+    # The bounded search never evaluates the end points; they may be best.
+    for end in (0.0, 1.0):
+        if trace_of(end) < trace_of(w):
+            w = end
+    info = w * ia + (1.0 - w) * ib
+    p = _spd_inverse(info)
+    x = p @ (w * ia @ x_a + (1.0 - w) * ib @ x_b)
+    for i in angle_indices:
+        x[i] = wrap_angle(float(x[i]))
+    return x, 0.5 * (p + p.T), w
+
+
+def fuse_all(
+    estimates: Sequence[tuple[FloatArray, FloatArray]], angle_indices: Sequence[int] = (2,)
+) -> tuple[FloatArray, FloatArray]:
+    """Sequential covariance intersection of several estimates (own estimate first)."""
+    if not estimates:
+        raise ValueError("nothing to fuse")
+    x, p = (np.asarray(estimates[0][0], dtype=np.float64),
+            np.asarray(estimates[0][1], dtype=np.float64))
+    for x_b, p_b in estimates[1:]:
+        x, p, _ = covariance_intersection(x, p, x_b, p_b, angle_indices)
+    return x, p
