@@ -1,0 +1,161 @@
+"""One interface for every target estimator (Stone Soup style: states are values).
+
+Frame: local NED; target mean ``[north_m, east_m, heading_rad, speed_m_s]``.
+
+Every estimator has ``initialise(detection, ...)``, ``predict(state, t_s)``
+(to an absolute time), ``update(state, detection) -> UpdateResult`` (which
+predicts to the detection's own time first) and ``estimate(state)``; none
+mutates its inputs. ``update`` validates the detection and, on rejection,
+returns the input state unchanged with a typed :class:`Rejection`:
+
+* ``BAD_SIGMA``: a sigma that is zero, negative or not finite;
+* ``NON_FINITE``: any other field not finite;
+* ``NEGATIVE_RANGE``: ``range_m < 0``;
+* ``OUT_OF_ORDER``: the detection is older than the estimate;
+* ``SINGULAR``: range below ``min_range_m`` (overflight: the bearing is
+  undefined) or a predicted innovation covariance that is not positive definite;
+* ``GATED``: normalised innovation squared beyond the chi-square gate
+  (2 degrees of freedom, default probability 0.999, threshold ``-2 ln(1 - p)``).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from typing import Generic, Protocol, TypeVar
+
+import numpy as np
+
+from companion.core.geometry import FloatArray
+from companion.core.types import Detection, TargetEstimate
+
+
+class RejectionReason(enum.Enum):
+    NON_FINITE = "non_finite"
+    NEGATIVE_RANGE = "negative_range"
+    OUT_OF_ORDER = "out_of_order"
+    BAD_SIGMA = "bad_sigma"
+    GATED = "gated"
+    SINGULAR = "singular"
+
+
+@dataclass(frozen=True, slots=True)
+class Rejection:
+    reason: RejectionReason
+    message: str
+
+
+class FilterState(Protocol):
+    """What every filter state offers: its time (s)."""
+
+    @property
+    def t_s(self) -> float: ...
+
+
+S = TypeVar("S", bound=FilterState)
+
+
+T = TypeVar("T")
+
+
+@dataclass(frozen=True, slots=True)
+class UpdateResult(Generic[T]):
+    """Outcome of an update: the new state (or the input state when rejected)."""
+
+    state: T
+    accepted: bool
+    rejection: Rejection | None
+    nis: float
+
+
+class Estimator(Protocol[S]):
+    """The estimator interface (see the module docstring)."""
+
+    @property
+    def name(self) -> str: ...
+
+    def initialise(self, detection: Detection, *, speed_m_s: float = 0.0,
+                   heading_rad: float = 0.0, speed_sigma_m_s: float = 10.0,
+                   heading_sigma_rad: float = math.pi / 2,
+                   turn_rate_rad_s: float = 0.0,
+                   turn_rate_sigma_rad_s: float = 0.05) -> S: ...
+
+    def predict(self, state: S, t_s: float) -> S: ...
+
+    def update(self, state: S, detection: Detection) -> UpdateResult[S]: ...
+
+    def estimate(self, state: S) -> TargetEstimate: ...
+
+
+def gate_threshold(probability: float, dof: int = 2) -> float:
+    """Chi-square quantile for the gate; closed form for 2 dof, ``-2 ln(1 - p)``."""
+    if dof != 2:
+        raise ValueError("only the 2-dof range-bearing gate is closed-form here")
+    return -2.0 * math.log1p(-probability)
+
+
+def check_detection(detection: Detection, t_s: float, min_range_m: float) -> Rejection | None:
+    """Input validation shared by every filter; ``t_s`` is the estimate's time."""
+    d = detection
+    for name, val in (("sigma_range_m", d.sigma_range_m),
+                      ("sigma_bearing_rad", d.sigma_bearing_rad)):
+        if not (math.isfinite(val) and val > 0.0):
+            return Rejection(RejectionReason.BAD_SIGMA, f"{name} = {val} must be finite and > 0")
+    for name, val in (("t_s", d.t_s), ("range_m", d.range_m), ("bearing_rad", d.bearing_rad),
+                      ("observer_north_m", d.observer_north_m),
+                      ("observer_east_m", d.observer_east_m)):
+        if not math.isfinite(val):
+            return Rejection(RejectionReason.NON_FINITE, f"{name} = {val} is not finite")
+    if d.range_m < 0.0:
+        return Rejection(RejectionReason.NEGATIVE_RANGE, f"range_m = {d.range_m} < 0")
+    if d.t_s < t_s:
+        return Rejection(RejectionReason.OUT_OF_ORDER,
+                         f"detection at t = {d.t_s} s is older than the estimate ({t_s} s)")
+    if d.range_m < min_range_m:
+        return Rejection(RejectionReason.SINGULAR,
+                         f"range_m = {d.range_m} < {min_range_m}: bearing undefined (overflight)")
+    return None
+
+
+def check_predict_time(state_t_s: float, t_s: float) -> float:
+    """Interval to predict over; going back in time or to a non-finite time is an error."""
+    if not math.isfinite(t_s):
+        raise ValueError(f"predict to a non-finite time {t_s}")
+    if t_s < state_t_s:
+        raise ValueError(f"cannot predict back in time: {t_s} s < estimate at {state_t_s} s")
+    return t_s - state_t_s
+
+
+def detection_prior(detection: Detection, *, speed_m_s: float, heading_rad: float,
+                    speed_sigma_m_s: float, heading_sigma_rad: float
+                    ) -> tuple[FloatArray, FloatArray]:
+    """Mean and covariance of ``[n, e, psi, v]`` from a first detection and a velocity prior.
+
+    Position: the detection converted from polar, covariance ``J R J^T`` with
+    ``J = d(n, e)/d(r, phi)`` (first-order; the detection must not be at
+    overflight). Heading and speed: the given prior, independent of position.
+    """
+    r, phi = detection.range_m, detection.bearing_rad
+    c, s = math.cos(phi), math.sin(phi)
+    J = np.array([[c, -r * s], [s, r * c]])
+    R = np.diag([detection.sigma_range_m**2, detection.sigma_bearing_rad**2])
+    P = np.zeros((4, 4))
+    P[:2, :2] = J @ R @ J.T
+    P[2, 2] = heading_sigma_rad**2
+    P[3, 3] = speed_sigma_m_s**2
+    x = np.array([detection.observer_north_m + r * c, detection.observer_east_m + r * s,
+                  math.remainder(heading_rad, 2.0 * math.pi), speed_m_s])
+    return x, P
+
+
+def check_initial(detection: Detection, min_range_m: float, **prior: float) -> None:
+    """Raise ``ValueError`` when a first detection or prior cannot start a track."""
+    rej = check_detection(detection, -math.inf, min_range_m)
+    if rej is not None:
+        raise ValueError(f"cannot initialise from this detection: {rej.message}")
+    for name, val in prior.items():
+        if not math.isfinite(val):
+            raise ValueError(f"{name} = {val} is not finite")
+        if "sigma" in name and not val > 0.0:
+            raise ValueError(f"{name} = {val} must be > 0")

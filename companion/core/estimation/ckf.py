@@ -1,0 +1,265 @@
+"""Cubature Kalman filters: the augmented-state CKF (turn rate in the state) and the CV CKF.
+
+Frame: local NED, mean ``[n, e, psi, v]`` (+ ``omega`` for the augmented model).
+Arasaratnam & Haykin's CKF (paper section 3, eqs. 4-13) in covariance form:
+points are redrawn from the predicted covariance for the update, sums are
+centred, the heading is averaged circularly and its deviations wrapped, the
+bearing innovation and deviations are wrapped, covariances are symmetrised.
+
+* ``ckf_aug``: state ``[n, e, psi, v, omega]``, exact constant-turn step,
+  turn rate a random walk (``q_b``); the OTSCKF's oracle (ESTIMATION.md).
+* ``ckf_cv``: state ``[n, e, psi, v]``, straight-line step, heading random walk:
+  the no-bias filter the paper improves on.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from companion.core.estimation.base import (
+    Rejection,
+    RejectionReason,
+    UpdateResult,
+    check_detection,
+    check_initial,
+    check_predict_time,
+    detection_prior,
+    gate_threshold,
+)
+from companion.core.estimation.config import EstimatorConfig
+from companion.core.estimation.cubature import (
+    cubature_offsets,
+    inv_2x2,
+    mean_and_deviations,
+    symmetrise,
+    wrap_pm_pi,
+)
+from companion.core.estimation.models import (
+    HEADING,
+    constant_turn,
+    range_bearing,
+    speed_heading_noise,
+    turn_rate_noise,
+)
+from companion.core.geometry import FloatArray, wrap_angle
+from companion.core.types import Detection, TargetEstimate
+
+
+@dataclass(frozen=True, slots=True)
+class CKFState:
+    """Mean ``x`` and covariance ``P`` at ``t_s`` (never mutated)."""
+
+    t_s: float
+    x: FloatArray
+    P: FloatArray
+
+
+class MotionModel(Protocol):
+    @property
+    def dim(self) -> int: ...
+
+    def propagate(self, X: FloatArray, dt_s: float) -> FloatArray: ...
+
+    def noise(self, dt_s: float) -> FloatArray: ...
+
+
+@dataclass(frozen=True, slots=True)
+class TurnRateStateModel:
+    """``[n, e, psi, v, omega]``: exact constant turn, ``omega`` a random walk (``q_b``)."""
+
+    position_noise_m2_s: float
+    speed_noise_m2_s3: float
+    turn_rate_noise_rad2_s3: float
+
+    @property
+    def dim(self) -> int:
+        return 5
+
+    def propagate(self, X: FloatArray, dt_s: float) -> FloatArray:
+        return constant_turn(X, X[:, 4], dt_s)
+
+    def noise(self, dt_s: float) -> FloatArray:
+        Q = np.zeros((5, 5))
+        Q[:4, :4] = speed_heading_noise(dt_s, self.position_noise_m2_s, 0.0,
+                                        self.speed_noise_m2_s3)
+        q_pp, q_pb, q_bb = turn_rate_noise(dt_s, self.turn_rate_noise_rad2_s3)
+        Q[2, 2] += q_pp
+        Q[2, 4] = Q[4, 2] = q_pb
+        Q[4, 4] = q_bb
+        return Q
+
+
+@dataclass(frozen=True, slots=True)
+class ConstantVelocityModel:
+    """``[n, e, psi, v]``: straight line, heading and speed random walks."""
+
+    position_noise_m2_s: float
+    speed_noise_m2_s3: float
+    heading_noise_rad2_s: float
+
+    @property
+    def dim(self) -> int:
+        return 4
+
+    def propagate(self, X: FloatArray, dt_s: float) -> FloatArray:
+        return constant_turn(X, 0.0, dt_s)
+
+    def noise(self, dt_s: float) -> FloatArray:
+        return speed_heading_noise(dt_s, self.position_noise_m2_s, self.heading_noise_rad2_s,
+                                   self.speed_noise_m2_s3)
+
+
+@dataclass(frozen=True, slots=True)
+class PinnedTurnRateCVModel:
+    """``[n, e, psi, v, omega]`` with ``omega`` pinned to 0: the IMM's CV mode.
+
+    The turn rate is reset to zero with spread ``turn_rate_sigma_rad_s`` each
+    step so both IMM modes share one state space and mixing is exact.
+    """
+
+    position_noise_m2_s: float
+    speed_noise_m2_s3: float
+    heading_noise_rad2_s: float
+    turn_rate_sigma_rad_s: float
+
+    @property
+    def dim(self) -> int:
+        return 5
+
+    def propagate(self, X: FloatArray, dt_s: float) -> FloatArray:
+        Y = constant_turn(X, 0.0, dt_s)
+        Y[:, 4] = 0.0
+        return Y
+
+    def noise(self, dt_s: float) -> FloatArray:
+        Q = np.zeros((5, 5))
+        Q[:4, :4] = speed_heading_noise(dt_s, self.position_noise_m2_s,
+                                        self.heading_noise_rad2_s, self.speed_noise_m2_s3)
+        Q[4, 4] = self.turn_rate_sigma_rad_s**2
+        return Q
+
+
+def ckf_predict(x: FloatArray, P: FloatArray, model: MotionModel,
+                dt_s: float) -> tuple[FloatArray, FloatArray]:
+    """Cubature time update (Arasaratnam & Haykin eqs. 31-35): mean, covariance + Q."""
+    Y = model.propagate(x + cubature_offsets(P), dt_s)
+    m, D = mean_and_deviations(Y, HEADING)
+    m[HEADING] = wrap_angle(float(m[HEADING]))
+    return m, symmetrise(D.T @ D / D.shape[0] + model.noise(dt_s))
+
+
+@dataclass(frozen=True, slots=True)
+class MeasurementStats:
+    """Predicted measurement statistics of a state for one detection."""
+
+    innovation: FloatArray  # wrapped y - z_hat
+    Pzz: FloatArray  # includes R
+    Pzz_inv: FloatArray
+    Pxz: FloatArray
+    nis: float
+
+
+def measurement_stats(x: FloatArray, P: FloatArray,
+                      detection: Detection) -> MeasurementStats | None:
+    """Cubature measurement prediction (eqs. 36-38); None when Pzz is not PD."""
+    offs = cubature_offsets(P)
+    Z = range_bearing(x[:2] + offs[:, :2], detection.observer_north_m, detection.observer_east_m)
+    z_hat, Dz = mean_and_deviations(Z, 1)
+    m = offs.shape[0]
+    Pzz = Dz.T @ Dz / m
+    Pzz[0, 0] += detection.sigma_range_m**2
+    Pzz[1, 1] += detection.sigma_bearing_rad**2
+    Pzz = symmetrise(Pzz)
+    det = Pzz[0, 0] * Pzz[1, 1] - Pzz[0, 1] * Pzz[1, 0]
+    if not (math.isfinite(det) and det > 0.0 and Pzz[0, 0] > 0.0):
+        return None
+    Pzz_inv = inv_2x2(Pzz)
+    nu = np.array([detection.range_m - z_hat[0], detection.bearing_rad - z_hat[1]])
+    nu[1] = wrap_pm_pi(nu[1:2])[0]
+    return MeasurementStats(nu, Pzz, Pzz_inv, offs.T @ Dz / m, float(nu @ Pzz_inv @ nu))
+
+
+def _rejected(state: CKFState, reason: RejectionReason, message: str,
+              nis: float = math.nan) -> UpdateResult[CKFState]:
+    return UpdateResult(state, False, Rejection(reason, message), nis)
+
+
+@dataclass(frozen=True, slots=True)
+class CubatureKalmanFilter:
+    """A CKF over a motion model; ``ckf_aug`` and ``ckf_cv`` are two instances."""
+
+    name: str
+    model: TurnRateStateModel | ConstantVelocityModel | PinnedTurnRateCVModel
+    config: EstimatorConfig
+
+    def initialise(self, detection: Detection, *, speed_m_s: float = 0.0,
+                   heading_rad: float = 0.0, speed_sigma_m_s: float = 10.0,
+                   heading_sigma_rad: float = math.pi / 2, turn_rate_rad_s: float = 0.0,
+                   turn_rate_sigma_rad_s: float = 0.05) -> CKFState:
+        """State from a first detection (:func:`detection_prior`); turn-rate prior if modelled."""
+        check_initial(detection, self.config.min_range_m, speed_m_s=speed_m_s,
+                      heading_rad=heading_rad, speed_sigma_m_s=speed_sigma_m_s,
+                      heading_sigma_rad=heading_sigma_rad, turn_rate_rad_s=turn_rate_rad_s,
+                      turn_rate_sigma_rad_s=turn_rate_sigma_rad_s)
+        x4, P4 = detection_prior(detection, speed_m_s=speed_m_s, heading_rad=heading_rad,
+                                 speed_sigma_m_s=speed_sigma_m_s,
+                                 heading_sigma_rad=heading_sigma_rad)
+        if self.model.dim == 4:
+            return CKFState(detection.t_s, x4, P4)
+        x = np.append(x4, turn_rate_rad_s)
+        P = np.zeros((5, 5))
+        P[:4, :4] = P4
+        P[4, 4] = turn_rate_sigma_rad_s**2
+        return CKFState(detection.t_s, x, P)
+
+    def predict(self, state: CKFState, t_s: float) -> CKFState:
+        dt = check_predict_time(state.t_s, t_s)
+        if dt == 0.0:
+            return state
+        x, P = ckf_predict(state.x, state.P, self.model, dt)
+        return CKFState(t_s, x, P)
+
+    def update(self, state: CKFState, detection: Detection) -> UpdateResult[CKFState]:
+        rej = check_detection(detection, state.t_s, self.config.min_range_m)
+        if rej is not None:
+            return UpdateResult(state, False, rej, math.nan)
+        prior = self.predict(state, detection.t_s)
+        try:
+            ms = measurement_stats(prior.x, prior.P, detection)
+        except np.linalg.LinAlgError:
+            ms = None
+        if ms is None:
+            return _rejected(state, RejectionReason.SINGULAR,
+                             "predicted covariance or innovation covariance not positive definite")
+        gate = gate_threshold(self.config.gate_probability)
+        if ms.nis > gate:
+            return _rejected(state, RejectionReason.GATED,
+                             f"NIS {ms.nis:.1f} beyond the {self.config.gate_probability:.3%} "
+                             f"gate {gate:.1f}", ms.nis)
+        K = ms.Pxz @ ms.Pzz_inv
+        x = prior.x + K @ ms.innovation
+        x[HEADING] = wrap_angle(float(x[HEADING]))
+        P = symmetrise(prior.P - K @ ms.Pzz @ K.T)
+        return UpdateResult(CKFState(detection.t_s, x, P), True, None, ms.nis)
+
+    def estimate(self, state: CKFState) -> TargetEstimate:
+        if self.model.dim == 5:
+            return TargetEstimate(state.t_s, state.x[:4].copy(), state.P[:4, :4].copy(),
+                                  float(state.x[4]), float(state.P[4, 4]))
+        return TargetEstimate(state.t_s, state.x.copy(), state.P.copy(), 0.0, 0.0)
+
+
+def augmented_ckf(config: EstimatorConfig | None = None) -> CubatureKalmanFilter:
+    c = config or EstimatorConfig()
+    return CubatureKalmanFilter("ckf_aug", TurnRateStateModel(
+        c.position_noise_m2_s, c.speed_noise_m2_s3, c.turn_rate_noise_rad2_s3), c)
+
+
+def cv_ckf(config: EstimatorConfig | None = None) -> CubatureKalmanFilter:
+    c = config or EstimatorConfig()
+    return CubatureKalmanFilter("ckf_cv", ConstantVelocityModel(
+        c.position_noise_m2_s, c.speed_noise_m2_s3, c.heading_noise_rad2_s), c)

@@ -1,0 +1,72 @@
+"""Third-degree spherical-radial cubature rule (Arasaratnam & Haykin 2009, eqs. 31-38).
+
+``n`` states give ``2 n`` points ``x +- sqrt(n) L e_i`` with ``P = L L^T`` and
+equal weights ``1 / (2 n)``; identical to a UKF with alpha = 1, beta = 0,
+kappa = 0 (ESTIMATION.md, "Cubature rule"). Means of angle components are
+circular, covariances are centred sums of wrapped deviations, and every
+covariance is symmetrised (ESTIMATION.md, "Pitfalls").
+
+These helpers sit on the hot path of every filter step: they use numpy on the
+small matrices directly (``np.linalg`` beats ``scipy.linalg`` call overhead at
+4x4 and 5x5) and allocate as little as they can.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from companion.core.geometry import FloatArray
+
+_TWO_PI = 2.0 * math.pi
+
+
+def wrap_pm_pi(a: FloatArray) -> FloatArray:
+    """Wrap angle deviations to [-pi, pi) (vectorised; only differences are wrapped here)."""
+    return np.asarray(np.mod(a + math.pi, _TWO_PI) - math.pi, dtype=np.float64)
+
+
+def cubature_offsets(P: FloatArray) -> FloatArray:
+    """Rows ``+- sqrt(n) L e_i`` (shape ``(2n, n)``); raises ``LinAlgError`` unless P is PD."""
+    n = P.shape[0]
+    Lt = math.sqrt(n) * np.linalg.cholesky(P).T
+    return np.concatenate((Lt, -Lt))
+
+
+def circular_mean_rows(angles: FloatArray) -> float:
+    """Equal-weight circular mean ``atan2(mean sin, mean cos)`` of a column of angles."""
+    return math.atan2(float(np.sin(angles).sum()), float(np.cos(angles).sum()))
+
+
+def mean_and_deviations(Y: FloatArray, angle_col: int | None) -> tuple[FloatArray, FloatArray]:
+    """Equal-weight mean of rows and the centred deviations (angle column circular, wrapped)."""
+    mean = Y.mean(axis=0)
+    if angle_col is not None:
+        mean[angle_col] = circular_mean_rows(Y[:, angle_col])
+    D = Y - mean
+    if angle_col is not None:
+        D[:, angle_col] = wrap_pm_pi(D[:, angle_col])
+    return mean, D
+
+
+def symmetrise(P: FloatArray) -> FloatArray:
+    return 0.5 * (P + P.T)
+
+
+def is_positive_definite(P: FloatArray) -> bool:
+    """True when ``P`` is finite and has a Cholesky factor."""
+    if not np.all(np.isfinite(P)):
+        return False
+    try:
+        np.linalg.cholesky(P)
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
+def inv_2x2(M: FloatArray) -> FloatArray:
+    """Inverse of a 2x2 matrix in closed form (the innovation covariance)."""
+    a, b, c, d = M[0, 0], M[0, 1], M[1, 0], M[1, 1]
+    det = a * d - b * c
+    return np.array([[d, -b], [-c, a]], dtype=np.float64) / float(det)

@@ -1,0 +1,182 @@
+"""Interacting multiple model filter: constant velocity + coordinated turn (``imm``).
+
+Frame: local NED. Both modes share the state ``[n, e, psi, v, omega]`` so mixing
+is exact: the CV mode pins ``omega`` to zero (with a small spread), the CT mode
+is the augmented CKF's turn-rate random walk. Each mode is a cubature filter
+(:mod:`companion.core.estimation.ckf`). Mode switching is a continuous-time
+Markov chain with mean sojourn times ``imm_cv_sojourn_s``/``imm_ct_sojourn_s``,
+so the transition matrix is exact for any prediction interval
+(Blom & Bar-Shalom, IEEE TAC 33(8), 1988; Bar-Shalom, Li & Kirubarajan,
+*Estimation with Applications to Tracking and Navigation*, section 11.6).
+
+``predict`` mixes and then predicts each mode; ``update`` updates each mode and
+re-weights by the Gaussian likelihoods (in logs, so no underflow). The gate is
+applied to the smallest mode NIS. Heading deviations are wrapped when mixing
+and combining.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.core.estimation.base import (
+    Rejection,
+    RejectionReason,
+    UpdateResult,
+    check_detection,
+    check_initial,
+    check_predict_time,
+    detection_prior,
+    gate_threshold,
+)
+from companion.core.estimation.ckf import (
+    MotionModel,
+    PinnedTurnRateCVModel,
+    TurnRateStateModel,
+    ckf_predict,
+    measurement_stats,
+)
+from companion.core.estimation.config import EstimatorConfig
+from companion.core.estimation.cubature import symmetrise
+from companion.core.estimation.models import HEADING
+from companion.core.geometry import FloatArray, wrap_angle
+from companion.core.types import Detection, TargetEstimate
+
+
+@dataclass(frozen=True, slots=True)
+class IMMState:
+    """Per-mode means ``(2, 5)``, covariances ``(2, 5, 5)`` and probabilities ``(2,)``."""
+
+    t_s: float
+    means: FloatArray
+    covs: FloatArray
+    probs: FloatArray
+
+
+def _combine(means: FloatArray, covs: FloatArray,
+             w: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Moment-matched Gaussian of a mixture, heading deviations wrapped about mode 0's."""
+    ref = means[int(np.argmax(w))]
+    dev = means - ref
+    dev[:, HEADING] = np.mod(dev[:, HEADING] + math.pi, 2.0 * math.pi) - math.pi
+    mean_dev = w @ dev
+    x = ref + mean_dev
+    d = dev - mean_dev
+    P = np.einsum("i,ijk->jk", w, covs) + (d.T * w) @ d
+    x[HEADING] = wrap_angle(float(x[HEADING]))
+    return x, symmetrise(P)
+
+
+@dataclass(frozen=True, slots=True)
+class IMM:
+    """Two-mode IMM over cubature filters; mode 0 CV, mode 1 CT."""
+
+    config: EstimatorConfig
+    name: str = "imm"
+
+    @property
+    def models(self) -> tuple[MotionModel, MotionModel]:
+        c = self.config
+        return (PinnedTurnRateCVModel(c.position_noise_m2_s, c.speed_noise_m2_s3,
+                                      c.heading_noise_rad2_s, c.imm_cv_turn_rate_sigma_rad_s),
+                TurnRateStateModel(c.position_noise_m2_s, c.speed_noise_m2_s3,
+                                   c.imm_ct_turn_rate_noise_rad2_s3))
+
+    def transition(self, dt_s: float) -> FloatArray:
+        """``Pi[i, j] = P(mode j at t + dt | mode i at t)`` of the two-state Markov chain."""
+        a = 1.0 / self.config.imm_cv_sojourn_s
+        c = 1.0 / self.config.imm_ct_sojourn_s
+        e = math.exp(-(a + c) * dt_s)
+        return np.array([[c + a * e, a * (1.0 - e)], [c * (1.0 - e), a + c * e]]) / (a + c)
+
+    def initialise(self, detection: Detection, *, speed_m_s: float = 0.0,
+                   heading_rad: float = 0.0, speed_sigma_m_s: float = 10.0,
+                   heading_sigma_rad: float = math.pi / 2, turn_rate_rad_s: float = 0.0,
+                   turn_rate_sigma_rad_s: float = 0.05) -> IMMState:
+        """Both modes from :func:`detection_prior`; mode probabilities at the chain's
+        stationary distribution; CV mode's turn rate pinned at zero."""
+        check_initial(detection, self.config.min_range_m, speed_m_s=speed_m_s,
+                      heading_rad=heading_rad, speed_sigma_m_s=speed_sigma_m_s,
+                      heading_sigma_rad=heading_sigma_rad, turn_rate_rad_s=turn_rate_rad_s,
+                      turn_rate_sigma_rad_s=turn_rate_sigma_rad_s)
+        x4, P4 = detection_prior(detection, speed_m_s=speed_m_s, heading_rad=heading_rad,
+                                 speed_sigma_m_s=speed_sigma_m_s,
+                                 heading_sigma_rad=heading_sigma_rad)
+        means = np.zeros((2, 5))
+        covs = np.zeros((2, 5, 5))
+        means[:, :4] = x4
+        means[1, 4] = turn_rate_rad_s
+        covs[:, :4, :4] = P4
+        covs[0, 4, 4] = self.config.imm_cv_turn_rate_sigma_rad_s**2
+        covs[1, 4, 4] = turn_rate_sigma_rad_s**2
+        a = 1.0 / self.config.imm_cv_sojourn_s
+        c = 1.0 / self.config.imm_ct_sojourn_s
+        return IMMState(detection.t_s, means, covs, np.array([c, a]) / (a + c))
+
+    def predict(self, state: IMMState, t_s: float) -> IMMState:
+        dt = check_predict_time(state.t_s, t_s)
+        if dt == 0.0:
+            return state
+        Pi = self.transition(dt)
+        joint = state.probs[:, None] * Pi  # [i, j] = mu_i Pi_ij
+        c = joint.sum(axis=0)
+        means = np.empty_like(state.means)
+        covs = np.empty_like(state.covs)
+        for j, model in enumerate(self.models):
+            x0, P0 = _combine(state.means, state.covs, joint[:, j] / c[j])
+            means[j], covs[j] = ckf_predict(x0, P0, model, dt)
+        return IMMState(t_s, means, covs, c)
+
+    def update(self, state: IMMState, detection: Detection) -> UpdateResult[IMMState]:
+        cfg = self.config
+        rej = check_detection(detection, state.t_s, cfg.min_range_m)
+        if rej is not None:
+            return UpdateResult(state, False, rej, math.nan)
+        try:
+            prior = self.predict(state, detection.t_s)
+            stats = [measurement_stats(prior.means[j], prior.covs[j], detection)
+                     for j in range(2)]
+        except np.linalg.LinAlgError:
+            stats = [None, None]
+        if any(s is None for s in stats):
+            return UpdateResult(state, False, Rejection(
+                RejectionReason.SINGULAR,
+                "a mode's covariance or innovation covariance is not positive definite"),
+                math.nan)
+        ms = [s for s in stats if s is not None]
+        nis = min(s.nis for s in ms)
+        gate = gate_threshold(cfg.gate_probability)
+        if nis > gate:
+            return UpdateResult(state, False, Rejection(
+                RejectionReason.GATED,
+                f"NIS {nis:.1f} beyond the {cfg.gate_probability:.3%} gate {gate:.1f}"), nis)
+        means = np.empty_like(prior.means)
+        covs = np.empty_like(prior.covs)
+        log_w = np.empty(2)
+        for j, s in enumerate(ms):
+            K = s.Pxz @ s.Pzz_inv
+            means[j] = prior.means[j] + K @ s.innovation
+            means[j, HEADING] = wrap_angle(float(means[j, HEADING]))
+            covs[j] = symmetrise(prior.covs[j] - K @ s.Pzz @ K.T)
+            det = float(s.Pzz[0, 0] * s.Pzz[1, 1] - s.Pzz[0, 1] * s.Pzz[1, 0])
+            log_w[j] = (math.log(max(prior.probs[j], 1e-300)) - 0.5 * s.nis
+                        - 0.5 * math.log(det))
+        log_w -= log_w.max()
+        probs = np.exp(log_w)
+        probs /= probs.sum()
+        # Keep both modes alive: a probability of exactly 0 never recovers.
+        probs = np.clip(probs, 1e-12, 1.0)
+        probs /= probs.sum()
+        return UpdateResult(IMMState(detection.t_s, means, covs, probs), True, None, nis)
+
+    def estimate(self, state: IMMState) -> TargetEstimate:
+        x, P = _combine(state.means, state.covs, state.probs)
+        return TargetEstimate(state.t_s, x[:4].copy(), P[:4, :4].copy(), float(x[4]),
+                              float(P[4, 4]))
+
+
+def imm(config: EstimatorConfig | None = None) -> IMM:
+    return IMM(config or EstimatorConfig())

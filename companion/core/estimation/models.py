@@ -1,0 +1,106 @@
+"""Target motion and range-bearing measurement models (paper section 2.2, eqs. 6-12).
+
+Frame: local NED. Target state ``[north_m, east_m, heading_rad, speed_m_s]``
+(heading from north, clockwise), turn rate ``omega`` (rad/s, clockwise
+positive) either as the OTSCKF's random-walk bias or as a fifth state.
+Continuous dynamics ``n' = v cos psi, e' = v sin psi, psi' = omega, v' = w_v``.
+
+All functions are vectorised over rows (cubature points): ``X`` has shape
+``(m, n)``. The constant-turn step is integrated exactly over ``dt_s``
+(ESTIMATION.md, "Nonlinear recipe" step 3) in the form
+``dn = v T sinc(omega T / 2) cos(psi + omega T / 2)`` which is the exact
+expression ``(v / omega)(sin(psi + omega T) - sin psi)`` rewritten so that it
+has no branch and no cancellation at ``omega -> 0``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from companion.core.geometry import FloatArray
+
+HEADING = 2  # index of the heading in every state vector here
+
+
+def _sinc(x: FloatArray) -> FloatArray:
+    """``sin(x) / x`` with the limit 1 at 0 (numpy's sinc is normalised by pi)."""
+    return np.asarray(np.sinc(x / math.pi), dtype=np.float64)
+
+
+def constant_turn(X: FloatArray, omega_rad_s: FloatArray | float, dt_s: float) -> FloatArray:
+    """Propagate rows ``[n, e, psi, v, ...]`` over ``dt_s`` at turn rate ``omega`` (exact).
+
+    Columns after the fourth are copied unchanged (the turn rate itself, for the
+    augmented state). Heading is not wrapped here (callers wrap deviations).
+    """
+    psi = X[:, 2]
+    v = X[:, 3]
+    half = 0.5 * np.asarray(omega_rad_s) * dt_s
+    chord = v * dt_s * _sinc(half)
+    mid = psi + half
+    Y = X.copy()
+    Y[:, 0] += chord * np.cos(mid)
+    Y[:, 1] += chord * np.sin(mid)
+    Y[:, 2] = psi + 2.0 * half
+    return Y
+
+
+def constant_turn_bias_jacobian(x: FloatArray, omega_rad_s: float, dt_s: float) -> FloatArray:
+    """``B = d f / d omega`` of :func:`constant_turn` at one state (ESTIMATION.md step 3).
+
+    Differentiating ``v T s(wT/2) [cos, sin](psi + wT/2)`` with ``s = sinc``:
+    ``dn/dw = v T (T/2) [s'(h) cos(mid) - s(h) sin(mid)]``, similarly ``de/dw``;
+    ``dpsi/dw = T``. Same values as the note's closed form, without its
+    small-``wT`` branch for ``s`` (``s'`` keeps a series below 1e-4).
+    """
+    v = float(x[3])
+    h = 0.5 * omega_rad_s * dt_s
+    mid = float(x[2]) + h
+    if abs(h) < 1e-4:
+        s = 1.0 - h * h / 6.0
+        ds = -h / 3.0 + h**3 / 30.0
+    else:
+        s = math.sin(h) / h
+        ds = (math.cos(h) - s) / h
+    k = v * dt_s * 0.5 * dt_s
+    return np.array([k * (ds * math.cos(mid) - s * math.sin(mid)),
+                     k * (ds * math.sin(mid) + s * math.cos(mid)),
+                     dt_s, 0.0])
+
+
+def range_bearing(X: FloatArray, observer_north_m: float, observer_east_m: float) -> FloatArray:
+    """Rows ``[range_m, bearing_rad]`` of the target positions in ``X[:, :2]`` (eq. 12).
+
+    Horizontal range and NED bearing (from north, clockwise) seen from the observer.
+    """
+    dn = X[:, 0] - observer_north_m
+    de = X[:, 1] - observer_east_m
+    Z = np.empty((X.shape[0], 2))
+    Z[:, 0] = np.hypot(dn, de)
+    Z[:, 1] = np.arctan2(de, dn)
+    return Z
+
+
+def speed_heading_noise(dt_s: float, position_m2_s: float, heading_rad2_s: float,
+                        speed_m2_s3: float) -> FloatArray:
+    """Process noise of ``[n, e, psi, v]`` over ``dt_s``: independent random walks.
+
+    Spectral densities: position ``position_m2_s`` (a small floor that keeps the
+    covariance well conditioned), heading ``heading_rad2_s`` (the CV model's
+    stand-in for unmodelled turns), speed ``speed_m2_s3``.
+    """
+    return np.diag([position_m2_s * dt_s, position_m2_s * dt_s, heading_rad2_s * dt_s,
+                    speed_m2_s3 * dt_s])
+
+
+def turn_rate_noise(dt_s: float, turn_rate_rad2_s3: float) -> tuple[float, float, float]:
+    """Turn-rate random walk (spectral density ``q_b``) integrated into the heading.
+
+    Returns ``(Q_psi_psi, Q_psi_b, Q_b)`` = ``q_b (T^3/3, T^2/2, T)``, the exact
+    discretisation of white noise on ``omega`` with ``psi' = omega``: the heading
+    part and the cross term ``Q_xb`` of Hsieh & Chen's model.
+    """
+    q = turn_rate_rad2_s3
+    return q * dt_s**3 / 3.0, q * dt_s**2 / 2.0, q * dt_s

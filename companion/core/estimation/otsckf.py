@@ -1,0 +1,193 @@
+"""Optimal two-stage cubature Kalman filter (OTSCKF), paper section 3, eqs. 14-15.
+
+Frame: local NED; bias-free state ``xbar`` over ``[n, e, psi, v]``, bias
+``b = omega`` (turn rate, clockwise positive) a random walk. The recursion is
+Hsieh & Chen's optimal two-stage estimator (IEEE TAC 44(1), 1999) with the
+terms the paper's eqs. 14-15 omit (``U``, the ``(Ubar - U) b`` input term and
+the modified process noise ``Qbar``), statistically linearised by cubature
+points exactly as ``ESTIMATION.md`` ("Nonlinear recipe") gives it:
+
+Time update over ``T``::
+
+    x = xbar + V b; points from N(x, Pbar), propagated by f(., b):  m, P_f, C_xf
+    A = C_xf^T Pbar^-1 ;  B = d f / d omega at (x, b) ;  Ubar = A V + B
+    Pb- = Pb + Qb ;  U = (Ubar Pb + Q_xb) / Pb-
+    Qbar = Qx + Pb Ubar Ubar^T - Pb- U U^T ;  Pbar- = P_f + Qbar
+    xbar- = m - U b ;  V- = U
+
+Measurement update (points redrawn from N(xbar- + U b, Pbar-))::
+
+    H = Pxz^T Pbar-^-1 ;  S = H U ;  Kbar = Pxz Pzz^-1 ;  nu = wrap(y - z_hat)
+    xbar = xbar- + Kbar (nu + S b) ;  Pbar = Pbar- - Kbar Pzz Kbar^T
+    Kb = Pb- S^T (S Pb- S^T + Pzz)^-1 ;  b = b + Kb nu ;  Pb = (1 - Kb S) Pb-
+    V = U - Kbar S
+
+Output ``x = xbar + V b``, ``Px = Pbar + Pb V V^T``, ``Pxb = V Pb``. The bias is
+scalar, so every bias "matrix" is a number. Form: covariance (not square-root)
+with every covariance symmetrised; the cubature draw's Cholesky factorisation
+fails loudly (SINGULAR rejection) rather than silently losing definiteness.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.core.estimation.base import (
+    Rejection,
+    RejectionReason,
+    UpdateResult,
+    check_detection,
+    check_initial,
+    check_predict_time,
+    detection_prior,
+    gate_threshold,
+)
+from companion.core.estimation.ckf import measurement_stats
+from companion.core.estimation.config import EstimatorConfig
+from companion.core.estimation.cubature import (
+    cubature_offsets,
+    inv_2x2,
+    mean_and_deviations,
+    symmetrise,
+)
+from companion.core.estimation.models import (
+    HEADING,
+    constant_turn,
+    constant_turn_bias_jacobian,
+    turn_rate_noise,
+)
+from companion.core.geometry import FloatArray, wrap_angle
+from companion.core.types import Detection, TargetEstimate
+
+
+@dataclass(frozen=True, slots=True)
+class OTSCKFState:
+    """Two-stage state at ``t_s``: ``x = xbar + V b`` (never mutated)."""
+
+    t_s: float
+    xbar: FloatArray
+    Pbar: FloatArray
+    b: float
+    Pb: float
+    V: FloatArray
+
+    @property
+    def mean(self) -> FloatArray:
+        return np.asarray(self.xbar + self.V * self.b, dtype=np.float64)
+
+    @property
+    def covariance(self) -> FloatArray:
+        return np.asarray(self.Pbar + self.Pb * np.outer(self.V, self.V), dtype=np.float64)
+
+
+def _wrapped_heading(xbar: FloatArray, V: FloatArray, b: float) -> FloatArray:
+    """Shift ``xbar``'s heading so that ``x = xbar + V b`` has its heading in (-pi, pi]."""
+    psi = float(xbar[HEADING] + V[HEADING] * b)
+    xbar[HEADING] += wrap_angle(psi) - psi
+    return xbar
+
+
+@dataclass(frozen=True, slots=True)
+class OTSCKF:
+    """The OTSCKF (``otsckf``); see the module docstring for the recursion."""
+
+    config: EstimatorConfig
+    name: str = "otsckf"
+
+    def initialise(self, detection: Detection, *, speed_m_s: float = 0.0,
+                   heading_rad: float = 0.0, speed_sigma_m_s: float = 10.0,
+                   heading_sigma_rad: float = math.pi / 2, turn_rate_rad_s: float = 0.0,
+                   turn_rate_sigma_rad_s: float = 0.05) -> OTSCKFState:
+        """From a first detection (:func:`detection_prior`) and a turn-rate prior.
+
+        Prior cross-covariance ``P_xb0 = 0``, so ``V0 = 0``, ``xbar0 = x0``,
+        ``Pbar0 = Px0`` (ESTIMATION.md, "Initialise").
+        """
+        check_initial(detection, self.config.min_range_m, speed_m_s=speed_m_s,
+                      heading_rad=heading_rad, speed_sigma_m_s=speed_sigma_m_s,
+                      heading_sigma_rad=heading_sigma_rad, turn_rate_rad_s=turn_rate_rad_s,
+                      turn_rate_sigma_rad_s=turn_rate_sigma_rad_s)
+        x, P = detection_prior(detection, speed_m_s=speed_m_s, heading_rad=heading_rad,
+                               speed_sigma_m_s=speed_sigma_m_s,
+                               heading_sigma_rad=heading_sigma_rad)
+        return OTSCKFState(detection.t_s, x, P, turn_rate_rad_s, turn_rate_sigma_rad_s**2,
+                           np.zeros(4))
+
+    def predict(self, state: OTSCKFState, t_s: float) -> OTSCKFState:
+        dt = check_predict_time(state.t_s, t_s)
+        if dt == 0.0:
+            return state
+        c = self.config
+        b, Pb, V = state.b, state.Pb, state.V
+        x = state.xbar + V * b
+        offs = cubature_offsets(state.Pbar)
+        Y = constant_turn(x + offs, b, dt)
+        m, D = mean_and_deviations(Y, HEADING)
+        n_pts = offs.shape[0]
+        P_f = D.T @ D / n_pts
+        C_xf = offs.T @ D / n_pts
+        A = np.linalg.solve(state.Pbar, C_xf).T  # statistical linearisation, C_xf^T Pbar^-1
+        Ubar = A @ V + constant_turn_bias_jacobian(x, b, dt)
+        q_pp, q_pb, q_bb = turn_rate_noise(dt, c.turn_rate_noise_rad2_s3)
+        Pb_pred = Pb + q_bb
+        U = Ubar * (Pb / Pb_pred)
+        U[HEADING] += q_pb / Pb_pred
+        Qbar = Pb * np.outer(Ubar, Ubar) - Pb_pred * np.outer(U, U)
+        q_pos = c.position_noise_m2_s * dt
+        Qbar[0, 0] += q_pos
+        Qbar[1, 1] += q_pos
+        Qbar[2, 2] += q_pp
+        Qbar[3, 3] += c.speed_noise_m2_s3 * dt
+        Pbar = symmetrise(P_f + Qbar)
+        xbar = _wrapped_heading(m - U * b, U, b)
+        return OTSCKFState(t_s, xbar, Pbar, b, Pb_pred, U)
+
+    def update(self, state: OTSCKFState, detection: Detection) -> UpdateResult[OTSCKFState]:
+        c = self.config
+        rej = check_detection(detection, state.t_s, c.min_range_m)
+        if rej is not None:
+            return UpdateResult(state, False, rej, math.nan)
+        try:
+            prior = self.predict(state, detection.t_s)
+            ms = measurement_stats(prior.mean, prior.Pbar, detection)
+        except np.linalg.LinAlgError:
+            ms = None
+        if ms is None:
+            return UpdateResult(state, False, Rejection(
+                RejectionReason.SINGULAR,
+                "predicted covariance or innovation covariance not positive definite"),
+                math.nan)
+        U, b, Pb = prior.V, prior.b, prior.Pb
+        H = np.linalg.solve(prior.Pbar, ms.Pxz).T  # Pxz^T Pbar^-1
+        S = H @ U
+        # The innovation covariance of the full (augmented) state, for the gate and Kb.
+        C = ms.Pzz + Pb * np.outer(S, S)
+        C_inv = inv_2x2(C)
+        nu = ms.innovation
+        nis = float(nu @ C_inv @ nu)
+        gate = gate_threshold(c.gate_probability)
+        if nis > gate:
+            return UpdateResult(state, False, Rejection(
+                RejectionReason.GATED,
+                f"NIS {nis:.1f} beyond the {c.gate_probability:.3%} gate {gate:.1f}"), nis)
+        Kbar = ms.Pxz @ ms.Pzz_inv
+        xbar = prior.xbar + Kbar @ (nu + S * b)
+        Pbar = symmetrise(prior.Pbar - Kbar @ ms.Pzz @ Kbar.T)
+        Kb = Pb * (S @ C_inv)
+        b_new = b + float(Kb @ nu)
+        Pb_new = (1.0 - float(Kb @ S)) * Pb
+        V = U - Kbar @ S
+        xbar = _wrapped_heading(xbar, V, b_new)
+        return UpdateResult(OTSCKFState(detection.t_s, xbar, Pbar, b_new, Pb_new, V), True,
+                            None, nis)
+
+    def estimate(self, state: OTSCKFState) -> TargetEstimate:
+        return TargetEstimate(state.t_s, state.mean, symmetrise(state.covariance), state.b,
+                              state.Pb)
+
+
+def otsckf(config: EstimatorConfig | None = None) -> OTSCKF:
+    return OTSCKF(config or EstimatorConfig())

@@ -1,0 +1,31 @@
+"""Estimators by name: ``otsckf``, ``ckf_aug``, ``ckf_cv``, ``imm``."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from companion.core.estimation.base import Estimator
+from companion.core.estimation.ckf import augmented_ckf, cv_ckf
+from companion.core.estimation.config import EstimatorConfig
+from companion.core.estimation.imm import imm
+from companion.core.estimation.otsckf import otsckf
+
+_BUILDERS: dict[str, Callable[[EstimatorConfig | None], Any]] = {
+    "otsckf": otsckf,
+    "ckf_aug": augmented_ckf,
+    "ckf_cv": cv_ckf,
+    "imm": imm,
+}
+ESTIMATOR_NAMES: tuple[str, ...] = tuple(_BUILDERS)
+
+
+def make_estimator(name: str, config: EstimatorConfig | None = None) -> Estimator[Any]:
+    """The estimator called ``name`` with ``config`` (defaults: :class:`EstimatorConfig`)."""
+    try:
+        builder = _BUILDERS[name]
+    except KeyError:
+        raise ValueError(f"unknown estimator {name!r}; choose one of "
+                         f"{', '.join(ESTIMATOR_NAMES)}") from None
+    est: Estimator[Any] = builder(config)
+    return est
