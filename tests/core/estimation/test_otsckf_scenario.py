@@ -1,0 +1,68 @@
+"""OTSCKF on the paper's turning target (section 5.1, the F1 turn), seeded, open loop."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from companion.core.estimation import make_estimator
+from companion.core.estimation.models import constant_turn, constant_turn_bias_jacobian
+from tests.core.estimation._scenario import orbit_detections
+
+
+def _run(name: str, seed: int) -> tuple[float, list[tuple[float, float, float]]]:
+    est = make_estimator(name)
+    data = orbit_detections(seed=seed, duration_s=70.0, t_start_s=85.0)
+    truth0, det0 = data[0]
+    state = est.initialise(det0, speed_m_s=truth0.speed_m_s + 1.0,
+                           heading_rad=truth0.heading_rad - 0.15, speed_sigma_m_s=2.0,
+                           heading_sigma_rad=0.2)
+    sq = []
+    turn = []
+    for truth, det in data[1:]:
+        res = est.update(state, det)
+        state = res.state if res.accepted else est.predict(state, det.t_s)
+        e = est.estimate(state)
+        if truth.t_s >= 95.0:
+            sq.append((e.north_m - truth.north_m) ** 2 + (e.east_m - truth.east_m) ** 2)
+        turn.append((truth.t_s, e.turn_rate_rad_s, truth.turn_rate_rad_s))
+    return math.sqrt(float(np.mean(sq))), turn
+
+
+def test_turning_target_f1_otsckf_tracks_and_learns_the_turn_rate() -> None:
+    rmse, turn = _run("otsckf", seed=21)
+    assert rmse < 4.0, rmse
+    late_turn = [est for t, est, _ in turn if 125.0 <= t < 150.0]
+    # F1 = -0.0349 rad/s: the estimate settles on it (the filter had no turn-rate prior).
+    assert np.mean(late_turn) == pytest.approx(-0.0349, abs=0.01)
+    before = [est for t, est, _ in turn if 90.0 <= t < 100.0]
+    assert abs(float(np.mean(before))) < 0.015
+
+
+def test_turning_target_f1_otsckf_matches_its_augmented_oracle() -> None:
+    for seed in (21, 22):
+        r_two_stage, _ = _run("otsckf", seed)
+        r_aug, _ = _run("ckf_aug", seed)
+        assert r_two_stage == pytest.approx(r_aug, rel=0.05)
+
+
+def test_bias_jacobian_matches_finite_differences() -> None:
+    x = np.array([10.0, -5.0, 0.8, 9.0])
+    for omega in (0.0, 1e-6, 0.03, -0.3):
+        for dt in (0.1, 2.0):
+            h = 1e-6
+            fp = constant_turn(x[None, :], omega + h, dt)[0]
+            fm = constant_turn(x[None, :], omega - h, dt)[0]
+            fd = (fp - fm) / (2 * h)
+            assert np.allclose(constant_turn_bias_jacobian(x, omega, dt), fd, atol=1e-6)
+
+
+def test_constant_turn_step_is_exact_and_composes() -> None:
+    x = np.array([[0.0, 0.0, 0.3, 5.0]])
+    whole = constant_turn(x, 0.1, 10.0)
+    halves = constant_turn(constant_turn(x, 0.1, 5.0), 0.1, 5.0)
+    assert np.allclose(whole, halves, atol=1e-12)
+    full_circle = constant_turn(x, 2 * math.pi / 50.0, 50.0)
+    assert np.allclose(full_circle[0, :2], [0.0, 0.0], atol=1e-12)
