@@ -1,0 +1,271 @@
+"""The offline closed-loop simulator: sim_bridge's world and dynamics, companion's laws.
+
+One run, fixed step (50 Hz by default), seeded, no sockets and no clock: at each
+step the target script gives the truth, the range-bearing sensor (when an
+estimator is in the loop) may give a detection, which is converted to
+:class:`companion.core.types.Detection` and fed to the estimator (predict to
+its time, update); the guidance law sees own kinematics (simulator truth, as
+an AHRS/GNSS would give them), the target (truth, or the estimate predicted to
+now) and the wind estimate (the mean wind: an autopilot's wind estimate does
+not see gusts); its lateral acceleration goes through the limited command
+(bank clamp and bank-rate limiter) to the fixed-wing model as a bank set-point.
+
+Frame: local NED, angles from north clockwise, bank positive right-wing-down.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from companion.core.geometry import FloatArray
+from companion.core.guidance import (
+    CommandLimits,
+    IclglGains,
+    L1LoiterGains,
+    LvfgGains,
+    OwnKinematics,
+    TargetKinematics,
+    iclgl,
+    is_saturated,
+    l1_loiter,
+    lvfg,
+    make_command,
+    target_from_estimate,
+)
+from companion.core.types import Detection
+from sim_bridge.dynamics.fixed_wing import AircraftState, AirframeParams, Controls, step
+from sim_bridge.world.sensor import RangeBearingSensor, SensorDetection
+from sim_bridge.world.target import TargetScript, TargetTruth
+from sim_bridge.world.wind import WindModel, initial_gust, step_gust, wind_ne_m_s
+
+LawName = Literal["iclgl", "lvfg", "l1"]
+LAWS: tuple[LawName, ...] = ("iclgl", "lvfg", "l1")
+ESTIMATORS = ("truth", "otsckf", "ckf_aug", "ckf_cv", "imm")
+
+
+@dataclass(frozen=True, slots=True)
+class SensorConfig:
+    """The paper's sensor (section 5.1): sigma_r 20 m, sigma_phi 0.01 rad, 10 Hz."""
+
+    sigma_range_m: float = 20.0
+    sigma_bearing_rad: float = 0.01
+    rate_hz: float = 10.0
+    max_range_m: float = math.inf
+    dropout_probability: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class ClosedLoopConfig:
+    """Everything one closed-loop run needs; ``seed`` drives the sensor and the gusts."""
+
+    law: LawName
+    target: TargetScript
+    duration_s: float
+    own_north_m: float = 0.0
+    own_east_m: float = 0.0
+    own_heading_rad: float = 0.0
+    airspeed_m_s: float = 25.0
+    alt_m: float = 100.0
+    dt_s: float = 0.02
+    iclgl_gains: IclglGains = field(default_factory=IclglGains)
+    lvfg_gains: LvfgGains = field(default_factory=LvfgGains)
+    l1_gains: L1LoiterGains = field(default_factory=L1LoiterGains)
+    limits: CommandLimits = field(default_factory=CommandLimits)
+    airframe: AirframeParams = field(default_factory=AirframeParams)
+    wind: WindModel = field(default_factory=WindModel)
+    estimator: str = "truth"
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.law not in LAWS:
+            raise ValueError(f"law {self.law!r} not in {LAWS}")
+        if self.estimator not in ESTIMATORS:
+            raise ValueError(f"estimator {self.estimator!r} not in {ESTIMATORS}")
+        if not (self.dt_s > 0.0 and self.duration_s > 0.0):
+            raise ValueError("dt_s and duration_s must be > 0")
+
+    @property
+    def radius_m(self) -> float:
+        return {"iclgl": self.iclgl_gains.radius_m, "lvfg": self.lvfg_gains.radius_m,
+                "l1": self.l1_gains.radius_m}[self.law]
+
+
+@dataclass(frozen=True)
+class ClosedLoopResult:
+    """Time series of one run (one row per step, after the step's command)."""
+
+    config: ClosedLoopConfig
+    t_s: FloatArray
+    own_ne_m: FloatArray  # (n, 2)
+    target_ne_m: FloatArray  # (n, 2), truth
+    estimate_ne_m: FloatArray  # (n, 2), what guidance saw
+    range_m: FloatArray  # true range to the target
+    accel_demand_m_s2: FloatArray  # the law's output before limits
+    bank_cmd_rad: FloatArray
+    bank_rad: FloatArray
+    roll_rate_rad_s: FloatArray
+    saturated: npt.NDArray[np.bool_]  # demand at or beyond the bank limit
+    detections: int = 0
+    rejected: int = 0
+
+
+def to_detection(d: SensorDetection) -> Detection:
+    """sim_bridge's sensor record to the core's Detection (sim_bridge cannot import companion)."""
+    return Detection(d.t_s, d.range_m, d.bearing_rad, d.sigma_range_m, d.sigma_bearing_rad,
+                     d.observer_north_m, d.observer_east_m, d.sensor_id)
+
+
+def _truth_kinematics(truth: TargetTruth) -> TargetKinematics:
+    return TargetKinematics(truth.north_m, truth.east_m, truth.vel_north_m_s,
+                            truth.vel_east_m_s, truth.turn_rate_rad_s)
+
+
+class _EstimatorLoop:
+    """Predict/update bookkeeping around a registry estimator (kept out of the hot path)."""
+
+    def __init__(self, name: str) -> None:
+        from companion.core.estimation import make_estimator
+
+        self.est: Any = make_estimator(name)
+        self.state: Any = None
+        self.detections = 0
+        self.rejected = 0
+
+    def feed(self, det: Detection) -> None:
+        self.detections += 1
+        if self.state is None:
+            self.state = self.est.initialise(det)
+            return
+        result = self.est.update(self.est.predict(self.state, det.t_s), det)
+        self.state = result.state
+        if not result.accepted:
+            self.rejected += 1
+
+    def kinematics_at(self, t_s: float) -> TargetKinematics | None:
+        if self.state is None:
+            return None
+        state = self.state if t_s <= self.state.t_s else self.est.predict(self.state, t_s)
+        return target_from_estimate(self.est.estimate(state))
+
+
+def run(config: ClosedLoopConfig) -> ClosedLoopResult:
+    """Fly one closed-loop run and return its time series."""
+    cfg = config
+    rng = np.random.default_rng(cfg.seed)
+    gust_rng = np.random.default_rng(rng.integers(2**63))
+    sensor_seed = int(rng.integers(2**63))
+    gust = initial_gust(cfg.wind, gust_rng)
+    wind_est = cfg.wind.mean_ne_m_s
+    truth = cfg.target.initial()
+    t0 = truth.t_s
+    ac = AircraftState(t0, cfg.own_north_m, cfg.own_east_m, cfg.alt_m, cfg.own_heading_rad,
+                       cfg.airspeed_m_s, wind_north_m_s=wind_ne_m_s(cfg.wind, gust)[0],
+                       wind_east_m_s=wind_ne_m_s(cfg.wind, gust)[1])
+    estimator = None if cfg.estimator == "truth" else _EstimatorLoop(cfg.estimator)
+    sensor = None
+    if estimator is not None:
+        s = cfg.sensor
+        sensor = RangeBearingSensor(sigma_range_m=s.sigma_range_m,
+                                    sigma_bearing_rad=s.sigma_bearing_rad, rate_hz=s.rate_hz,
+                                    max_range_m=s.max_range_m,
+                                    dropout_probability=s.dropout_probability,
+                                    seed=sensor_seed, t0_s=t0)
+    n = round(cfg.duration_s / cfg.dt_s)
+    cols = np.empty((n, 12))
+    sat = np.zeros(n, dtype=bool)
+    prev_bank = math.nan
+    last_nu = 0.0
+    controls_speed, controls_alt = cfg.airspeed_m_s, cfg.alt_m
+    for i in range(n):
+        t = t0 + i * cfg.dt_s
+        if estimator is not None and sensor is not None:
+            det = sensor.measure(t, ac.north_m, ac.east_m, truth)
+            if det is not None:
+                estimator.feed(to_detection(det))
+            seen = estimator.kinematics_at(t)
+        else:
+            seen = _truth_kinematics(truth)
+        own = OwnKinematics(ac.north_m, ac.east_m, ac.vel_north_m_s, ac.vel_east_m_s,
+                            ac.airspeed_m_s, ac.heading_rad)
+        if seen is None:
+            demand = 0.0  # no track yet: wings level
+            seen_ne = (math.nan, math.nan)
+        else:
+            seen_ne = (seen.north_m, seen.east_m)
+            if cfg.law == "iclgl":
+                demand = iclgl(own, seen, wind_est, cfg.iclgl_gains).lateral_accel_m_s2
+            elif cfg.law == "lvfg":
+                demand = lvfg(own, seen, wind_est, cfg.lvfg_gains).lateral_accel_m_s2
+            else:
+                out = l1_loiter(own, seen, wind_est, cfg.l1_gains, last_nu)
+                last_nu = out.nu_rad
+                demand = out.lateral_accel_m_s2
+        cmd = make_command(t, demand, ac.airspeed_m_s, cfg.limits, prev_bank, cfg.dt_s)
+        prev_bank = cmd.bank_rad
+        sat[i] = is_saturated(demand, cfg.limits)
+        gust = step_gust(cfg.wind, gust, cfg.dt_s, gust_rng)
+        ac = step(ac, Controls(cmd.bank_rad, controls_speed, controls_alt),
+                  wind_ne_m_s(cfg.wind, gust), cfg.dt_s, cfg.airframe)
+        truth = cfg.target.advance(truth, cfg.dt_s)
+        cols[i] = (ac.t_s, ac.north_m, ac.east_m, truth.north_m, truth.east_m, seen_ne[0],
+                   seen_ne[1], math.hypot(ac.north_m - truth.north_m, ac.east_m - truth.east_m),
+                   demand, cmd.bank_rad, ac.bank_rad, ac.roll_rate_rad_s)
+    return ClosedLoopResult(
+        config=cfg, t_s=cols[:, 0].copy(), own_ne_m=cols[:, 1:3].copy(),
+        target_ne_m=cols[:, 3:5].copy(), estimate_ne_m=cols[:, 5:7].copy(),
+        range_m=cols[:, 7].copy(), accel_demand_m_s2=cols[:, 8].copy(),
+        bank_cmd_rad=cols[:, 9].copy(), bank_rad=cols[:, 10].copy(),
+        roll_rate_rad_s=cols[:, 11].copy(), saturated=sat,
+        detections=0 if estimator is None else estimator.detections,
+        rejected=0 if estimator is None else estimator.rejected)
+
+
+def converge_time_s(t_s: FloatArray, range_m: FloatArray, radius_m: float,
+                    band: float = 0.05) -> float | None:
+    """First time from which |r - R| stays within ``band * R`` to the end; None if never."""
+    outside = np.flatnonzero(np.abs(range_m - radius_m) > band * radius_m)
+    if outside.size == 0:
+        return float(t_s[0])
+    last = int(outside[-1])
+    if last == len(t_s) - 1:
+        return None
+    return float(t_s[last + 1])
+
+
+def metrics(result: ClosedLoopResult, band: float = 0.05) -> dict[str, float | bool | None]:
+    """The metric set of GUIDANCE.md for one run.
+
+    Radial errors (r - R, true range) are taken after convergence, or over the
+    second half of the run when it never converges (``converged`` false).
+    Bank, roll-rate and saturation figures cover the whole run; the ``*_steady``
+    ones the same window as the radial errors.
+    """
+    r = result.config.radius_m
+    t = result.t_s
+    tc = converge_time_s(t, result.range_m, r, band)
+    start = int(np.searchsorted(t, tc)) if tc is not None else len(t) // 2
+    err = result.range_m[start:] - r
+    bank_deg = np.degrees(result.bank_cmd_rad)
+    roll_deg_s = np.degrees(np.abs(result.roll_rate_rad_s))
+    dt = result.config.dt_s
+    accel_cmd = 9.80665 * np.tan(result.bank_cmd_rad)
+    return {
+        "converged": tc is not None,
+        "converge_time_s": tc,
+        "radial_error_rms_m": float(np.sqrt(np.mean(err**2))),
+        "radial_error_max_m": float(np.max(np.abs(err))),
+        "radial_error_mean_m": float(np.mean(err)),
+        "bank_max_deg": float(np.max(np.abs(bank_deg))),
+        "bank_rms_deg": float(np.sqrt(np.mean(bank_deg**2))),
+        "bank_rms_steady_deg": float(np.sqrt(np.mean(bank_deg[start:] ** 2))),
+        "roll_rate_p99_deg_s": float(np.percentile(roll_deg_s, 99)),
+        "roll_rate_p99_steady_deg_s": float(np.percentile(roll_deg_s[start:], 99)),
+        "saturated_fraction": float(np.mean(result.saturated)),
+        "accel_sq_integral_m2_s3": float(np.sum(accel_cmd**2) * dt),
+    }

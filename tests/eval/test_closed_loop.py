@@ -1,0 +1,106 @@
+"""Closed loop: the laws fly sim_bridge's airframe around sim_bridge's targets (seeded, 50 Hz)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from companion.core.guidance import IclglGains, L1LoiterGains, LvfgGains
+from companion.eval.closed_loop import (
+    LAWS,
+    ClosedLoopConfig,
+    converge_time_s,
+    metrics,
+    run,
+)
+from sim_bridge.world.target import WeavingTarget, static_target
+from sim_bridge.world.wind import WindModel
+
+R = 200.0
+
+
+def _static(law: str, duration_s: float = 120.0, **kw: object) -> ClosedLoopConfig:
+    return ClosedLoopConfig(law=law, target=static_target(600.0, 600.0),  # type: ignore[arg-type]
+                            duration_s=duration_s, **kw)  # type: ignore[arg-type]
+
+
+def test_converge_time_is_the_last_exit_from_the_band() -> None:
+    t = np.arange(6.0)
+    r = np.array([300.0, 205.0, 215.0, 209.0, 201.0, 199.0])
+    assert converge_time_s(t, r, R) == 3.0
+    assert converge_time_s(t, np.full(6, 200.0), R) == 0.0
+    assert converge_time_s(t, np.append(r[:-1], 250.0), R) is None
+
+
+@pytest.mark.parametrize("heading_deg", np.arange(0.0, 360.0, 22.5))
+def test_iclgl_static_target_any_heading(heading_deg: float) -> None:
+    res = run(replace(_static("iclgl"), own_heading_rad=math.radians(heading_deg)))
+    m = metrics(res)
+    assert m["converged"]
+    assert m["converge_time_s"] is not None and m["converge_time_s"] < 90.0
+    assert float(np.max(np.abs(res.range_m[-1000:] - R))) < 1.0
+
+
+@pytest.mark.parametrize("law", LAWS)
+@pytest.mark.parametrize("direction", ["cw", "ccw"])
+def test_both_orbit_directions_converge(law: str, direction: str) -> None:
+    cfg = _static(law, iclgl_gains=IclglGains(direction=direction),  # type: ignore[arg-type]
+                  lvfg_gains=LvfgGains(direction=direction),  # type: ignore[arg-type]
+                  l1_gains=L1LoiterGains(direction=direction))  # type: ignore[arg-type]
+    res = run(cfg)
+    assert metrics(res)["converged"]
+    # The sense of the orbit: the bearing of the UAV seen from the target turns
+    # clockwise (increasing) for cw, counter-clockwise for ccw.
+    rel = res.own_ne_m[-2000:] - res.target_ne_m[-2000:]
+    lam = np.unwrap(np.arctan2(rel[:, 1], rel[:, 0]))
+    rate = (lam[-1] - lam[0]) / (res.t_s[-1] - res.t_s[-2000])
+    expected = (1.0 if direction == "cw" else -1.0) * 25.0 / R
+    assert rate == pytest.approx(expected, rel=0.02)
+
+
+@pytest.mark.parametrize("eps", [0.5, 1.0, 1.5])
+def test_iclgl_converges_for_each_paper_eps(eps: float) -> None:
+    res = run(_static("iclgl", iclgl_gains=IclglGains(eps=eps, k=10.0)))
+    assert metrics(res)["converged"]
+
+
+def test_weaving_target_with_truth_holds_the_radius_within_5_m_rms() -> None:
+    res = run(ClosedLoopConfig(law="iclgl", target=WeavingTarget(), duration_s=400.0))
+    m = metrics(res)
+    assert m["converged"]
+    assert m["radial_error_rms_m"] <= 5.0  # type: ignore[operator]
+
+
+def test_weaving_target_defeats_the_recentred_l1_loiter() -> None:
+    # The baseline a user has today: it uses ground velocity, so a moving centre
+    # drags it off the radius (the paper's Fig. 12 claim for RPG).
+    res = run(ClosedLoopConfig(law="l1", target=WeavingTarget(), duration_s=400.0))
+    m = metrics(res)
+    assert m["radial_error_rms_m"] > 10.0  # type: ignore[operator]
+
+
+def test_crosswind_8_m_s() -> None:
+    res = run(_static("iclgl", wind=WindModel(0.0, 8.0), duration_s=200.0))
+    m = metrics(res)
+    assert m["converged"]
+    assert m["radial_error_rms_m"] < 5.0  # type: ignore[operator]
+
+
+def test_same_seed_same_flight_with_gusts() -> None:
+    cfg = _static("iclgl", wind=WindModel(2.0, 0.0, 1.5, 4.0), duration_s=30.0, seed=5)
+    a, b = run(cfg), run(cfg)
+    c = run(replace(cfg, seed=6))
+    assert np.array_equal(a.own_ne_m, b.own_ne_m)
+    assert not np.array_equal(a.own_ne_m, c.own_ne_m)
+
+
+def test_commands_respect_the_limits_in_flight() -> None:
+    res = run(_static("iclgl", duration_s=60.0))
+    cfg = res.config
+    assert np.all(np.abs(res.bank_cmd_rad) <= cfg.limits.bank_limit_rad + 1e-12)
+    step = np.abs(np.diff(res.bank_cmd_rad))
+    assert np.all(step <= cfg.limits.bank_rate_limit_rad_s * cfg.dt_s + 1e-12)
+    assert np.all(np.abs(res.roll_rate_rad_s) <= cfg.airframe.roll_rate_limit_rad_s + 1e-9)
