@@ -1,0 +1,307 @@
+"""Service settings from TOML: every setting has a default, a unit and a valid range.
+
+A bad setting fails at start with its dotted name and the reason
+(``SettingsError: tracking.rate_hz = 0: must be in (0, 200] Hz``); unknown
+sections and keys are errors too, since a typo would otherwise silently fall
+back to a default. ``examples/companion.toml`` documents every setting.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any, get_type_hints
+
+from companion.adapters.mavlink.connection import ConnectionStringError, parse_connection_string
+
+
+class SettingsError(ValueError):
+    """A setting that cannot be used; the message starts with its dotted name."""
+
+
+Check = Callable[[Any], bool]
+
+
+def _setting(default: Any, unit: str, check: Check | None = None, why: str = "",
+             doc: str = "") -> Any:
+    return field(default=default, metadata={"unit": unit, "check": check, "why": why,
+                                            "doc": doc})
+
+
+def _positive(v: float) -> bool:
+    return math.isfinite(v) and v > 0.0
+
+
+def _in(lo: float, hi: float, lo_open: bool = True) -> Check:
+    return lambda v: math.isfinite(v) and (lo < v if lo_open else lo <= v) and v <= hi
+
+
+def _one_of(*choices: str) -> Check:
+    return lambda v: v in choices
+
+
+def _connection(v: str) -> bool:
+    try:
+        parse_connection_string(v)
+    except ConnectionStringError:
+        return False
+    return True
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleSettings:
+    connection: str = _setting("udpin://0.0.0.0:14550", "", _connection,
+                               "not a connection string (udpin://HOST:PORT, udpout://HOST:PORT, "
+                               "tcp://HOST:PORT or serial:///dev/ttyX:BAUD)",
+                               "how to reach the autopilot")
+    sysid: int = _setting(1, "", _in(1, 255, lo_open=False), "must be in 1..255",
+                          "the vehicle's MAVLink system id (the companion uses the same)")
+    compid: int = _setting(191, "", _in(1, 255, lo_open=False), "must be in 1..255",
+                           "the companion's component id (191 = MAV_COMP_ID_ONBOARD_COMPUTER)")
+    personality: str = _setting("ardupilot", "", _one_of("ardupilot", "px4"),
+                                "must be 'ardupilot' or 'px4'", "the autopilot's dialect")
+    sensor_compid: int = _setting(100, "", _in(1, 255, lo_open=False), "must be in 1..255",
+                                  "component id of the target sensor (100 = camera)")
+    heartbeat_timeout_s: float = _setting(3.0, "s", _in(0.5, 30.0), "must be in (0.5, 30] s",
+                                          "no autopilot heartbeat for this long: stop and wait")
+    heartbeat_rate_hz: float = _setting(1.0, "Hz", _in(0.2, 10.0), "must be in (0.2, 10] Hz",
+                                        "rate of the companion's own heartbeat")
+    telemetry_rate_hz: float = _setting(10.0, "Hz", _in(1.0, 50.0), "must be in (1, 50] Hz",
+                                        "rate requested for GLOBAL_POSITION_INT and ATTITUDE")
+
+
+@dataclass(frozen=True, slots=True)
+class OriginSettings:
+    source: str = _setting("home", "", _one_of("home", "fixed"), "must be 'home' or 'fixed'",
+                           "local NED origin: the vehicle's HOME_POSITION or the point below")
+    lat_deg: float = _setting(math.nan, "deg", lambda v: math.isnan(v) or -90 <= v <= 90,
+                              "must be in [-90, 90] deg", "origin latitude (source = 'fixed')")
+    lon_deg: float = _setting(math.nan, "deg", lambda v: math.isnan(v) or -180 <= v <= 180,
+                              "must be in [-180, 180] deg", "origin longitude (source = 'fixed')")
+    alt_m: float = _setting(0.0, "m", math.isfinite, "must be finite",
+                            "origin altitude AMSL (source = 'fixed')")
+
+
+@dataclass(frozen=True, slots=True)
+class TrackingSettings:
+    rate_hz: float = _setting(20.0, "Hz", _in(0.0, 200.0), "must be in (0, 200] Hz",
+                              "tracking loop rate")
+    estimator: str = _setting("otsckf", "", None, "", "target estimator: otsckf, ckf_aug, "
+                              "ckf_cv or imm")
+    guidance: str = _setting("iclgl", "", _one_of("iclgl", "lvfg", "l1"),
+                             "must be 'iclgl', 'lvfg' or 'l1'", "standoff guidance law")
+    standoff_radius_m: float = _setting(200.0, "m", _in(20.0, 5000.0),
+                                        "must be in (20, 5000] m", "orbit radius about the target")
+    direction: str = _setting("cw", "", _one_of("cw", "ccw"), "must be 'cw' or 'ccw'",
+                              "orbit direction seen from above")
+    coast_time_s: float = _setting(2.0, "s", _in(0.0, 60.0), "must be in (0, 60] s",
+                                   "estimate older than this: keep orbiting the prediction")
+    lost_time_s: float = _setting(10.0, "s", _in(0.0, 600.0), "must be in (0, 600] s",
+                                  "estimate older than this: loiter at it, stop commanding")
+    detection_max_age_s: float = _setting(1.0, "s", _in(0.0, 10.0), "must be in (0, 10] s",
+                                          "detections older than this on arrival are dropped")
+    tick_on_events: bool = _setting(True, "", None, "",
+                                    "also run a tick at once on a new detection or position fix")
+
+
+@dataclass(frozen=True, slots=True)
+class LimitSettings:
+    bank_limit_deg: float = _setting(45.0, "deg", _in(5.0, 80.0), "must be in (5, 80] deg",
+                                     "own bank limit (the autopilot's roll limit also applies)")
+    bank_rate_limit_deg_s: float = _setting(45.0, "deg/s", _in(1.0, 360.0),
+                                            "must be in (1, 360] deg/s", "bank command rate limit")
+
+
+@dataclass(frozen=True, slots=True)
+class CommandSettings:
+    mode: str = _setting("attitude", "", _one_of("attitude", "body_rate"),
+                         "must be 'attitude' or 'body_rate'",
+                         "SET_ATTITUDE_TARGET flavour; body_rate is PX4 only")
+    thrust: float = _setting(0.5, "1", _in(0.0, 1.0, lo_open=False), "must be in [0, 1]",
+                             "PX4 thrust sent with the attitude (ArduPlane leaves it to TECS)")
+    airspeed_m_s: float = _setting(0.0, "m/s", lambda v: v == 0.0 or 5.0 <= v <= 60.0,
+                                   "must be 0 (off) or in [5, 60] m/s",
+                                   "airspeed to request with DO_CHANGE_SPEED on entry (0: off)")
+
+
+@dataclass(frozen=True, slots=True)
+class EngageSettings:
+    auto_engage: bool = _setting(False, "", None, "",
+                                 "request GUIDED/OFFBOARD once a track exists (never after "
+                                 "the pilot left it)")
+    reposition_on_entry: bool = _setting(True, "", None, "",
+                                         "on entry, move the autopilot's guided loiter point "
+                                         "to the target estimate")
+    loiter_radius_m: float = _setting(0.0, "m", lambda v: v == 0.0 or 20.0 <= v <= 5000.0,
+                                      "must be 0 (= standoff radius) or in [20, 5000] m",
+                                      "radius of the DO_REPOSITION loiter")
+    prestream_s: float = _setting(1.0, "s", _in(0.0, 10.0), "must be in (0, 10] s",
+                                  "PX4: setpoints streamed before asking for OFFBOARD")
+    retry_s: float = _setting(3.0, "s", _in(0.0, 60.0), "must be in (0, 60] s",
+                              "time between mode requests")
+    max_attempts: int = _setting(3, "", _in(1, 100, lo_open=False), "must be in 1..100",
+                                 "mode requests before giving up")
+
+
+@dataclass(frozen=True, slots=True)
+class RecordSettings:
+    directory: str = _setting("", "", None, "",
+                              "folder for the flight record (empty: no record)")
+    tlog: bool = _setting(True, "", None, "", "write all MAVLink traffic to flight.tlog")
+    jsonl: bool = _setting(True, "", None, "", "write the per-tick internals to ticks.jsonl")
+
+
+@dataclass(frozen=True, slots=True)
+class StatusSettings:
+    rate_hz: float = _setting(1.0, "Hz", _in(0.0, 20.0, lo_open=False), "must be in [0, 20] Hz",
+                              "NAMED_VALUE_FLOAT status rate (0: off)")
+
+
+@dataclass(frozen=True, slots=True)
+class LogSettings:
+    format: str = _setting("kv", "", _one_of("kv", "json"), "must be 'kv' or 'json'",
+                           "structured log line format")
+    level: str = _setting("info", "", _one_of("debug", "info", "warning", "error"),
+                          "must be debug, info, warning or error", "log level")
+
+
+@dataclass(frozen=True, slots=True)
+class Settings:
+    vehicle: VehicleSettings = field(default_factory=VehicleSettings)
+    origin: OriginSettings = field(default_factory=OriginSettings)
+    tracking: TrackingSettings = field(default_factory=TrackingSettings)
+    limits: LimitSettings = field(default_factory=LimitSettings)
+    command: CommandSettings = field(default_factory=CommandSettings)
+    engage: EngageSettings = field(default_factory=EngageSettings)
+    record: RecordSettings = field(default_factory=RecordSettings)
+    status: StatusSettings = field(default_factory=StatusSettings)
+    log: LogSettings = field(default_factory=LogSettings)
+
+    def __post_init__(self) -> None:
+        if self.tracking.lost_time_s <= self.tracking.coast_time_s:
+            raise SettingsError(
+                f"tracking.lost_time_s = {self.tracking.lost_time_s}: must be greater than "
+                f"tracking.coast_time_s = {self.tracking.coast_time_s}")
+        if self.vehicle.personality == "ardupilot" and self.command.mode == "body_rate":
+            raise SettingsError(
+                "command.mode = 'body_rate': refused for personality 'ardupilot' because "
+                "ArduPlane ignores SET_ATTITUDE_TARGET body rates (it uses roll/pitch/yaw "
+                "from the quaternion only); use 'attitude'")
+        if self.origin.source == "fixed" and (math.isnan(self.origin.lat_deg)
+                                              or math.isnan(self.origin.lon_deg)):
+            raise SettingsError("origin.lat_deg/lon_deg: required when origin.source = 'fixed'")
+        _check_estimator(self.tracking.estimator)
+
+
+def _check_estimator(name: str) -> None:
+    try:
+        from companion.core.estimation import ESTIMATOR_NAMES
+    except ImportError:
+        names: tuple[str, ...] = ("otsckf", "ckf_aug", "ckf_cv", "imm")
+    else:
+        names = tuple(ESTIMATOR_NAMES)
+    if name not in names:
+        raise SettingsError(f"tracking.estimator = {name!r}: must be one of {', '.join(names)}")
+
+
+SECTIONS: dict[str, type] = {
+    "vehicle": VehicleSettings, "origin": OriginSettings, "tracking": TrackingSettings,
+    "limits": LimitSettings, "command": CommandSettings, "engage": EngageSettings,
+    "record": RecordSettings, "status": StatusSettings, "log": LogSettings,
+}
+
+
+def _coerce(section: str, key: str, value: Any, expected: type, unit: str) -> Any:
+    name = f"{section}.{key}"
+    unit_txt = f" ({unit})" if unit and unit != "1" else ""
+    if expected is bool:
+        if not isinstance(value, bool):
+            raise SettingsError(f"{name} = {value!r}: expected true or false")
+        return value
+    if expected is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise SettingsError(f"{name} = {value!r}: expected an integer{unit_txt}")
+        return value
+    if expected is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise SettingsError(f"{name} = {value!r}: expected a number{unit_txt}")
+        return float(value)
+    if not isinstance(value, str):
+        raise SettingsError(f"{name} = {value!r}: expected a string")
+    return value
+
+
+def _section(name: str, cls: type, values: Mapping[str, Any]) -> Any:
+    hints = get_type_hints(cls)
+    known = {f.name: f for f in fields(cls)}
+    unknown = sorted(set(values) - set(known))
+    if unknown:
+        raise SettingsError(f"{name}.{unknown[0]}: unknown setting; known in [{name}]: "
+                            f"{', '.join(known)}")
+    kwargs: dict[str, Any] = {}
+    for key, f in known.items():
+        value = values.get(key, f.default)
+        if key in values:
+            value = _coerce(name, key, value, hints[key], f.metadata["unit"])
+        check = f.metadata["check"]
+        if check is not None and not check(value):
+            raise SettingsError(f"{name}.{key} = {value!r}: {f.metadata['why']}")
+        kwargs[key] = value
+    return cls(**kwargs)
+
+
+def settings_from_dict(data: Mapping[str, Any]) -> Settings:
+    """Settings from a parsed TOML document (sections as tables)."""
+    unknown = sorted(set(data) - set(SECTIONS))
+    if unknown:
+        raise SettingsError(f"[{unknown[0]}]: unknown section; known: {', '.join(SECTIONS)}")
+    parts: dict[str, Any] = {}
+    for name, cls in SECTIONS.items():
+        values = data.get(name, {})
+        if not isinstance(values, Mapping):
+            raise SettingsError(f"[{name}]: expected a table of settings")
+        parts[name] = _section(name, cls, values)
+    return Settings(**parts)
+
+
+def load_settings(path: Path | str) -> Settings:
+    """Read and validate a TOML settings file."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise SettingsError(f"{p}: cannot read the settings file ({exc.strerror})") from exc
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SettingsError(f"{p}: not valid TOML ({exc})") from exc
+    return settings_from_dict(data)
+
+
+def with_overrides(settings: Settings, **sections: Mapping[str, Any]) -> Settings:
+    """A copy with some settings replaced, validated like a file (for the CLI and tests)."""
+    data: dict[str, dict[str, Any]] = {}
+    for f in fields(Settings):
+        sec = getattr(settings, f.name)
+        data[f.name] = {g.name: getattr(sec, g.name) for g in fields(sec)}
+    for name, values in sections.items():
+        if name not in data:
+            raise SettingsError(f"[{name}]: unknown section")
+        data[name].update(values)
+    return settings_from_dict(data)
+
+
+def describe() -> list[tuple[str, Any, str, str]]:
+    """(dotted name, default, unit, doc) of every setting, for docs and --help."""
+    out: list[tuple[str, Any, str, str]] = []
+    for name, cls in SECTIONS.items():
+        for f in fields(cls):
+            out.append((f"{name}.{f.name}", f.default, f.metadata["unit"], f.metadata["doc"]))
+    return out
+
+
+__all__ = ["Settings", "SettingsError", "describe", "load_settings", "replace",
+           "settings_from_dict", "with_overrides"]

@@ -1,0 +1,180 @@
+"""The safety supervisor: a sans-io state machine that owns every failsafe.
+
+Each tick it is told what the vehicle tracker and the estimator know (link
+alive, mode, estimate age, finiteness) and answers whether a SET_ATTITUDE_TARGET
+may go out this tick, plus one-off actions (ask for the mode, move the guided
+loiter point). Rules (issue 6, MAVLINK.md "Companion conventions"):
+
+- commands only while the autopilot's last heartbeat shows GUIDED (ArduPlane)
+  or OFFBOARD (PX4), or while PX4 setpoints are pre-streamed just before we ask
+  for OFFBOARD ourselves;
+- the first tick after a heartbeat shows another mode sends nothing, and once
+  the pilot (or the autopilot's own failsafe) has left the mode the service
+  never asks for it again; the pilot may hand control back by selecting it;
+- estimate older than ``coast_time_s``: keep orbiting the prediction;
+  older than ``lost_time_s``: reposition a loiter at the last estimate, stop;
+- no heartbeat for the link timeout: stop and wait;
+- any non-finite input: nothing is sent.
+It never reads a clock: time comes in with the inputs.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+
+class State(enum.Enum):
+    WAIT_LINK = "wait_link"  # no autopilot heartbeat within the timeout
+    WAIT_TRACK = "wait_track"  # no estimate yet (or lost and not yet re-acquired)
+    STANDBY = "standby"  # vehicle not in GUIDED/OFFBOARD; waiting for the pilot
+    ENGAGING = "engaging"  # asked for the mode ourselves (PX4: pre-streaming)
+    TRACKING = "tracking"  # commands flow on a fresh estimate
+    COASTING = "coasting"  # commands flow on a predicted estimate
+    LOST = "lost"  # estimate too old: loiter at it, no commands
+    OVERRIDE = "override"  # the pilot left the mode: never ask for it again
+
+
+STATE_CODES: dict[State, int] = {s: i for i, s in enumerate(State)}
+
+
+class Action(enum.Enum):
+    REQUEST_MODE = "request_mode"  # DO_SET_MODE GUIDED / OFFBOARD
+    REPOSITION_ENTRY = "reposition_entry"  # guided loiter point to the estimate, on entry
+    REPOSITION_LOST = "reposition_lost"  # loiter at the last estimate, commands stop
+    SET_AIRSPEED = "set_airspeed"  # DO_CHANGE_SPEED on entry, when configured
+    REINITIALISE = "reinitialise"  # estimate lost: the next detection starts a new track
+
+
+@dataclass(frozen=True, slots=True)
+class SupervisorConfig:
+    personality: str = "ardupilot"
+    auto_engage: bool = False
+    reposition_on_entry: bool = True
+    set_airspeed: bool = False
+    coast_time_s: float = 2.0
+    lost_time_s: float = 10.0
+    prestream_s: float = 1.0
+    retry_s: float = 3.0
+    max_attempts: int = 3
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.coast_time_s < self.lost_time_s:
+            raise ValueError("need 0 < coast_time_s < lost_time_s")
+        if self.personality not in ("ardupilot", "px4"):
+            raise ValueError(f"personality {self.personality!r} not 'ardupilot' or 'px4'")
+        if not (self.prestream_s > 0.0 and self.retry_s > 0.0 and self.max_attempts >= 1):
+            raise ValueError("need prestream_s > 0, retry_s > 0, max_attempts >= 1")
+
+
+@dataclass(frozen=True, slots=True)
+class Inputs:
+    """What the supervisor is told each tick."""
+
+    t_s: float
+    link_alive: bool
+    in_control_mode: bool  # last heartbeat shows GUIDED / OFFBOARD
+    has_estimate: bool
+    estimate_age_s: float  # now - time of the last accepted detection
+    inputs_finite: bool  # own state and estimate finite
+    mode: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class Decision:
+    state: State
+    send: bool  # a SET_ATTITUDE_TARGET may go out this tick
+    actions: tuple[Action, ...] = ()
+    reason: str = ""
+
+
+class SafetySupervisor:
+    """Plain state machine; ``step(inputs) -> Decision`` once per tick."""
+
+    def __init__(self, config: SupervisorConfig) -> None:
+        self.config = config
+        self.state = State.WAIT_LINK
+        self.pilot_left = False
+        self.was_in_control = False
+        self.lost_latched = False
+        self.attempts = 0
+        self.last_request_t_s = -float("inf")
+        self.prestream_start_t_s: float | None = None
+        self.transitions: list[tuple[float, State, str]] = []
+
+    def _go(self, t_s: float, state: State, reason: str) -> None:
+        if state != self.state:
+            self.transitions.append((t_s, state, reason))
+            self.state = state
+
+    def step(self, i: Inputs) -> Decision:
+        d = self._step(i)
+        self._go(i.t_s, d.state, d.reason)
+        return d
+
+    def _step(self, i: Inputs) -> Decision:
+        c = self.config
+        if not i.link_alive:
+            # Keep was_in_control: a link that comes back showing LOITER means the pilot left.
+            return Decision(State.WAIT_LINK, False, (), "no_heartbeat")
+        actions: list[Action] = []
+        if not i.in_control_mode:
+            if self.was_in_control:
+                self.pilot_left = True
+                self.was_in_control = False
+            self.prestream_start_t_s = self.prestream_start_t_s if not self.pilot_left else None
+            if self.pilot_left:
+                return Decision(State.OVERRIDE, False, (), f"pilot_left_mode:{i.mode}")
+            return self._engage(i)
+        # In GUIDED / OFFBOARD.
+        if not self.was_in_control:
+            self.was_in_control = True
+            self.pilot_left = False  # the pilot handed control back
+            self.prestream_start_t_s = None
+            self.attempts = 0
+            if c.reposition_on_entry and i.has_estimate and i.inputs_finite:
+                actions.append(Action.REPOSITION_ENTRY)
+            if c.set_airspeed:
+                actions.append(Action.SET_AIRSPEED)
+        if not i.has_estimate:
+            return Decision(State.WAIT_TRACK, False, tuple(actions), "no_estimate")
+        if i.estimate_age_s > c.lost_time_s:
+            if not self.lost_latched:
+                self.lost_latched = True
+                actions += [Action.REPOSITION_LOST, Action.REINITIALISE]
+            return Decision(State.LOST, False, tuple(actions), "estimate_lost")
+        self.lost_latched = False
+        if not i.inputs_finite:
+            return Decision(self.state if self.state in (State.TRACKING, State.COASTING)
+                            else State.TRACKING, False, tuple(actions), "non_finite_input")
+        if i.estimate_age_s > c.coast_time_s:
+            return Decision(State.COASTING, True, tuple(actions), "estimate_coasting")
+        return Decision(State.TRACKING, True, tuple(actions), "tracking")
+
+    def _engage(self, i: Inputs) -> Decision:
+        c = self.config
+        fresh = i.has_estimate and i.estimate_age_s <= c.coast_time_s
+        if not c.auto_engage or not fresh:
+            self.prestream_start_t_s = None
+            reason = "estimate_not_fresh" if c.auto_engage else f"waiting_for_pilot:{i.mode}"
+            return Decision(State.STANDBY, False, (), reason)
+        if self.attempts >= c.max_attempts and i.t_s - self.last_request_t_s > c.retry_s:
+            return Decision(State.STANDBY, False, (), "engage_gave_up")
+        if not i.inputs_finite:
+            return Decision(State.ENGAGING, False, (), "non_finite_input")
+        actions: list[Action] = []
+        send = False
+        if c.personality == "px4":
+            # PX4 accepts OFFBOARD only while setpoints already stream (> 2 Hz).
+            if self.prestream_start_t_s is None:
+                self.prestream_start_t_s = i.t_s
+            send = True
+            ready = i.t_s - self.prestream_start_t_s >= c.prestream_s
+        else:
+            ready = True
+        if (ready and self.attempts < c.max_attempts
+                and i.t_s - self.last_request_t_s >= c.retry_s):
+            self.attempts += 1
+            self.last_request_t_s = i.t_s
+            actions.append(Action.REQUEST_MODE)
+        return Decision(State.ENGAGING, send, tuple(actions), "auto_engage")

@@ -1,0 +1,82 @@
+"""Settings: defaults, units, and errors that name the setting and say why."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from companion.service.settings import (
+    Settings,
+    SettingsError,
+    describe,
+    load_settings,
+    settings_from_dict,
+    with_overrides,
+)
+
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "companion.toml"
+
+
+def test_the_example_config_loads_and_documents_every_setting() -> None:
+    s = load_settings(EXAMPLE)
+    assert s.vehicle == Settings().vehicle and s.tracking == Settings().tracking
+    text = EXAMPLE.read_text()
+    data = tomllib.loads(text)
+    for dotted, _default, _unit, doc in describe():
+        section, key = dotted.split(".")
+        assert f"[{section}]" in text
+        assert key in data.get(section, {}) or f"# {key} =" in text, dotted
+        assert doc, f"{dotted} has no description"
+
+
+def test_defaults() -> None:
+    s = settings_from_dict({})
+    assert (s.tracking.rate_hz, s.tracking.estimator, s.tracking.guidance) == (
+        20.0, "otsckf", "iclgl")
+    assert s.vehicle.compid == 191 and s.vehicle.heartbeat_timeout_s == 3.0
+
+
+@pytest.mark.parametrize(("data", "message"), [
+    ({"tracking": {"rate_hz": 0}}, r"tracking\.rate_hz = 0\.0: must be in \(0, 200\] Hz"),
+    ({"tracking": {"rate_hz": "fast"}}, r"tracking\.rate_hz = 'fast': expected a number \(Hz\)"),
+    ({"tracking": {"rte_hz": 5}}, r"tracking\.rte_hz: unknown setting"),
+    ({"trackng": {}}, r"\[trackng\]: unknown section"),
+    ({"vehicle": {"connection": "udp://x:1"}}, r"vehicle\.connection = 'udp://x:1': not a conn"),
+    ({"vehicle": {"sysid": 0}}, r"vehicle\.sysid = 0: must be in 1\.\.255"),
+    ({"vehicle": {"sysid": 1.5}}, r"vehicle\.sysid = 1\.5: expected an integer"),
+    ({"tracking": {"estimator": "kalman"}}, r"tracking\.estimator = 'kalman': must be one of"),
+    ({"tracking": {"coast_time_s": 20.0}}, r"lost_time_s = 10\.0: must be greater than"),
+    ({"command": {"mode": "body_rate"}}, r"command\.mode = 'body_rate': refused for personality "
+                                         r"'ardupilot' because ArduPlane ignores"),
+    ({"origin": {"source": "fixed"}}, r"origin\.lat_deg/lon_deg: required"),
+    ({"engage": {"auto_engage": "yes"}}, r"engage\.auto_engage = 'yes': expected true or false"),
+    ({"limits": {"bank_limit_deg": 90}}, r"limits\.bank_limit_deg = 90\.0: must be in \(5, 80\]"),
+])
+def test_bad_settings_fail_with_name_and_reason(data: dict[str, dict[str, object]],
+                                                message: str) -> None:
+    with pytest.raises(SettingsError, match=message):
+        settings_from_dict(data)
+
+
+def test_body_rate_is_accepted_for_px4() -> None:
+    s = settings_from_dict({"vehicle": {"personality": "px4"}, "command": {"mode": "body_rate"}})
+    assert s.command.mode == "body_rate"
+
+
+def test_files_errors_and_overrides(tmp_path: Path) -> None:
+    with pytest.raises(SettingsError, match="cannot read"):
+        load_settings(tmp_path / "missing.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[tracking\nrate_hz = 3\n")
+    with pytest.raises(SettingsError, match="not valid TOML"):
+        load_settings(bad)
+    good = tmp_path / "good.toml"
+    good.write_text('[origin]\nsource = "fixed"\nlat_deg = 47.4\nlon_deg = 8.5\nalt_m = 400\n')
+    s = load_settings(good)
+    assert s.origin.lat_deg == 47.4 and s.origin.alt_m == 400.0
+    s2 = with_overrides(s, tracking={"rate_hz": 50.0})
+    assert s2.tracking.rate_hz == 50.0 and s2.origin == s.origin
+    assert math.isnan(Settings().origin.lat_deg)
