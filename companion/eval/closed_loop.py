@@ -30,6 +30,7 @@ from companion.core.guidance import (
     LvfgGains,
     OwnKinematics,
     TargetKinematics,
+    extrapolate_target,
     iclgl,
     is_saturated,
     l1_loiter,
@@ -44,6 +45,11 @@ from sim_bridge.world.target import TargetScript, TargetTruth
 from sim_bridge.world.wind import WindModel, initial_gust, step_gust, wind_ne_m_s
 
 LawName = Literal["iclgl", "lvfg", "l1"]
+TrackInit = Literal["cued", "cold"]
+# A cued track (hand-over from an operator or another sensor): the first detection
+# plus a speed and heading prior this far from the truth (1 sigma, drawn per run).
+CUED_SPEED_SIGMA_M_S = 3.0
+CUED_HEADING_SIGMA_RAD = 0.3
 LAWS: tuple[LawName, ...] = ("iclgl", "lvfg", "l1")
 ESTIMATORS = ("truth", "otsckf", "ckf_aug", "ckf_cv", "imm")
 
@@ -79,6 +85,7 @@ class ClosedLoopConfig:
     airframe: AirframeParams = field(default_factory=AirframeParams)
     wind: WindModel = field(default_factory=WindModel)
     estimator: str = "truth"
+    track_init: TrackInit = "cued"
     sensor: SensorConfig = field(default_factory=SensorConfig)
     seed: int = 0
 
@@ -87,6 +94,8 @@ class ClosedLoopConfig:
             raise ValueError(f"law {self.law!r} not in {LAWS}")
         if self.estimator not in ESTIMATORS:
             raise ValueError(f"estimator {self.estimator!r} not in {ESTIMATORS}")
+        if self.track_init not in ("cued", "cold"):
+            raise ValueError(f"track_init {self.track_init!r} not 'cued' or 'cold'")
         if not (self.dt_s > 0.0 and self.duration_s > 0.0):
             raise ValueError("dt_s and duration_s must be > 0")
 
@@ -127,31 +136,48 @@ def _truth_kinematics(truth: TargetTruth) -> TargetKinematics:
 
 
 class _EstimatorLoop:
-    """Predict/update bookkeeping around a registry estimator (kept out of the hot path)."""
+    """Predict/update bookkeeping around a registry estimator.
 
-    def __init__(self, name: str) -> None:
+    The filter runs at the detection rate (predict to the detection's time, then
+    update); between detections guidance gets the last posterior mean moved along
+    the filter's own constant-turn model (:func:`extrapolate_target`), which is
+    the filter's predicted mean without the cost of its covariance.
+    """
+
+    def __init__(self, name: str, init: TrackInit, init_rng: np.random.Generator) -> None:
         from companion.core.estimation import make_estimator
 
         self.est: Any = make_estimator(name)
+        self.init = init
+        self.init_rng = init_rng
         self.state: Any = None
+        self.posterior: TargetKinematics | None = None
         self.detections = 0
         self.rejected = 0
 
-    def feed(self, det: Detection) -> None:
+    def feed(self, det: Detection, truth: TargetTruth) -> None:
         self.detections += 1
         if self.state is None:
-            self.state = self.est.initialise(det)
-            return
-        result = self.est.update(self.est.predict(self.state, det.t_s), det)
-        self.state = result.state
-        if not result.accepted:
-            self.rejected += 1
+            if self.init == "cued":
+                speed = truth.speed_m_s + CUED_SPEED_SIGMA_M_S * float(self.init_rng.normal())
+                heading = truth.heading_rad + CUED_HEADING_SIGMA_RAD * float(
+                    self.init_rng.normal())
+                self.state = self.est.initialise(det, speed_m_s=speed, heading_rad=heading,
+                                                 speed_sigma_m_s=CUED_SPEED_SIGMA_M_S,
+                                                 heading_sigma_rad=CUED_HEADING_SIGMA_RAD)
+            else:
+                self.state = self.est.initialise(det)
+        else:
+            result = self.est.update(self.est.predict(self.state, det.t_s), det)
+            self.state = result.state
+            if not result.accepted:
+                self.rejected += 1
+        self.posterior = target_from_estimate(self.est.estimate(self.state))
 
     def kinematics_at(self, t_s: float) -> TargetKinematics | None:
-        if self.state is None:
+        if self.posterior is None:
             return None
-        state = self.state if t_s <= self.state.t_s else self.est.predict(self.state, t_s)
-        return target_from_estimate(self.est.estimate(state))
+        return extrapolate_target(self.posterior, t_s - float(self.state.t_s))
 
 
 def run(config: ClosedLoopConfig) -> ClosedLoopResult:
@@ -160,6 +186,7 @@ def run(config: ClosedLoopConfig) -> ClosedLoopResult:
     rng = np.random.default_rng(cfg.seed)
     gust_rng = np.random.default_rng(rng.integers(2**63))
     sensor_seed = int(rng.integers(2**63))
+    init_rng = np.random.default_rng(rng.integers(2**63))
     gust = initial_gust(cfg.wind, gust_rng)
     wind_est = cfg.wind.mean_ne_m_s
     truth = cfg.target.initial()
@@ -167,7 +194,8 @@ def run(config: ClosedLoopConfig) -> ClosedLoopResult:
     ac = AircraftState(t0, cfg.own_north_m, cfg.own_east_m, cfg.alt_m, cfg.own_heading_rad,
                        cfg.airspeed_m_s, wind_north_m_s=wind_ne_m_s(cfg.wind, gust)[0],
                        wind_east_m_s=wind_ne_m_s(cfg.wind, gust)[1])
-    estimator = None if cfg.estimator == "truth" else _EstimatorLoop(cfg.estimator)
+    estimator = None if cfg.estimator == "truth" else _EstimatorLoop(cfg.estimator,
+                                                                      cfg.track_init, init_rng)
     sensor = None
     if estimator is not None:
         s = cfg.sensor
@@ -187,7 +215,7 @@ def run(config: ClosedLoopConfig) -> ClosedLoopResult:
         if estimator is not None and sensor is not None:
             det = sensor.measure(t, ac.north_m, ac.east_m, truth)
             if det is not None:
-                estimator.feed(to_detection(det))
+                estimator.feed(to_detection(det), truth)
             seen = estimator.kinematics_at(t)
         else:
             seen = _truth_kinematics(truth)
@@ -238,19 +266,33 @@ def converge_time_s(t_s: FloatArray, range_m: FloatArray, radius_m: float,
     return float(t_s[last + 1])
 
 
+def capture_time_s(t_s: FloatArray, range_m: FloatArray, radius_m: float,
+                   band: float = 0.05) -> float | None:
+    """First time |r - R| is within ``band * R``; None if never."""
+    inside = np.flatnonzero(np.abs(range_m - radius_m) <= band * radius_m)
+    return float(t_s[inside[0]]) if inside.size else None
+
+
 def metrics(result: ClosedLoopResult, band: float = 0.05) -> dict[str, float | bool | None]:
     """The metric set of GUIDANCE.md for one run.
 
-    Radial errors (r - R, true range) are taken after convergence, or over the
-    second half of the run when it never converges (``converged`` false).
+    Radial errors (r - R, true range) are taken after convergence (from which
+    |r - R| stays within the band; so their max is at most band * R by
+    construction), or over the second half of the run when it never converges
+    (``converged`` false). The ``*_after_capture_m`` figures are taken from the
+    first entry into the band instead: how far the orbit wanders once reached,
+    which is the figure that can exceed the band (the paper's "< 30 m").
     Bank, roll-rate and saturation figures cover the whole run; the ``*_steady``
     ones the same window as the radial errors.
     """
     r = result.config.radius_m
     t = result.t_s
     tc = converge_time_s(t, result.range_m, r, band)
+    tcap = capture_time_s(t, result.range_m, r, band)
     start = int(np.searchsorted(t, tc)) if tc is not None else len(t) // 2
+    cap = int(np.searchsorted(t, tcap)) if tcap is not None else len(t) // 2
     err = result.range_m[start:] - r
+    err_cap = result.range_m[cap:] - r
     bank_deg = np.degrees(result.bank_cmd_rad)
     roll_deg_s = np.degrees(np.abs(result.roll_rate_rad_s))
     dt = result.config.dt_s
@@ -261,6 +303,10 @@ def metrics(result: ClosedLoopResult, band: float = 0.05) -> dict[str, float | b
         "radial_error_rms_m": float(np.sqrt(np.mean(err**2))),
         "radial_error_max_m": float(np.max(np.abs(err))),
         "radial_error_mean_m": float(np.mean(err)),
+        "capture_time_s": tcap,
+        "radial_error_rms_after_capture_m": float(np.sqrt(np.mean(err_cap**2))),
+        "radial_error_max_after_capture_m": float(np.max(np.abs(err_cap))),
+        "radial_error_mean_after_capture_m": float(np.mean(err_cap)),
         "bank_max_deg": float(np.max(np.abs(bank_deg))),
         "bank_rms_deg": float(np.sqrt(np.mean(bank_deg**2))),
         "bank_rms_steady_deg": float(np.sqrt(np.mean(bank_deg[start:] ** 2))),

@@ -67,6 +67,7 @@ class Options:
     """Scenario options shared by the CLI, the bench and the tests."""
 
     estimator: str = "truth"
+    track_init: str = "cued"
     wind_ne_m_s: tuple[float, float] = (0.0, 0.0)
     gust_sigma_m_s: float = 0.0
     direction: str = "cw"
@@ -93,6 +94,7 @@ def scenario_cases(name: str, opts: Options) -> list[Case]:
         l1_gains=L1LoiterGains(RADIUS_M, direction=direction),  # type: ignore[arg-type]
         wind=WindModel(opts.wind_ne_m_s[0], opts.wind_ne_m_s[1], opts.gust_sigma_m_s),
         estimator=opts.estimator,
+        track_init=opts.track_init,  # type: ignore[arg-type]
     )
     if name == "paper-5.2":
         return [Case("heading 0 deg", base)]
@@ -174,7 +176,8 @@ def evaluate(scenario: str, laws: tuple[LawName, ...], runs: int, seed: int, opt
 _TABLE_COLS = (
     ("converged", None), ("converge_time_s", "t_conv s"), ("dubins_min_time_s", "Dubins s"),
     ("radial_error_rms_m", "rms m"), ("radial_error_max_m", "max m"),
-    ("radial_error_mean_m", "mean m"), ("bank_max_deg", "bank max deg"),
+    ("radial_error_mean_m", "mean m"), ("radial_error_rms_after_capture_m", "rms cap. m"),
+    ("radial_error_max_after_capture_m", "max cap. m"), ("bank_max_deg", "bank max deg"),
     ("bank_rms_deg", "bank rms deg"), ("roll_rate_p99_deg_s", "p99 roll deg/s"),
     ("saturated_fraction", "sat."),
 )
@@ -199,8 +202,10 @@ def report_markdown(summary: dict[str, Any]) -> str:
         row += [_fmt(m[k]) for k, _ in _TABLE_COLS[1:]]
         lines.append("| " + " | ".join(row) + " |")
     lines.append("")
-    lines.append("Means over runs and cases; radial errors after convergence (second half "
-                 "when not converged). Worst cases are in the JSON under `worst`.")
+    lines.append("Means over runs and cases. rms/max/mean: radial error r - R after "
+                 "convergence (from which |r - R| stays within 5 % of R; second half of the "
+                 "run when it never converges); 'cap.': from the first entry into that band. "
+                 "Worst cases are in the JSON under `worst`.")
     for law, m in summary["laws"].items():
         if len(m["cases"]) <= 1:
             continue
@@ -265,6 +270,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--estimator", choices=ESTIMATORS, default="truth",
                         help="target state for guidance: truth, or an estimator fed by the "
                              "simulated sensor (sigma_r 20 m, sigma_phi 0.01 rad, 10 Hz)")
+    parser.add_argument("--init", choices=("cued", "cold"), default="cued",
+                        help="estimator track start: 'cued' = first detection plus a speed/"
+                             "heading prior 3 m/s / 0.3 rad (1 sigma) off the truth, as a "
+                             "hand-over gives; 'cold' = the estimator's uninformative default")
     parser.add_argument("--wind", type=_wind, default=(0.0, 0.0), metavar="N,E",
                         help="mean wind, m/s (the laws get it as their wind estimate)")
     parser.add_argument("--gust", type=float, default=0.0, metavar="SIGMA",
@@ -284,8 +293,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     laws: tuple[LawName, ...] = LAWS if args.law == "all" else (args.law,)
-    opts = Options(estimator=args.estimator, wind_ne_m_s=args.wind, gust_sigma_m_s=args.gust,
-                   direction=args.direction, eps=args.eps, k=args.k,
+    opts = Options(estimator=args.estimator, track_init=args.init, wind_ne_m_s=args.wind,
+                   gust_sigma_m_s=args.gust, direction=args.direction, eps=args.eps, k=args.k,
                    turn_feedforward=args.feedforward, duration_s=args.duration)
     if args.runs < 1:
         print("companion eval guidance: --runs must be >= 1", file=sys.stderr)
@@ -293,7 +302,8 @@ def main(args: argparse.Namespace) -> int:
     laws_out, kept = evaluate(args.scenario, laws, args.runs, args.seed, opts,
                               keep=1 if args.plot else 0)
     summary = {
-        "scenario": args.scenario, "estimator": args.estimator, "wind_ne_m_s": list(args.wind),
+        "scenario": args.scenario, "estimator": args.estimator, "track_init": args.init,
+        "wind_ne_m_s": list(args.wind),
         "gust_sigma_m_s": args.gust, "direction": args.direction, "runs": args.runs,
         "seed": args.seed, "radius_m": RADIUS_M, "dt_s": opts.dt_s,
         "iclgl": {"eps": args.eps, "k": args.k, "turn_feedforward": args.feedforward},

@@ -104,3 +104,16 @@ def test_commands_respect_the_limits_in_flight() -> None:
     step = np.abs(np.diff(res.bank_cmd_rad))
     assert np.all(step <= cfg.limits.bank_rate_limit_rad_s * cfg.dt_s + 1e-12)
     assert np.all(np.abs(res.roll_rate_rad_s) <= cfg.airframe.roll_rate_limit_rad_s + 1e-9)
+
+
+def test_weaving_target_with_estimator() -> None:
+    """OTSCKF fed by the paper's sensor in the loop: the orbit stays within the paper's 30 m."""
+    res = run(ClosedLoopConfig(law="iclgl", target=WeavingTarget(), duration_s=400.0,
+                               estimator="otsckf", seed=11))
+    m = metrics(res)
+    assert res.detections == 4000
+    assert res.rejected < 0.01 * res.detections
+    est_err = np.hypot(*(res.estimate_ne_m[100:] - res.target_ne_m[100:]).T)
+    assert float(np.sqrt(np.mean(est_err**2))) < 10.0
+    assert m["capture_time_s"] is not None and m["capture_time_s"] < 60.0
+    assert m["radial_error_max_after_capture_m"] < 30.0  # type: ignore[operator]

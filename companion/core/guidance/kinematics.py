@@ -155,3 +155,24 @@ def side_bearing_rad(bearing_from_target_rad: float, course_rad: float, sign: fl
     orbit is the mirror image (east negated), which negates lam and psi.
     """
     return wrap_angle(sign * (bearing_from_target_rad - course_rad) + 0.5 * math.pi)
+
+
+def extrapolate_target(target: TargetKinematics, dt_s: float) -> TargetKinematics:
+    """The target ``dt_s`` later on a constant-speed, constant-turn-rate arc (paper eq. 2).
+
+    This is the mean motion of the estimator's model without its covariance, so a
+    guidance loop faster than the detections can move the last estimate to "now"
+    without running the filter's prediction every tick.
+    """
+    v = target.speed_m_s
+    psi0 = target.course_rad
+    w = target.turn_rate_rad_s
+    psi1 = psi0 + w * dt_s
+    if abs(w * dt_s) > 1e-9:
+        dn = v / w * (math.sin(psi1) - math.sin(psi0))
+        de = v / w * (math.cos(psi0) - math.cos(psi1))
+    else:
+        dn = v * dt_s * math.cos(psi0)
+        de = v * dt_s * math.sin(psi0)
+    return TargetKinematics(target.north_m + dn, target.east_m + de, v * math.cos(psi1),
+                            v * math.sin(psi1), w)

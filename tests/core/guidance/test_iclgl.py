@@ -114,3 +114,15 @@ def test_wind_enters_through_the_air_heading() -> None:
     own = OwnKinematics(0.0, 0.0, 25.0, 0.0, math.hypot(25.0, 5.0))
     out = iclgl(own, TargetKinematics(600.0, 600.0), (0.0, 5.0), IclglGains())
     assert out.cos_correction == pytest.approx(math.cos(math.atan2(-5.0, 25.0)))
+
+
+def test_extrapolation_follows_the_constant_turn_arc() -> None:
+    from companion.core.guidance import extrapolate_target
+
+    # A quarter circle of radius 100 m at 10 m/s: turn rate 0.1 rad/s for 5 pi s.
+    tgt = TargetKinematics(0.0, 0.0, 10.0, 0.0, 0.1)
+    end = extrapolate_target(tgt, 5.0 * math.pi)
+    assert (end.north_m, end.east_m) == pytest.approx((100.0, 100.0), abs=1e-9)
+    assert (end.vel_north_m_s, end.vel_east_m_s) == pytest.approx((0.0, 10.0), abs=1e-9)
+    straight = extrapolate_target(TargetKinematics(1.0, 2.0, 3.0, 4.0), 2.0)
+    assert (straight.north_m, straight.east_m) == pytest.approx((7.0, 10.0))
