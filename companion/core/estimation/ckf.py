@@ -41,6 +41,7 @@ from companion.core.estimation.cubature import (
 from companion.core.estimation.models import (
     HEADING,
     constant_turn,
+    non_negative_speed,
     range_bearing,
     speed_heading_noise,
     turn_rate_noise,
@@ -243,7 +244,7 @@ class CubatureKalmanFilter:
         K = ms.Pxz @ ms.Pzz_inv
         x = prior.x + K @ ms.innovation
         x[HEADING] = wrap_angle(float(x[HEADING]))
-        P = symmetrise(prior.P - K @ ms.Pzz @ K.T)
+        x, P = non_negative_speed(x, symmetrise(prior.P - K @ ms.Pzz @ K.T))
         return UpdateResult(CKFState(detection.t_s, x, P), True, None, ms.nis)
 
     def estimate(self, state: CKFState) -> TargetEstimate:

@@ -41,7 +41,7 @@ from companion.core.estimation.ckf import (
 )
 from companion.core.estimation.config import EstimatorConfig
 from companion.core.estimation.cubature import symmetrise
-from companion.core.estimation.models import HEADING
+from companion.core.estimation.models import HEADING, non_negative_speed
 from companion.core.geometry import FloatArray, wrap_angle
 from companion.core.types import Detection, TargetEstimate
 
@@ -160,7 +160,8 @@ class IMM:
             K = s.Pxz @ s.Pzz_inv
             means[j] = prior.means[j] + K @ s.innovation
             means[j, HEADING] = wrap_angle(float(means[j, HEADING]))
-            covs[j] = symmetrise(prior.covs[j] - K @ s.Pzz @ K.T)
+            means[j], covs[j] = non_negative_speed(means[j],
+                                                   symmetrise(prior.covs[j] - K @ s.Pzz @ K.T))
             det = float(s.Pzz[0, 0] * s.Pzz[1, 1] - s.Pzz[0, 1] * s.Pzz[1, 0])
             log_w[j] = (math.log(max(prior.probs[j], 1e-300)) - 0.5 * s.nis
                         - 0.5 * math.log(det))

@@ -22,6 +22,32 @@ import numpy as np
 from companion.core.geometry import FloatArray
 
 HEADING = 2  # index of the heading in every state vector here
+SPEED = 3  # index of the speed
+
+
+def non_negative_speed(x: FloatArray, P: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Map ``(psi, v)`` with ``v < 0`` to the same motion ``(psi + pi, -v)``.
+
+    The kinematics only see ``v (cos psi, sin psi)``, so a filter can drift to a
+    negative speed with the heading reversed; this reparametrisation is exact
+    (Jacobian ``diag(1, 1, 1, -1, ...)``: the speed row and column of ``P``
+    change sign) and keeps the reported heading the direction of travel.
+    Returns the inputs themselves when the speed is not negative.
+    """
+    if x[SPEED] >= 0.0:
+        return x, P
+    return reverse_speed(x, P)
+
+
+def reverse_speed(x: FloatArray, P: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``(psi, v) -> (psi + pi, -v)`` on copies of ``x`` and ``P`` (see above)."""
+    x = x.copy()
+    x[SPEED] = -x[SPEED]
+    x[HEADING] = math.remainder(float(x[HEADING]) + math.pi, 2.0 * math.pi)
+    P = P.copy()
+    P[SPEED, :] *= -1.0
+    P[:, SPEED] *= -1.0
+    return x, P
 
 
 def _sinc(x: FloatArray) -> FloatArray:

@@ -55,8 +55,10 @@ from companion.core.estimation.cubature import (
 )
 from companion.core.estimation.models import (
     HEADING,
+    SPEED,
     constant_turn,
     constant_turn_bias_jacobian,
+    reverse_speed,
     turn_rate_noise,
 )
 from companion.core.geometry import FloatArray, wrap_angle
@@ -180,6 +182,12 @@ class OTSCKF:
         b_new = b + float(Kb @ nu)
         Pb_new = (1.0 - float(Kb @ S)) * Pb
         V = U - Kbar @ S
+        if xbar[SPEED] + V[SPEED] * b_new < 0.0:
+            # Same reparametrisation as models.non_negative_speed, applied to the two
+            # stages: x = xbar + V b maps linearly, so xbar, V and Pbar map alike.
+            xbar, Pbar = reverse_speed(xbar, Pbar)
+            V = V.copy()
+            V[SPEED] = -V[SPEED]
         xbar = _wrapped_heading(xbar, V, b_new)
         return UpdateResult(OTSCKFState(detection.t_s, xbar, Pbar, b_new, Pb_new, V), True,
                             None, nis)

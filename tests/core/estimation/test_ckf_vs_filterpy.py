@@ -54,15 +54,17 @@ def _state_add(x: np.ndarray, dx: np.ndarray) -> np.ndarray:
     return y
 
 
-@pytest.mark.parametrize("which", ["ckf_aug", "ckf_cv"])
-def test_ckf_equals_filterpy_ukf_merwe_1_0_0(which: str) -> None:
+# The CV filter cannot follow F2's tight turn (it would end with its speed negative
+# and be re-parametrised, which FilterPy does not do), so it is compared up to 180 s.
+@pytest.mark.parametrize(("which", "duration_s"), [("ckf_aug", 160.0), ("ckf_cv", 90.0)])
+def test_ckf_equals_filterpy_ukf_merwe_1_0_0(which: str, duration_s: float) -> None:
     # A gate that never fires, so both filters see every detection.
     cfg = replace(EstimatorConfig(), gate_probability=1.0 - 1e-15)
     filt = augmented_ckf(cfg) if which == "ckf_aug" else cv_ckf(cfg)
     n = filt.model.dim
-    # 160 s from t = 90 s: through the F1 turn and into F2, the observer sweeping
+    # From t = 90 s: through the F1 turn (and F2 for ckf_aug), the observer sweeping
     # the bearing through +-pi several times.
-    data = orbit_detections(seed=11, duration_s=160.0, t_start_s=90.0)
+    data = orbit_detections(seed=11, duration_s=duration_s, t_start_s=90.0)
     truth0, det0 = data[0]
     state = filt.initialise(det0, speed_m_s=7.0, heading_rad=truth0.heading_rad + 0.1,
                             speed_sigma_m_s=2.0, heading_sigma_rad=0.2)
@@ -92,6 +94,7 @@ def test_ckf_equals_filterpy_ukf_merwe_1_0_0(which: str) -> None:
         res = filt.update(state, det)
         assert res.accepted, res.rejection
         state = res.state
+        assert state.x[3] > 0.0
         dx = _residual_x(state.x, ukf.x)
         worst = max(worst,
                     float(np.linalg.norm(dx) / np.linalg.norm(ukf.x)),

@@ -8,7 +8,11 @@ import numpy as np
 import pytest
 
 from companion.core.estimation import make_estimator
-from companion.core.estimation.models import constant_turn, constant_turn_bias_jacobian
+from companion.core.estimation.models import (
+    constant_turn,
+    constant_turn_bias_jacobian,
+    non_negative_speed,
+)
 from tests.core.estimation._scenario import orbit_detections
 
 
@@ -66,3 +70,19 @@ def test_constant_turn_step_is_exact_and_composes() -> None:
     assert np.allclose(whole, halves, atol=1e-12)
     full_circle = constant_turn(x, 2 * math.pi / 50.0, 50.0)
     assert np.allclose(full_circle[0, :2], [0.0, 0.0], atol=1e-12)
+
+
+def test_reversed_speed_is_the_same_motion_and_the_same_distribution() -> None:
+    rng = np.random.default_rng(3)
+    x = np.array([5.0, 7.0, 2.9, -6.0, 0.02])
+    M = rng.standard_normal((5, 5))
+    P = M @ M.T + np.eye(5)
+    y, Py = non_negative_speed(x, P)
+    assert y[3] == 6.0 and -math.pi < y[2] <= math.pi
+    assert np.allclose(constant_turn(x[None, :], 0.02, 3.0)[0, :2],
+                       constant_turn(y[None, :], 0.02, 3.0)[0, :2])
+    # Samples mapped through the reparametrisation have the new covariance (linear map).
+    J = np.diag([1.0, 1.0, 1.0, -1.0, 1.0])
+    assert np.allclose(Py, J @ P @ J.T)
+    same, same_P = non_negative_speed(y, Py)
+    assert same is y and same_P is Py

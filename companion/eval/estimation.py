@@ -1,0 +1,412 @@
+"""``companion eval estimation``: the OTSCKF against its peers on the paper's scenario 5.1.
+
+Frame: local NED, angles from north clockwise. Scenarios (paper section 5.1,
+with the choices the paper leaves open fixed as the README states):
+
+* ``paper-5.1``: target ``paper-5.1`` (start 500 m N, 500 m E, heading 45 deg,
+  8 m/s, Table 1 / eq. 38 turn rates) for 400 s; detections at 10 Hz with
+  sigma_r = 20 m, sigma_phi = 0.01 rad from an observer flying 25 m/s on a
+  200 m circle about the TRUE target (as when tracking it). The observer path
+  is kinematic: its phase about the true target advances at V/R = 0.125 rad/s
+  (clockwise), starting due north of the target.
+* ``paper-5.1-static``: the same target and sensor, observer fixed at the origin.
+
+Every filter of a run sees the same detections and the same prior: position
+from the first detection (t = 0), speed and heading drawn about the truth with
+sigma 2 m/s and 0.2 rad (the prior's own sigmas), turn rate 0 +- 0.05 rad/s.
+Metrics are over all runs and every detection time after the first 10 s;
+ANEES is over the 4-state mean ``[n, e, psi, v]`` with its 95 % chi-square band
+(dof 4 x runs). The PCRLB (``companion.eval.pcrlb``) uses the estimators'
+augmented model and process noise; its expectation is over the runs' true
+trajectories, which for these scenarios are one deterministic trajectory.
+
+Function API for other evaluations: :func:`scenario`, :func:`simulate_truth`,
+:func:`run_detections`, :func:`run_filter`, :func:`run_once`, :func:`evaluate`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from companion.core.estimation import ESTIMATOR_NAMES, EstimatorConfig, make_estimator
+from companion.core.estimation.ckf import TurnRateStateModel
+from companion.core.geometry import FloatArray
+from companion.core.types import Detection
+from companion.eval.metrics import anees_band, nees, rmse, state_errors
+from companion.eval.pcrlb import pcrlb_position
+from sim_bridge.world.sensor import RangeBearingSensor
+from sim_bridge.world.target import TargetTruth, make_target, sample
+
+DEFAULT_FILTERS = ("otsckf", "ckf_aug", "ckf_cv", "imm")
+
+
+@dataclass(frozen=True, slots=True)
+class EstimationScenario:
+    """One open-loop estimation scenario (units in the names)."""
+
+    name: str
+    target: str = "paper-5.1"
+    duration_s: float = 400.0
+    rate_hz: float = 10.0
+    sigma_range_m: float = 20.0
+    sigma_bearing_rad: float = 0.01
+    observer: Literal["orbit", "static"] = "orbit"
+    orbit_radius_m: float = 200.0
+    orbit_speed_m_s: float = 25.0
+    static_observer_north_m: float = 0.0
+    static_observer_east_m: float = 0.0
+    skip_s: float = 10.0
+    prior_speed_sigma_m_s: float = 2.0
+    prior_heading_sigma_rad: float = 0.2
+    prior_turn_rate_sigma_rad_s: float = 0.05
+    target_kwargs: dict[str, Any] = field(default_factory=dict)
+
+
+SCENARIOS: dict[str, EstimationScenario] = {
+    "paper-5.1": EstimationScenario("paper-5.1"),
+    "paper-5.1-static": EstimationScenario("paper-5.1-static", observer="static"),
+}
+
+
+def scenario(name: str) -> EstimationScenario:
+    try:
+        return SCENARIOS[name]
+    except KeyError:
+        raise ValueError(f"unknown scenario {name!r}; choose one of "
+                         f"{', '.join(SCENARIOS)}") from None
+
+
+@dataclass(frozen=True, slots=True)
+class Truth:
+    """Time grid ``t_s (n,)``, truth ``(n, 5)`` = ``[n, e, psi, v, omega]``, observer ``(n, 2)``."""
+
+    t_s: FloatArray
+    state: FloatArray
+    observer_ne_m: FloatArray
+
+
+def simulate_truth(sc: EstimationScenario) -> Truth:
+    """Target truth on the detection grid and the observer's path (see module docstring)."""
+    script = make_target(sc.target, **sc.target_kwargs)
+    traj = sample(script, 1.0 / sc.rate_hz, sc.duration_s)
+    t = np.array([s.t_s for s in traj])
+    x = np.array([[s.north_m, s.east_m, s.heading_rad, s.speed_m_s, s.turn_rate_rad_s]
+                  for s in traj])
+    if sc.observer == "orbit":
+        phase = sc.orbit_speed_m_s / sc.orbit_radius_m * t
+        obs = np.column_stack((x[:, 0] + sc.orbit_radius_m * np.cos(phase),
+                               x[:, 1] + sc.orbit_radius_m * np.sin(phase)))
+    else:
+        obs = np.tile([sc.static_observer_north_m, sc.static_observer_east_m], (len(t), 1))
+    return Truth(t, x, obs)
+
+
+def _run_seeds(seed: int, run: int) -> tuple[int, np.random.Generator]:
+    ss = np.random.SeedSequence([seed, run])
+    sensor_seed, prior_seed = (int(v) for v in ss.generate_state(2))
+    return sensor_seed, np.random.default_rng(prior_seed)
+
+
+def run_detections(sc: EstimationScenario, truth: Truth, sensor_seed: int) -> list[Detection]:
+    """The sensor's detections along the truth (one per grid time; none dropped here)."""
+    sensor = RangeBearingSensor(sc.sigma_range_m, sc.sigma_bearing_rad, sc.rate_hz,
+                                seed=sensor_seed, t0_s=float(truth.t_s[0]))
+    out: list[Detection] = []
+    for k, t in enumerate(truth.t_s):
+        row = truth.state[k]
+        target = TargetTruth(float(t), float(row[0]), float(row[1]), float(row[2]),
+                             float(row[3]), float(row[4]))
+        d = sensor.measure(float(t), float(truth.observer_ne_m[k, 0]),
+                           float(truth.observer_ne_m[k, 1]), target)
+        if d is None:
+            raise RuntimeError(f"sensor gave no detection at t = {t}")
+        out.append(Detection(d.t_s, d.range_m, d.bearing_rad, d.sigma_range_m,
+                             d.sigma_bearing_rad, d.observer_north_m, d.observer_east_m))
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class Track:
+    """One filter's estimates at each detection time: mean ``(n, 4)``, covariance
+    ``(n, 4, 4)``, turn rate and its variance ``(n,)``, rejection count by reason."""
+
+    mean: FloatArray
+    cov: FloatArray
+    turn_rate_rad_s: FloatArray
+    turn_rate_var: FloatArray
+    rejected: dict[str, int]
+
+
+def run_filter(name: str, detections: Sequence[Detection], prior: dict[str, float],
+               config: EstimatorConfig | None = None) -> Track:
+    """Initialise on the first detection with ``prior``, then update on every other one.
+
+    A rejected detection leaves the state as it was; the estimate is then
+    predicted to the detection's time so every row is at its grid time.
+    """
+    est = make_estimator(name, config)
+    n = len(detections)
+    mean = np.empty((n, 4))
+    cov = np.empty((n, 4, 4))
+    turn = np.empty(n)
+    turn_var = np.empty(n)
+    rejected: dict[str, int] = {}
+    state = est.initialise(detections[0], **prior)
+    for k, det in enumerate(detections):
+        if k:
+            res = est.update(state, det)
+            if res.accepted:
+                state = res.state
+            else:
+                assert res.rejection is not None
+                key = res.rejection.reason.value
+                rejected[key] = rejected.get(key, 0) + 1
+                state = est.predict(state, det.t_s)
+        e = est.estimate(state)
+        mean[k] = e.mean
+        cov[k] = e.covariance
+        turn[k] = e.turn_rate_rad_s
+        turn_var[k] = e.turn_rate_var
+    return Track(mean, cov, turn, turn_var, rejected)
+
+
+def draw_prior(sc: EstimationScenario, truth: Truth, rng: np.random.Generator
+               ) -> dict[str, float]:
+    """The run's prior (same for every filter): speed and heading drawn about the truth."""
+    return {
+        "speed_m_s": float(truth.state[0, 3] + sc.prior_speed_sigma_m_s * rng.standard_normal()),
+        "heading_rad": float(truth.state[0, 2]
+                             + sc.prior_heading_sigma_rad * rng.standard_normal()),
+        "speed_sigma_m_s": sc.prior_speed_sigma_m_s,
+        "heading_sigma_rad": sc.prior_heading_sigma_rad,
+        "turn_rate_rad_s": 0.0,
+        "turn_rate_sigma_rad_s": sc.prior_turn_rate_sigma_rad_s,
+    }
+
+
+@dataclass(frozen=True, slots=True)
+class RunResult:
+    truth: Truth
+    detections: list[Detection]
+    tracks: dict[str, Track]
+
+
+def run_once(sc: EstimationScenario, filters: Sequence[str], seed: int, run: int = 0,
+             config: EstimatorConfig | None = None, truth: Truth | None = None) -> RunResult:
+    """One seeded Monte Carlo run of every filter on the same detections and prior."""
+    truth = truth if truth is not None else simulate_truth(sc)
+    sensor_seed, prior_rng = _run_seeds(seed, run)
+    dets = run_detections(sc, truth, sensor_seed)
+    prior = draw_prior(sc, truth, prior_rng)
+    return RunResult(truth, dets, {f: run_filter(f, dets, prior, config) for f in filters})
+
+
+@dataclass(slots=True)
+class _Accumulator:
+    n_steps: int
+    pos_sq: FloatArray = field(init=False)
+    nees: FloatArray = field(init=False)
+    speed_sq: float = 0.0
+    heading_sq: float = 0.0
+    turn_sq: float = 0.0
+    count: int = 0
+    rejected: dict[str, int] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.pos_sq = np.zeros(self.n_steps)
+        self.nees = np.zeros(self.n_steps)
+
+    def add(self, track: Track, truth: Truth, keep: npt.NDArray[np.bool_]) -> None:
+        err = state_errors(track.mean, truth.state[:, :4])
+        self.pos_sq += err[:, 0] ** 2 + err[:, 1] ** 2
+        self.nees += nees(err, track.cov)
+        self.speed_sq += float(np.sum(err[keep, 3] ** 2))
+        self.heading_sq += float(np.sum(err[keep, 2] ** 2))
+        self.turn_sq += float(np.sum((track.turn_rate_rad_s[keep] - truth.state[keep, 4]) ** 2))
+        self.count += int(keep.sum())
+        for k, v in track.rejected.items():
+            self.rejected[k] = self.rejected.get(k, 0) + v
+
+
+def evaluate(sc: EstimationScenario, filters: Sequence[str], runs: int, seed: int,
+             config: EstimatorConfig | None = None, progress: bool = True
+             ) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Monte Carlo over ``runs``; returns (JSON summary, series for plots)."""
+    from tqdm import tqdm
+
+    if runs < 1:
+        raise ValueError("runs must be >= 1")
+    truth = simulate_truth(sc)
+    keep = truth.t_s > sc.skip_s
+    acc = {f: _Accumulator(len(truth.t_s)) for f in filters}
+    first: RunResult | None = None
+    bar = tqdm(range(runs), desc=f"{sc.name} runs", file=sys.stderr, unit="run",
+               disable=not (progress and sys.stderr.isatty()))
+    for run in bar:
+        res = run_once(sc, filters, seed, run, config, truth)
+        if first is None:
+            first = res
+        for f in filters:
+            acc[f].add(res.tracks[f], truth, keep)
+    assert first is not None
+    cfg = config or EstimatorConfig()
+    model = TurnRateStateModel(cfg.position_noise_m2_s, cfg.speed_noise_m2_s3,
+                               cfg.turn_rate_noise_rad2_s3)
+    prior_cov = np.zeros((5, 5))
+    track0 = first.tracks[filters[0]]
+    prior_cov[:4, :4] = track0.cov[0]
+    prior_cov[4, 4] = sc.prior_turn_rate_sigma_rad_s**2
+    # The truth is one deterministic trajectory in every run, so the Monte Carlo
+    # expectation over true trajectories is the value along it.
+    bound = pcrlb_position([truth.state], [truth.observer_ne_m], truth.t_s, model, prior_cov,
+                           sc.sigma_range_m, sc.sigma_bearing_rad)
+    band = anees_band(4, runs)
+    summary: dict[str, Any] = {
+        "scenario": sc.name,
+        "runs": runs,
+        "seed": seed,
+        "pcrlb_position_m": rmse(bound[keep]),
+        "anees_band_95": list(band),
+        "skip_s": sc.skip_s,
+        "filters": {},
+    }
+    series: dict[str, Any] = {"t_s": truth.t_s, "pcrlb_m": bound, "truth": truth,
+                              "first": first, "position_rms_m": {}, "nees_mean": {}}
+    for f in filters:
+        a = acc[f]
+        mean_nees = a.nees / runs
+        summary["filters"][f] = {
+            "position_rmse_m": math.sqrt(float(np.sum(a.pos_sq[keep])) / a.count),
+            "speed_rmse_m_s": math.sqrt(a.speed_sq / a.count),
+            "heading_rmse_rad": math.sqrt(a.heading_sq / a.count),
+            "turn_rate_rmse_rad_s": math.sqrt(a.turn_sq / a.count),
+            "anees": float(np.mean(mean_nees[keep])),
+            "nees_in_band_fraction": float(np.mean(
+                (mean_nees[keep] >= band[0]) & (mean_nees[keep] <= band[1]))),
+            "rejected": int(sum(a.rejected.values())),
+            "rejected_by_reason": dict(sorted(a.rejected.items())),
+        }
+        series["position_rms_m"][f] = np.sqrt(a.pos_sq / runs)
+        series["nees_mean"][f] = mean_nees
+    return summary, series
+
+
+def markdown_report(summary: dict[str, Any]) -> str:
+    """The summary as a Markdown table (one row per filter, then the bound)."""
+    lo, hi = summary["anees_band_95"]
+    lines = [
+        f"## Estimation: `{summary['scenario']}`, {summary['runs']} runs, seed {summary['seed']}",
+        "",
+        f"RMSE over all runs and detection times after the first {summary['skip_s']:g} s; "
+        f"ANEES of [n, e, psi, v], 95 % band [{lo:.3f}, {hi:.3f}] (chi-square, "
+        f"dof 4 x {summary['runs']}).",
+        "",
+        "| filter | position RMSE (m) | speed RMSE (m/s) | heading RMSE (rad) "
+        "| turn-rate RMSE (rad/s) | ANEES | in band | rejected |",
+        "|---|---:|---:|---:|---:|---:|:---:|---:|",
+    ]
+    for name, m in summary["filters"].items():
+        inside = "yes" if lo <= m["anees"] <= hi else "no"
+        lines.append(
+            f"| {name} | {m['position_rmse_m']:.2f} | {m['speed_rmse_m_s']:.3f} "
+            f"| {m['heading_rmse_rad']:.4f} | {m['turn_rate_rmse_rad_s']:.4f} "
+            f"| {m['anees']:.2f} | {inside} | {m['rejected']} |")
+    lines.append(f"| PCRLB (bound) | {summary['pcrlb_position_m']:.2f} | | | | | | |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(series: dict[str, Any], filters: Sequence[str], path: Path, title: str) -> None:
+    """PNG: paths, position error vs the PCRLB, turn rate and speed of run 0 vs truth."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    truth: Truth = series["truth"]
+    first: RunResult = series["first"]
+    t = series["t_s"]
+    fig, axes = plt.subplots(2, 2, figsize=(13, 9))
+    ax = axes[0, 0]
+    ax.plot(truth.state[:, 1], truth.state[:, 0], "k-", lw=2, label="target (truth)")
+    ax.plot(truth.observer_ne_m[:, 1], truth.observer_ne_m[:, 0], color="0.7", lw=0.5,
+            label="observer")
+    for f in filters:
+        m = first.tracks[f].mean
+        ax.plot(m[:, 1], m[:, 0], lw=0.8, label=f"{f} (run 0)")
+    ax.set(xlabel="east (m)", ylabel="north (m)", title="paths")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(fontsize=8)
+    ax = axes[0, 1]
+    for f in filters:
+        ax.plot(t, series["position_rms_m"][f], lw=0.8, label=f)
+    ax.plot(t, series["pcrlb_m"], "k--", lw=1.2, label="PCRLB")
+    ax.set(xlabel="t (s)", ylabel="position error RMS over runs (m)",
+           title="position error", yscale="log")
+    ax.legend(fontsize=8)
+    ax = axes[1, 0]
+    ax.plot(t, truth.state[:, 4], "k-", lw=2, label="truth")
+    for f in filters:
+        ax.plot(t, first.tracks[f].turn_rate_rad_s, lw=0.8, label=f)
+    ax.set(xlabel="t (s)", ylabel="turn rate (rad/s)", title="turn rate (run 0)")
+    ax.legend(fontsize=8)
+    ax = axes[1, 1]
+    ax.plot(t, truth.state[:, 3], "k-", lw=2, label="truth")
+    for f in filters:
+        ax.plot(t, first.tracks[f].mean[:, 3], lw=0.8, label=f)
+    ax.set(xlabel="t (s)", ylabel="speed (m/s)", title="speed (run 0)")
+    ax.legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", default="paper-5.1", choices=sorted(SCENARIOS),
+                        help="scenario (default paper-5.1)")
+    parser.add_argument("--runs", type=int, default=100, help="Monte Carlo runs (default 100)")
+    parser.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    parser.add_argument("--filters", default=",".join(DEFAULT_FILTERS),
+                        help=f"comma-separated subset of {','.join(ESTIMATOR_NAMES)}")
+    parser.add_argument("--json", type=Path, default=None, help="write the JSON summary here")
+    parser.add_argument("--report", type=Path, default=None, help="write a Markdown table here")
+    parser.add_argument("--plot", type=Path, default=None, help="write a PNG plot here")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def main(args: argparse.Namespace) -> int:
+    filters = [f.strip() for f in str(args.filters).split(",") if f.strip()]
+    unknown = [f for f in filters if f not in ESTIMATOR_NAMES]
+    if unknown or not filters:
+        print(f"companion eval estimation: unknown filters {unknown}; choose from "
+              f"{','.join(ESTIMATOR_NAMES)}", file=sys.stderr)
+        return 2
+    if args.runs < 1:
+        print("companion eval estimation: --runs must be >= 1", file=sys.stderr)
+        return 2
+    sc = scenario(args.scenario)
+    summary, series = evaluate(sc, filters, args.runs, args.seed,
+                               progress=not args.no_progress)
+    report = markdown_report(summary)
+    print(report)
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(summary, indent=2) + "\n")
+    if args.report is not None:
+        args.report.parent.mkdir(parents=True, exist_ok=True)
+        args.report.write_text(report)
+    if args.plot is not None:
+        plot(series, filters, args.plot,
+             f"{sc.name}: {args.runs} runs, seed {args.seed}")
+    return 0
