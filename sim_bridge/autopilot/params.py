@@ -1,0 +1,205 @@
+"""Parameter tables of the two personalities and the PARAM_VALUE wire encoding.
+
+Each table is a realistic subset of the firmware's parameters, with the names,
+types, defaults and ranges of the real thing (ArduPlane 4.5/4.6, PX4 1.14/1.15)
+for what the emulator models: roll limit, guided / offboard timeouts and
+failsafe actions, airspeeds, loiter radius, and the simulated target sensor and
+wind (``SIM_*``, as ArduPilot SITL names its simulation parameters).
+
+Wire encoding of ``param_value`` (a float field): ArduPilot casts the value to
+float (``MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST``); PX4 copies the integer
+bytes into the float (``..._PARAM_ENCODE_BYTEWISE``). :func:`encode_value` and
+:func:`decode_value` do both.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass
+
+from tracking_dialect import mavlink
+
+REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
+INT8 = mavlink.MAV_PARAM_TYPE_INT8
+INT16 = mavlink.MAV_PARAM_TYPE_INT16
+INT32 = mavlink.MAV_PARAM_TYPE_INT32
+_INT_TYPES = {
+    mavlink.MAV_PARAM_TYPE_UINT8: "<B",
+    mavlink.MAV_PARAM_TYPE_INT8: "<b",
+    mavlink.MAV_PARAM_TYPE_UINT16: "<H",
+    mavlink.MAV_PARAM_TYPE_INT16: "<h",
+    mavlink.MAV_PARAM_TYPE_UINT32: "<I",
+    mavlink.MAV_PARAM_TYPE_INT32: "<i",
+}
+
+
+@dataclass(frozen=True, slots=True)
+class ParamDef:
+    """One parameter: name (<= 16 chars), MAV_PARAM_TYPE, default and valid range."""
+
+    name: str
+    param_type: int
+    default: float
+    min_value: float
+    max_value: float
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        if not 0 < len(self.name) <= 16:
+            raise ValueError(f"parameter name {self.name!r} must be 1..16 chars")
+        if not self.min_value <= self.default <= self.max_value:
+            raise ValueError(f"{self.name}: default {self.default} outside range")
+
+
+def encode_value(value: float, param_type: int, bytewise: bool) -> float:
+    """The float that goes into PARAM_VALUE.param_value."""
+    fmt = _INT_TYPES.get(param_type)
+    if fmt is None or not bytewise:
+        return float(value)
+    raw = struct.pack(fmt, int(value)).ljust(4, b"\x00")
+    return float(struct.unpack("<f", raw)[0])
+
+
+def decode_value(wire: float, param_type: int, bytewise: bool) -> float:
+    """The value a PARAM_SET.param_value means."""
+    fmt = _INT_TYPES.get(param_type)
+    if fmt is None:
+        return float(wire)
+    if not bytewise:
+        return float(round(wire)) if math.isfinite(wire) else math.nan
+    raw = struct.pack("<f", wire)[: struct.calcsize(fmt)]
+    return float(struct.unpack(fmt, raw)[0])
+
+
+class ParamTable:
+    """Ordered parameter table with validated writes and change callbacks."""
+
+    def __init__(self, defs: list[ParamDef], overrides: Mapping[str, float] | None = None) -> None:
+        self._defs = list(defs)
+        self._index = {d.name: i for i, d in enumerate(self._defs)}
+        if len(self._index) != len(self._defs):
+            raise ValueError("duplicate parameter names")
+        self._values = {d.name: float(d.default) for d in self._defs}
+        self._listeners: list[Callable[[str, float], None]] = []
+        for name, value in (overrides or {}).items():
+            if not self.set(name, value):
+                raise ValueError(f"parameter override {name}={value} unknown or out of range")
+
+    def __len__(self) -> int:
+        return len(self._defs)
+
+    def __iter__(self) -> Iterator[ParamDef]:
+        return iter(self._defs)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._index
+
+    def __getitem__(self, name: str) -> float:
+        return self._values[name]
+
+    def definition(self, name: str) -> ParamDef:
+        return self._defs[self._index[name]]
+
+    def index_of(self, name: str) -> int:
+        return self._index[name]
+
+    def by_index(self, index: int) -> ParamDef | None:
+        return self._defs[index] if 0 <= index < len(self._defs) else None
+
+    def on_change(self, callback: Callable[[str, float], None]) -> None:
+        self._listeners.append(callback)
+
+    def set(self, name: str, value: float) -> bool:
+        """Write a parameter; False (unchanged) if unknown, non-finite or out of range."""
+        if name not in self._index:
+            return False
+        d = self._defs[self._index[name]]
+        if not math.isfinite(value) or not d.min_value <= value <= d.max_value:
+            return False
+        if d.param_type in _INT_TYPES:
+            value = float(round(value))
+        self._values[name] = float(value)
+        for cb in self._listeners:
+            cb(name, float(value))
+        return True
+
+
+def _sim_params(sensor_sigma_range_m: float, sensor_sigma_bearing_rad: float,
+                sensor_rate_hz: float) -> list[ParamDef]:
+    return [
+        ParamDef("SIM_TGT_RNG_SD", REAL32, sensor_sigma_range_m, 0.0, 1000.0,
+                 "target sensor range noise (m, 1 sigma)"),
+        ParamDef("SIM_TGT_BRG_SD", REAL32, sensor_sigma_bearing_rad, 0.0, 1.0,
+                 "target sensor bearing noise (rad, 1 sigma)"),
+        ParamDef("SIM_TGT_RATE", REAL32, sensor_rate_hz, 0.0, 100.0,
+                 "target detection rate (Hz, 0 off)"),
+    ]
+
+
+def arduplane_params(
+    sysid: int,
+    cruise_airspeed_m_s: float,
+    sensor_sigma_range_m: float,
+    sensor_sigma_bearing_rad: float,
+    sensor_rate_hz: float,
+) -> list[ParamDef]:
+    """The ArduPlane table (names as on 4.5+/4.6 builds)."""
+    return [
+        ParamDef("FORMAT_VERSION", INT16, 13, 0, 32767, "parameter format version"),
+        ParamDef("SYSID_THISMAV", INT16, sysid, 1, 255, "MAVLink system id"),
+        ParamDef("SYSID_MYGCS", INT16, 255, 1, 255, "GCS system id"),
+        ParamDef("ROLL_LIMIT_DEG", REAL32, 45.0, 0.0, 90.0, "maximum bank (deg)"),
+        ParamDef("PTCH_LIM_MAX_DEG", REAL32, 20.0, 0.0, 90.0, "maximum pitch up (deg)"),
+        ParamDef("PTCH_LIM_MIN_DEG", REAL32, -25.0, -90.0, 0.0, "maximum pitch down (deg)"),
+        ParamDef("GUIDED_TIMEOUT", REAL32, 3.0, 0.0, 10.0,
+                 "external attitude target timeout in GUIDED (s)"),
+        ParamDef("AIRSPEED_CRUISE", REAL32, cruise_airspeed_m_s, 5.0, 100.0,
+                 "cruise airspeed (m/s)"),
+        ParamDef("AIRSPEED_MIN", INT16, 15, 5, 100, "minimum airspeed (m/s)"),
+        ParamDef("AIRSPEED_MAX", INT16, 35, 5, 100, "maximum airspeed (m/s)"),
+        ParamDef("WP_LOITER_RAD", INT16, 80, -32767, 32767,
+                 "loiter radius (m), negative for counter-clockwise"),
+        ParamDef("RTL_RADIUS", INT16, 0, -32767, 32767, "RTL loiter radius (m), 0 = WP_LOITER_RAD"),
+        ParamDef("ALT_HOLD_RTL", INT32, -1, -1, 10_000_000, "RTL altitude (cm), -1 = current"),
+        ParamDef("NAVL1_PERIOD", REAL32, 17.0, 1.0, 60.0, "L1 period (s)"),
+        ParamDef("NAVL1_DAMPING", REAL32, 0.75, 0.6, 1.0, "L1 damping ratio"),
+        ParamDef("STICK_MIXING", INT8, 1, 0, 3, "stick mixing in auto modes"),
+        ParamDef("FS_GCS_ENABL", INT8, 0, 0, 3, "GCS failsafe enable"),
+        ParamDef("THR_MAX", INT8, 100, 0, 100, "maximum throttle (%)"),
+        ParamDef("TRIM_THROTTLE", INT8, 45, 0, 100, "cruise throttle (%)"),
+        *_sim_params(sensor_sigma_range_m, sensor_sigma_bearing_rad, sensor_rate_hz),
+    ]
+
+
+def px4_params(
+    sysid: int,
+    cruise_airspeed_m_s: float,
+    sensor_sigma_range_m: float,
+    sensor_sigma_bearing_rad: float,
+    sensor_rate_hz: float,
+) -> list[ParamDef]:
+    """The PX4 fixed-wing table."""
+    return [
+        ParamDef("MAV_SYS_ID", INT32, sysid, 1, 250, "MAVLink system id"),
+        ParamDef("MAV_COMP_ID", INT32, 1, 1, 250, "MAVLink component id"),
+        ParamDef("FW_R_LIM", REAL32, 50.0, 35.0, 65.0, "maximum roll (deg)"),
+        ParamDef("FW_P_LIM_MAX", REAL32, 30.0, 0.0, 60.0, "maximum pitch (deg)"),
+        ParamDef("FW_P_LIM_MIN", REAL32, -30.0, -60.0, 0.0, "minimum pitch (deg)"),
+        ParamDef("FW_AIRSPD_TRIM", REAL32, cruise_airspeed_m_s, 0.5, 100.0,
+                 "trim (cruise) airspeed (m/s)"),
+        ParamDef("FW_AIRSPD_MIN", REAL32, 15.0, 0.5, 100.0, "minimum airspeed (m/s)"),
+        ParamDef("FW_AIRSPD_MAX", REAL32, 35.0, 0.5, 100.0, "maximum airspeed (m/s)"),
+        ParamDef("FW_THR_TRIM", REAL32, 0.6, 0.0, 1.0, "trim throttle"),
+        ParamDef("COM_OF_LOSS_T", REAL32, 1.0, 0.0, 60.0, "offboard loss timeout (s)"),
+        ParamDef("COM_OBL_RC_ACT", INT32, 0, 0, 7,
+                 "offboard loss action: 0 Position, 1 Altitude, 2 Manual, 3 Return, 4 Land, "
+                 "5 Hold, 6 Terminate, 7 Disarm"),
+        ParamDef("NAV_LOITER_RAD", REAL32, 80.0, 25.0, 1000.0, "loiter radius (m)"),
+        ParamDef("RTL_RETURN_ALT", REAL32, 60.0, 0.0, 1000.0, "return altitude above home (m)"),
+        ParamDef("NAV_DLL_ACT", INT32, 0, 0, 6, "data-link loss action"),
+        ParamDef("FW_L1_PERIOD", REAL32, 20.0, 7.0, 50.0, "L1 period (s)"),
+        ParamDef("FW_L1_DAMPING", REAL32, 0.75, 0.6, 0.9, "L1 damping"),
+        *_sim_params(sensor_sigma_range_m, sensor_sigma_bearing_rad, sensor_rate_hz),
+    ]

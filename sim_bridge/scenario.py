@@ -1,0 +1,217 @@
+"""Emulator scenarios: vehicles, ground target, sensor, wind and origin, from TOML or a preset.
+
+Frame: local NED about ``origin`` (which is also home); positions in metres,
+altitude above the origin. TOML files use degrees where people write them
+(``heading_deg``, ``lat_deg``); the dataclasses hold radians.
+
+TOML layout (every table and key optional; defaults are the ``loiter`` preset's)::
+
+    name = "my-scenario"
+    duration_s = 300.0
+    [origin]      lat_deg = 47.397742   lon_deg = 8.545594   alt_m = 488.0
+    [target]      preset = "paper-5.3"  id = 1
+    [target.params]                     # keyword arguments of the target preset
+    [sensor]      sigma_range_m = 20.0  sigma_bearing_rad = 0.01  rate_hz = 10.0
+                  max_range_m = inf     dropout_probability = 0.0  sigma_down_m = 5.0
+    [wind]        mean_north_m_s = 0.0  mean_east_m_s = 0.0
+                  gust_sigma_m_s = 0.0  gust_time_constant_s = 5.0
+    [[vehicles]]  north_m = 0.0  east_m = 0.0  alt_m = 100.0  heading_deg = 0.0
+                  airspeed_m_s = 25.0  mode = "LOITER"  loiter_radius_m = 80.0
+
+Presets: ``loiter`` (one vehicle loitering at 100 m, static target at
+(600, 600) m), ``paper-5.2`` (static target at (600, 600) m; UAV from the
+origin, paper section 5.2), ``paper-5.3`` (the section 5.3 weave from
+(200, 200) m), ``paper-5.4`` (three UAVs at (0, 0), (0, 100), (0, -100) m,
+1000 m, straight target from (200, 200) m, section 5.4), ``paper-5.1`` (the
+section 5.1 manoeuvring target).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from sim_bridge.autopilot.geo import GeoOrigin
+from sim_bridge.world.target import PRESETS as TARGET_PRESETS
+from sim_bridge.world.wind import WindModel
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleSpec:
+    """Initial state of one vehicle (airborne)."""
+
+    north_m: float = 0.0
+    east_m: float = 0.0
+    alt_m: float = 100.0
+    heading_rad: float = 0.0
+    airspeed_m_s: float = 25.0
+    mode: str = "LOITER"
+    loiter_radius_m: float = 80.0  # the autopilot's WP_LOITER_RAD / NAV_LOITER_RAD
+    loiter_ccw: bool = False
+
+    def __post_init__(self) -> None:
+        vals = (self.north_m, self.east_m, self.alt_m, self.heading_rad, self.airspeed_m_s,
+                self.loiter_radius_m)
+        if not all(math.isfinite(v) for v in vals):
+            raise ValueError("vehicle spec values must be finite")
+        if self.alt_m <= 0.0:
+            raise ValueError("vehicles start airborne: alt_m must be > 0")
+        if not 5.0 <= self.airspeed_m_s <= 100.0:
+            raise ValueError(f"airspeed_m_s {self.airspeed_m_s} not in [5, 100]")
+        if not 25.0 <= self.loiter_radius_m <= 1000.0:
+            raise ValueError(f"loiter_radius_m {self.loiter_radius_m} not in [25, 1000]")
+
+
+@dataclass(frozen=True, slots=True)
+class TargetSpec:
+    """Ground target: a preset of :mod:`sim_bridge.world.target` and its keyword arguments."""
+
+    preset: str = "static"
+    params: Mapping[str, Any] = field(default_factory=dict)
+    target_id: int = 1
+
+    def __post_init__(self) -> None:
+        if self.preset not in TARGET_PRESETS:
+            raise ValueError(f"unknown target preset {self.preset!r}; one of {TARGET_PRESETS}")
+        if not 0 <= self.target_id <= 255:
+            raise ValueError("target_id must fit in a uint8")
+
+
+@dataclass(frozen=True, slots=True)
+class SensorSpec:
+    """Range-bearing sensor (paper section 5.1 values by default)."""
+
+    sigma_range_m: float = 20.0
+    sigma_bearing_rad: float = 0.01
+    rate_hz: float = 10.0
+    max_range_m: float = math.inf
+    dropout_probability: float = 0.0
+    sigma_down_m: float = 5.0
+
+    def __post_init__(self) -> None:
+        if not (self.sigma_range_m >= 0 and self.sigma_bearing_rad >= 0
+                and self.sigma_down_m >= 0):
+            raise ValueError("sensor sigmas must be >= 0")
+        if not 0.0 <= self.rate_hz <= 100.0:
+            raise ValueError("sensor rate_hz must be in [0, 100] (0 = off)")
+        if not 0.0 <= self.dropout_probability < 1.0:
+            raise ValueError("dropout_probability must be in [0, 1)")
+
+
+@dataclass(frozen=True, slots=True)
+class Scenario:
+    """Everything the emulator needs to set up a run."""
+
+    name: str = "loiter"
+    origin: GeoOrigin = field(default_factory=GeoOrigin)
+    vehicles: tuple[VehicleSpec, ...] = (VehicleSpec(),)
+    target: TargetSpec = field(default_factory=lambda: TargetSpec("static"))
+    sensor: SensorSpec = field(default_factory=SensorSpec)
+    wind: WindModel = field(default_factory=WindModel)
+    duration_s: float = 300.0
+
+    def __post_init__(self) -> None:
+        if not self.vehicles:
+            raise ValueError("a scenario needs at least one vehicle")
+        if len(self.vehicles) > 250:
+            raise ValueError("at most 250 vehicles (one sysid each)")
+        if not self.duration_s > 0:
+            raise ValueError("duration_s must be > 0")
+
+    def with_vehicle_count(self, n: int) -> Scenario:
+        """The first ``n`` vehicles, or more: extra ones copy the last, 150 m further east.
+
+        Each extra vehicle also flies 10 m higher, so co-located loiters do not collide.
+        """
+        if n < 1:
+            raise ValueError("need at least one vehicle")
+        vs = list(self.vehicles[:n])
+        last = self.vehicles[-1]
+        for k in range(len(vs), n):
+            step = k - len(self.vehicles) + 1
+            vs.append(replace(last, east_m=last.east_m + 150.0 * step,
+                              alt_m=last.alt_m + 10.0 * step))
+        return replace(self, vehicles=tuple(vs))
+
+
+def _paper_vehicle(north_m: float = 0.0, east_m: float = 0.0) -> VehicleSpec:
+    return VehicleSpec(north_m=north_m, east_m=east_m, alt_m=1000.0, heading_rad=0.0,
+                       airspeed_m_s=25.0)
+
+
+PRESETS: dict[str, Scenario] = {
+    "loiter": Scenario(),
+    "paper-5.1": Scenario(name="paper-5.1", vehicles=(_paper_vehicle(),),
+                          target=TargetSpec("paper-5.1"), duration_s=400.0),
+    "paper-5.2": Scenario(name="paper-5.2", vehicles=(_paper_vehicle(),),
+                          target=TargetSpec("static", {"north_m": 600.0, "east_m": 600.0}),
+                          duration_s=300.0),
+    "paper-5.3": Scenario(name="paper-5.3", vehicles=(_paper_vehicle(),),
+                          target=TargetSpec("paper-5.3"), duration_s=500.0),
+    "paper-5.4": Scenario(
+        name="paper-5.4",
+        vehicles=(_paper_vehicle(0.0, 0.0), _paper_vehicle(0.0, 100.0),
+                  _paper_vehicle(0.0, -100.0)),
+        target=TargetSpec("straight", {"north_m": 200.0, "east_m": 200.0}),
+        duration_s=500.0),
+}
+
+
+def _table(data: Mapping[str, Any], key: str) -> dict[str, Any]:
+    value = data.get(key, {})
+    if not isinstance(value, Mapping):
+        raise ValueError(f"[{key}] must be a table")
+    return dict(value)
+
+
+def _only(keys: Mapping[str, Any], allowed: set[str], where: str) -> None:
+    unknown = set(keys) - allowed
+    if unknown:
+        raise ValueError(f"unknown keys in {where}: {sorted(unknown)}")
+
+
+def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
+    """Build a scenario from parsed TOML (see the module docstring for the layout)."""
+    _only(data, {"name", "duration_s", "origin", "target", "sensor", "wind", "vehicles"},
+          "scenario")
+    base = Scenario()
+    origin_d = _table(data, "origin")
+    _only(origin_d, {"lat_deg", "lon_deg", "alt_m"}, "[origin]")
+    target_d = _table(data, "target")
+    _only(target_d, {"preset", "id", "params"}, "[target]")
+    sensor_d = _table(data, "sensor")
+    _only(sensor_d, set(SensorSpec.__dataclass_fields__), "[sensor]")
+    wind_d = _table(data, "wind")
+    vehicles = []
+    for i, v in enumerate(data.get("vehicles", [{}])):
+        v = dict(v)
+        _only(v, {"north_m", "east_m", "alt_m", "heading_deg", "airspeed_m_s", "mode",
+                  "loiter_radius_m", "loiter_ccw"}, f"[[vehicles]] #{i + 1}")
+        heading = math.radians(float(v.pop("heading_deg", 0.0)))
+        vehicles.append(VehicleSpec(heading_rad=heading, **v))
+    return Scenario(
+        name=str(data.get("name", "custom")),
+        origin=GeoOrigin(**{k: float(x) for k, x in origin_d.items()}),
+        vehicles=tuple(vehicles),
+        target=TargetSpec(str(target_d.get("preset", base.target.preset)),
+                          dict(target_d.get("params", {})), int(target_d.get("id", 1))),
+        sensor=SensorSpec(**{k: float(x) for k, x in sensor_d.items()}),
+        wind=WindModel(**{k: float(x) for k, x in wind_d.items()}),
+        duration_s=float(data.get("duration_s", base.duration_s)),
+    )
+
+
+def load_scenario(preset_or_path: str | Path) -> Scenario:
+    """A preset by name, or a TOML file."""
+    key = str(preset_or_path)
+    if key in PRESETS:
+        return PRESETS[key]
+    path = Path(key)
+    if not path.is_file():
+        raise ValueError(f"{key!r} is neither a preset ({', '.join(PRESETS)}) nor a file")
+    with path.open("rb") as f:
+        return scenario_from_dict(tomllib.load(f))

@@ -1,0 +1,291 @@
+"""MAVLink links of the emulator: asyncio UDP (listen or send) and TCP (listen), codec per peer.
+
+pymavlink's codec only (never ``mavutil``'s blocking connections): each peer
+gets its own parser (``robust_parsing = True``) and its own encoder per source
+component, because sequence numbers and signing state are per peer and per
+component. A datagram is parsed with ``parse_buffer(data) or ()``.
+
+Addressing:
+
+- ``udpin://HOST:PORT``: bind and learn peers from the datagrams they send (as
+  ArduPilot SITL and PX4 do); telemetry goes to every peer heard so far (at
+  most ``MAX_PEERS``, the longest-silent evicted first). Port 0 binds an
+  ephemeral port; ``local_address`` reports it.
+- ``udpout://HOST:PORT``: send to that address from an ephemeral port; replies
+  from anywhere are accepted and answered.
+- ``tcpin://HOST:PORT``: a TCP server, each connection a peer.
+
+Bad input (random bytes, truncated frames, wrong CRCs, unknown message ids) is
+counted in :class:`LinkStats` and otherwise ignored.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from typing import Any, cast
+from urllib.parse import urlsplit
+
+from tracking_dialect import mavlink
+
+log = logging.getLogger(__name__)
+
+MAX_PEERS = 8
+
+Outgoing = tuple[int, Any]
+MessageSink = Callable[[list[Any], "Peer"], None]
+
+
+@dataclass(frozen=True, slots=True)
+class LinkSpec:
+    """Where a link listens or sends: ``kind`` udpin | udpout | tcpin."""
+
+    kind: str
+    host: str
+    port: int
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("udpin", "udpout", "tcpin"):
+            raise ValueError(f"link kind must be udpin, udpout or tcpin, got {self.kind!r}")
+        if not 0 <= self.port <= 65535:
+            raise ValueError(f"port {self.port} out of range")
+        if self.kind == "udpout" and self.port == 0:
+            raise ValueError("udpout needs a port")
+
+    @classmethod
+    def parse(cls, url: str) -> LinkSpec:
+        """``udpin://0.0.0.0:14550``, ``udpout://127.0.0.1:14550``, ``tcpin://:5760``."""
+        parts = urlsplit(url)
+        if not parts.scheme or (parts.port is None and ":" not in parts.netloc):
+            raise ValueError(f"expected SCHEME://HOST:PORT, got {url!r}")
+        host = parts.hostname or ("0.0.0.0" if parts.scheme != "udpout" else "127.0.0.1")
+        return cls(parts.scheme, host, parts.port or 0)
+
+    def with_offset(self, offset: int) -> LinkSpec:
+        """The spec of vehicle ``offset + 1`` (PORT + i - 1); port 0 stays ephemeral."""
+        return LinkSpec(self.kind, self.host, self.port + offset if self.port else 0)
+
+    def url(self) -> str:
+        return f"{self.kind}://{self.host}:{self.port}"
+
+
+@dataclass(slots=True)
+class LinkStats:
+    """Receive and send counters of one link."""
+
+    datagrams_in: int = 0
+    bytes_in: int = 0
+    messages_in: int = 0
+    bad_frames: int = 0  # CRC errors, truncated or garbled frames, unknown ids
+    unknown_ids: int = 0
+    crc_errors: int = 0
+    parse_exceptions: int = 0
+    messages_out: int = 0
+    send_errors: int = 0
+
+
+class Peer:
+    """A remote endpoint: its parser and our encoders (one per source component)."""
+
+    def __init__(self, addr: Any, sysid: int, send_raw: Callable[[bytes, Any], None]) -> None:
+        self.addr = addr
+        self.sysid = sysid
+        self.rx = mavlink.MAVLink(None, 0, 0)
+        self.rx.robust_parsing = True
+        self._tx: dict[int, Any] = {}
+        self._send_raw = send_raw
+        self.last_rx_s = 0.0
+
+    def encoder(self, compid: int) -> Any:
+        enc = self._tx.get(compid)
+        if enc is None:
+            enc = self._tx[compid] = mavlink.MAVLink(None, self.sysid, compid)
+        return enc
+
+    def send(self, compid: int, msg: Any) -> None:
+        self._send_raw(msg.pack(self.encoder(compid)), self.addr)
+
+
+def parse_into(peer: Peer, data: bytes, stats: LinkStats) -> list[Any]:
+    """Decode ``data`` with the peer's parser; count good and bad frames."""
+    stats.bytes_in += len(data)
+    try:
+        msgs = peer.rx.parse_buffer(data) or ()
+    except Exception:  # the codec must never take the emulator down
+        stats.parse_exceptions += 1
+        stats.bad_frames += 1
+        log.debug("parse exception", exc_info=True)
+        return []
+    good = []
+    for m in msgs:
+        if m.get_type() == "BAD_DATA":
+            stats.bad_frames += 1
+            reason = str(getattr(m, "reason", ""))
+            if "unknown MAVLink message ID" in reason:
+                stats.unknown_ids += 1
+            elif "CRC" in reason.upper():
+                stats.crc_errors += 1
+        else:
+            good.append(m)
+    stats.messages_in += len(good)
+    return good
+
+
+class UdpLink(asyncio.DatagramProtocol):
+    """One vehicle's UDP socket (udpin or udpout)."""
+
+    def __init__(self, spec: LinkSpec, sysid: int, sink: MessageSink,
+                 now_s: Callable[[], float]) -> None:
+        self.spec = spec
+        self.sysid = sysid
+        self.sink = sink
+        self.now_s = now_s
+        self.stats = LinkStats()
+        self.peers: dict[Any, Peer] = {}
+        self.transport: asyncio.DatagramTransport | None = None
+
+    @classmethod
+    async def open(cls, spec: LinkSpec, sysid: int, sink: MessageSink,
+                   now_s: Callable[[], float]) -> UdpLink:
+        loop = asyncio.get_running_loop()
+        link = cls(spec, sysid, sink, now_s)
+        if spec.kind == "udpin":
+            await loop.create_datagram_endpoint(lambda: link, local_addr=(spec.host, spec.port))
+        else:
+            await loop.create_datagram_endpoint(lambda: link, local_addr=("0.0.0.0", 0))
+            remote = (spec.host, spec.port)
+            link.peers[remote] = Peer(remote, sysid, link._send_raw)
+        return link
+
+    @property
+    def local_address(self) -> tuple[str, int]:
+        assert self.transport is not None
+        host, port = self.transport.get_extra_info("sockname")[:2]
+        return str(host), int(port)
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = cast(asyncio.DatagramTransport, transport)
+
+    def datagram_received(self, data: bytes, addr: Any) -> None:
+        self.stats.datagrams_in += 1
+        peer = self.peers.get(addr)
+        if peer is None:
+            if len(self.peers) >= MAX_PEERS:
+                oldest = min(self.peers.values(), key=lambda p: p.last_rx_s)
+                del self.peers[oldest.addr]
+            peer = self.peers[addr] = Peer(addr, self.sysid, self._send_raw)
+        peer.last_rx_s = self.now_s()
+        msgs = parse_into(peer, data, self.stats)
+        if msgs:
+            self.sink(msgs, peer)
+
+    def error_received(self, exc: Exception) -> None:
+        # ICMP port unreachable when nobody listens yet on a udpout address: keep going.
+        self.stats.send_errors += 1
+
+    def _send_raw(self, data: bytes, addr: Any) -> None:
+        if self.transport is None or self.transport.is_closing():
+            return
+        try:
+            self.transport.sendto(data, addr)
+            self.stats.messages_out += 1
+        except OSError:
+            self.stats.send_errors += 1
+
+    def broadcast(self, outgoing: Iterable[Outgoing]) -> None:
+        peers = list(self.peers.values())
+        if not peers:
+            return
+        for compid, msg in outgoing:
+            for peer in peers:
+                peer.send(compid, msg)
+
+    def reply(self, peer: Peer, outgoing: Iterable[Outgoing]) -> None:
+        """Command replies go to every peer, as an autopilot broadcasts its ACKs on a link."""
+        del peer
+        self.broadcast(outgoing)
+
+    def close(self) -> None:
+        if self.transport is not None:
+            self.transport.close()
+
+
+class TcpLink:
+    """A TCP server for one vehicle; each accepted connection is a peer."""
+
+    def __init__(self, spec: LinkSpec, sysid: int, sink: MessageSink,
+                 now_s: Callable[[], float]) -> None:
+        self.spec = spec
+        self.sysid = sysid
+        self.sink = sink
+        self.now_s = now_s
+        self.stats = LinkStats()
+        self.peers: dict[Any, Peer] = {}
+        self._writers: dict[Any, asyncio.StreamWriter] = {}
+        self._server: asyncio.Server | None = None
+
+    @classmethod
+    async def open(cls, spec: LinkSpec, sysid: int, sink: MessageSink,
+                   now_s: Callable[[], float]) -> TcpLink:
+        link = cls(spec, sysid, sink, now_s)
+        link._server = await asyncio.start_server(link._serve, spec.host, spec.port)
+        return link
+
+    @property
+    def local_address(self) -> tuple[str, int]:
+        assert self._server is not None
+        host, port = self._server.sockets[0].getsockname()[:2]
+        return str(host), int(port)
+
+    async def _serve(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        addr = writer.get_extra_info("peername")
+        peer = self.peers[addr] = Peer(addr, self.sysid, self._send_raw)
+        self._writers[addr] = writer
+        try:
+            while data := await reader.read(4096):
+                self.stats.datagrams_in += 1
+                peer.last_rx_s = self.now_s()
+                msgs = parse_into(peer, data, self.stats)
+                if msgs:
+                    self.sink(msgs, peer)
+        except (ConnectionError, asyncio.IncompleteReadError):
+            pass
+        finally:
+            self.peers.pop(addr, None)
+            self._writers.pop(addr, None)
+            writer.close()
+
+    def _send_raw(self, data: bytes, addr: Any) -> None:
+        writer = self._writers.get(addr)
+        if writer is None or writer.is_closing():
+            return
+        writer.write(data)
+        self.stats.messages_out += 1
+
+    def broadcast(self, outgoing: Iterable[Outgoing]) -> None:
+        peers = list(self.peers.values())
+        for compid, msg in outgoing:
+            for peer in peers:
+                peer.send(compid, msg)
+
+    def reply(self, peer: Peer, outgoing: Iterable[Outgoing]) -> None:
+        del peer
+        self.broadcast(outgoing)
+
+    def close(self) -> None:
+        for w in list(self._writers.values()):
+            w.close()
+        if self._server is not None:
+            self._server.close()
+
+
+Link = UdpLink | TcpLink
+
+
+async def open_link(spec: LinkSpec, sysid: int, sink: MessageSink,
+                    now_s: Callable[[], float]) -> Link:
+    if spec.kind == "tcpin":
+        return await TcpLink.open(spec, sysid, sink, now_s)
+    return await UdpLink.open(spec, sysid, sink, now_s)
