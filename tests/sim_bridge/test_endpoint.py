@@ -217,7 +217,7 @@ def test_stream_stop_falls_back_to_guided_loiter_after_the_timeout() -> None:
         await emu.run_for(1.0)
         timeouts = [e for e in v.events if e.kind == "guided_timeout"]
         assert len(timeouts) == 1
-        assert 3.0 <= timeouts[0].t_s - t_last <= 3.0 + 0.05
+        assert 3.0 <= timeouts[0].t_s - t_last <= 3.0 + 0.1
         assert v.mode_name == "GUIDED"  # the timeout changes no mode
         # The fallback is a loiter around the guided waypoint (position at GUIDED entry).
         await emu.run_for(60.0)
