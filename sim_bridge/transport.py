@@ -108,8 +108,19 @@ class Peer:
         self._send_raw(msg.pack(self.encoder(compid)), self.addr)
 
 
-def parse_into(peer: Peer, data: bytes, stats: LinkStats) -> list[Any]:
-    """Decode ``data`` with the peer's parser; count good and bad frames."""
+def _reset_parser(rx: Any) -> None:
+    rx.buf = bytearray()
+    rx.buf_index = 0
+    rx.expected_length = mavlink.HEADER_LEN_V1 + 2
+    rx.have_prefix_error = False
+
+
+def parse_into(peer: Peer, data: bytes, stats: LinkStats, datagram: bool = True) -> list[Any]:
+    """Decode ``data`` with the peer's parser; count good and bad frames.
+
+    A datagram holds whole frames, so bytes left over at its end are a truncated
+    frame: counted and dropped, so they cannot swallow the next datagram's frame.
+    """
     stats.bytes_in += len(data)
     try:
         msgs = peer.rx.parse_buffer(data) or ()
@@ -117,15 +128,20 @@ def parse_into(peer: Peer, data: bytes, stats: LinkStats) -> list[Any]:
         stats.parse_exceptions += 1
         stats.bad_frames += 1
         log.debug("parse exception", exc_info=True)
+        _reset_parser(peer.rx)
         return []
+    if datagram and peer.rx.buf_len() > 0:
+        stats.bad_frames += 1
+        _reset_parser(peer.rx)
     good = []
     for m in msgs:
-        if m.get_type() == "BAD_DATA":
+        if m.get_type().startswith("UNKNOWN_"):
+            stats.bad_frames += 1
+            stats.unknown_ids += 1
+        elif m.get_type() == "BAD_DATA":
             stats.bad_frames += 1
             reason = str(getattr(m, "reason", ""))
-            if "unknown MAVLink message ID" in reason:
-                stats.unknown_ids += 1
-            elif "CRC" in reason.upper():
+            if "CRC" in reason.upper():
                 stats.crc_errors += 1
         else:
             good.append(m)
@@ -247,7 +263,7 @@ class TcpLink:
             while data := await reader.read(4096):
                 self.stats.datagrams_in += 1
                 peer.last_rx_s = self.now_s()
-                msgs = parse_into(peer, data, self.stats)
+                msgs = parse_into(peer, data, self.stats, datagram=False)
                 if msgs:
                     self.sink(msgs, peer)
         except (ConnectionError, asyncio.IncompleteReadError):

@@ -98,6 +98,13 @@ def _wrap(angle_rad: float) -> float:
     return math.atan2(math.sin(angle_rad), math.cos(angle_rad))
 
 
+def float_to_int(value: float, default: int = -1) -> int:
+    """A command parameter as an integer; NaN, inf and out-of-range give ``default``."""
+    if not math.isfinite(value) or abs(value) > 2**53:
+        return default
+    return int(value)
+
+
 @dataclass(frozen=True, slots=True)
 class LoiterSpec:
     """A loiter circle: centre (NED), radius, direction (+1 CW, -1 CCW), altitude above home."""
@@ -380,12 +387,12 @@ class Autopilot:
     def do_set_mode(self, base_mode: float, custom: float, sub: float, t_s: float,
                     state: AircraftState) -> int:
         """MAV_CMD_DO_SET_MODE / SET_MODE: custom mode number (ArduPlane) or main/sub (PX4)."""
-        if not int(base_mode) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+        if not float_to_int(base_mode, 0) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return mavlink.MAV_RESULT_UNSUPPORTED
         if self.personality == "ardupilot":
-            name = modes.ARDUPLANE_MODE_NAMES.get(int(custom))
+            name = modes.ARDUPLANE_MODE_NAMES.get(float_to_int(custom))
         else:
-            name = modes.px4_mode_from_command(int(custom), int(sub))
+            name = modes.px4_mode_from_command(float_to_int(custom), float_to_int(sub, 0))
         if name is None:
             return mavlink.MAV_RESULT_FAILED
         return self.set_mode(name, t_s, state)
@@ -427,8 +434,7 @@ class Autopilot:
         """MAV_CMD_DO_REPOSITION, already converted to local NED."""
         if not (math.isfinite(north_m) and math.isfinite(east_m)):
             return mavlink.MAV_RESULT_DENIED
-        change_mode = bool(int(flags) & mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE) \
-            if math.isfinite(flags) else False
+        change_mode = bool(float_to_int(flags, 0) & mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE)
         default_r, default_dir = self._loiter_radius()
         direction = -1 if (math.isfinite(ccw) and ccw != 0.0) else 1
         if not (math.isfinite(radius_m) and radius_m > 0.0):

@@ -34,7 +34,7 @@ import math
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from sim_bridge.autopilot.core import Autopilot, LoiterSpec, Personality
+from sim_bridge.autopilot.core import Autopilot, LoiterSpec, Personality, float_to_int
 from sim_bridge.autopilot.geo import GeoOrigin
 from sim_bridge.autopilot.params import (
     ParamTable,
@@ -237,17 +237,17 @@ class SimVehicle:
         if cmd == C.MAV_CMD_GET_HOME_POSITION:
             return C.MAV_RESULT_ACCEPTED, self._now(C.MAVLINK_MSG_ID_HOME_POSITION, t_s)
         if cmd == C.MAV_CMD_REQUEST_MESSAGE:
-            msg_id = int(p[0]) if math.isfinite(p[0]) else -1
+            msg_id = float_to_int(p[0])
             if self.telemetry.can_build(msg_id):
                 return C.MAV_RESULT_ACCEPTED, self._now(msg_id, t_s)
             return (C.MAV_RESULT_FAILED if self.personality == "ardupilot"
                     else C.MAV_RESULT_UNSUPPORTED), []
         if cmd == C.MAV_CMD_SET_MESSAGE_INTERVAL:
-            msg_id = int(p[0]) if math.isfinite(p[0]) else -1
+            msg_id = float_to_int(p[0])
             ok = self.streams.set_interval_us(msg_id, p[1], t_s)
             return (C.MAV_RESULT_ACCEPTED if ok else C.MAV_RESULT_DENIED), []
         if cmd == C.MAV_CMD_GET_MESSAGE_INTERVAL:
-            msg_id = int(p[0]) if math.isfinite(p[0]) else -1
+            msg_id = float_to_int(p[0])
             reply = self.telemetry._enc.message_interval_encode(
                 msg_id, self.streams.interval_us(msg_id))
             return C.MAV_RESULT_ACCEPTED, [(AUTOPILOT_COMPID, reply)]
