@@ -68,12 +68,13 @@ class MavClient(asyncio.DatagramProtocol):
 
     async def wait(self, predicate: Callable[[Any], bool], timeout_s: float = 5.0,
                    since_s: float | None = None) -> Any | None:
-        """First message (received after ``since_s``) matching ``predicate``, or None."""
-        start = self.emu.clock.now_s() if since_s is None else since_s
+        """First matching message received after this call (or at/after ``since_s``)."""
+        first = len(self.received) if since_s is None else 0
+        start = -1.0 if since_s is None else since_s
         found: list[Any] = []
 
         def check() -> bool:
-            for t, m in self.received:
+            for t, m in self.received[first:]:
                 if t >= start and predicate(m):
                     found.append(m)
                     return True
