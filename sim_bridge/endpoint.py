@@ -213,8 +213,11 @@ class Emulator:
 
     def _make_vehicle(self, sysid: int, spec: VehicleSpec) -> EmulatedVehicle:
         cfg, sc = self.config, self.scenario
+        # Starting on the loiter circle, the aircraft starts in its steady turn too.
+        bank = (math.atan(spec.airspeed_m_s**2 / (9.80665 * spec.loiter_radius_m))
+                * (-1.0 if spec.loiter_ccw else 1.0)) if spec.mode == "LOITER" else 0.0
         state = AircraftState(0.0, spec.north_m, spec.east_m, spec.alt_m, spec.heading_rad,
-                              spec.airspeed_m_s)
+                              spec.airspeed_m_s, bank_rad=bank)
         overrides: dict[str, float] = {}
         if cfg.personality == "ardupilot":
             overrides["WP_LOITER_RAD"] = -spec.loiter_radius_m if spec.loiter_ccw \

@@ -1,0 +1,134 @@
+"""``sim-bridge``: run the MAVLink fixed-wing emulator from the command line.
+
+Examples::
+
+    sim-bridge                                        # one ArduPlane loitering, udpin :14550
+    sim-bridge --scenario paper-5.4 --personality px4 --listen udpin://0.0.0.0:14540
+    sim-bridge --scenario my.toml --vehicles 3 --connect udpout://127.0.0.1:14550 \\
+        --speedup 10 --duration 600 --truth out/truth.jsonl
+
+Vehicle i (1-based) is MAVLink system i, on PORT + i - 1 (listen, and connect
+unless --connect-same-port). On start, one line per vehicle is printed:
+``vehicle 1 sysid 1 udpin://127.0.0.1:14550`` (the bound address).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import logging
+import signal
+import sys
+from collections.abc import Sequence
+
+from sim_bridge.endpoint import Emulator, EmulatorConfig
+from sim_bridge.scenario import PRESETS, load_scenario
+
+
+def _param(text: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+    try:
+        return name.strip().upper(), float(value)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"{name}: {value!r} is not a number") from exc
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="sim-bridge",
+        description="A pure-Python MAVLink fixed-wing emulator (ArduPlane or PX4 personality) "
+                    "with a ground target, a range-bearing target sensor and wind.",
+        epilog="Vehicle i is MAVLink system i: autopilot component 1, target sensor component "
+               "100 (TARGET_RELATIVE detections). Stamps come from simulated time.")
+    p.add_argument("--scenario", default="loiter", metavar="PRESET_OR_FILE",
+                   help=f"a preset ({', '.join(PRESETS)}) or a TOML scenario file "
+                        "(default: loiter)")
+    p.add_argument("--personality", choices=("ardupilot", "px4"), default="ardupilot",
+                   help="autopilot to mimic: ArduPlane or PX4 (default: ardupilot)")
+    p.add_argument("--vehicles", type=int, default=None, metavar="N",
+                   help="number of vehicles (default: the scenario's); extra ones copy the "
+                        "last, 150 m east and 10 m higher each")
+    p.add_argument("--listen", default=None, metavar="udpin://HOST:PORT",
+                   help="listen for clients (udpin://, or tcpin://); vehicle i on PORT + i - 1 "
+                        "(default udpin://0.0.0.0:14550 when --connect is not given)")
+    p.add_argument("--connect", default=None, metavar="udpout://HOST:PORT",
+                   help="send to a client listening there; vehicle i to PORT + i - 1")
+    p.add_argument("--connect-same-port", action="store_true",
+                   help="with --connect, send every vehicle to PORT (one GCS for all)")
+    p.add_argument("--speedup", type=float, default=1.0, metavar="X",
+                   help="simulated seconds per wall second (default 1: real time)")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="stop after S simulated seconds (default: run until interrupted)")
+    p.add_argument("--truth", default=None, metavar="PATH",
+                   help="write the JSONL truth log of vehicles, target, detections and events")
+    p.add_argument("--truth-rate", type=float, default=10.0, metavar="HZ",
+                   help="state records per simulated second in the truth log (default 10)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the sensor noise and wind gusts (default 0)")
+    p.add_argument("--param", action="append", type=_param, default=[], metavar="NAME=VALUE",
+                   help="set an autopilot parameter at start (repeatable), e.g. "
+                        "GUIDED_TIMEOUT=2 or COM_OBL_RC_ACT=3")
+    p.add_argument("--physics-rate", type=float, default=50.0, metavar="HZ",
+                   help="simulation steps per simulated second (default 50)")
+    p.add_argument("--log-level", default="WARNING",
+                   choices=("DEBUG", "INFO", "WARNING", "ERROR"), help="logging level")
+    return p
+
+
+async def _serve(emulator: Emulator, duration_s: float | None) -> int:
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        with contextlib.suppress(NotImplementedError, RuntimeError):
+            loop.add_signal_handler(sig, stop.set)
+    async with emulator as emu:
+        for sysid, handle in emu.vehicles.items():
+            for link in handle.links:
+                host, port = link.local_address
+                print(f"vehicle {sysid} sysid {sysid} {link.spec.kind}://{host}:{port}"
+                      + (f" -> {link.spec.host}:{link.spec.port}"
+                         if link.spec.kind == "udpout" else ""), flush=True)
+        runner = asyncio.create_task(
+            emu.run_for(duration_s) if duration_s is not None else stop.wait())
+        stopper = asyncio.create_task(stop.wait())
+        await asyncio.wait({runner, stopper}, return_when=asyncio.FIRST_COMPLETED)
+        for task in (runner, stopper):
+            task.cancel()
+        s = emu.stats
+        print(f"stopped at t={s.sim_time_s:.1f} s: {s.messages_in} messages in, "
+              f"{s.bad_frames} bad frames, {s.messages_out} out", flush=True)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=args.log_level, format="%(levelname)s %(name)s: %(message)s")
+    listen = args.listen
+    if listen is None and args.connect is None:
+        listen = "udpin://0.0.0.0:14550"
+    try:
+        scenario = load_scenario(args.scenario)
+        config = EmulatorConfig(
+            scenario=scenario, personality=args.personality, vehicles=args.vehicles,
+            speedup=args.speedup, listen=listen, connect=args.connect,
+            connect_same_port=args.connect_same_port, seed=args.seed, params=dict(args.param),
+            truth_path=args.truth, truth_rate_hz=args.truth_rate,
+            physics_rate_hz=args.physics_rate)
+        if args.duration is not None and not args.duration > 0:
+            raise ValueError("--duration must be > 0")
+        emulator = Emulator(config)
+    except (ValueError, OSError) as exc:
+        print(f"sim-bridge: {exc}", file=sys.stderr)
+        return 2
+    try:
+        return asyncio.run(_serve(emulator, args.duration))
+    except OSError as exc:
+        print(f"sim-bridge: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
