@@ -1,0 +1,113 @@
+"""MAVSDK (4.x, the in-process binding) accepts the emulator as a vehicle.
+
+MAVSDK runs its own threads and wall-clock timeouts (heartbeat ~3 s), so these
+tests run at speedup 2: fast, but with heartbeats well inside MAVSDK's window.
+Telemetry is matched against the truth log by simulated arrival time.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import bisect
+import math
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+mavsdk_asyncio = pytest.importorskip("mavsdk.asyncio")
+from mavsdk.asyncio.plugins.offboard import OffboardAsync  # noqa: E402
+from mavsdk.asyncio.plugins.telemetry import TelemetryAsync  # noqa: E402
+from mavsdk.plugins.offboard import Attitude  # noqa: E402
+from mavsdk.plugins.telemetry import FlightMode  # noqa: E402
+
+from sim_bridge.endpoint import Emulator, EmulatorConfig  # noqa: E402
+from sim_bridge.truth import read_truth  # noqa: E402
+
+
+async def _connect(emu: Emulator) -> tuple[Any, Any]:
+    _host, port = emu.address(1)
+    cfg = mavsdk_asyncio.Configuration.create_with_component_type(
+        mavsdk_asyncio.ComponentType.GROUND_STATION)
+    m = mavsdk_asyncio.Mavsdk(cfg)
+    await m.add_any_connection(f"udpout://127.0.0.1:{port}")
+    system = await m.first_autopilot(timeout_s=10.0)
+    assert system is not None, "MAVSDK found no autopilot"
+    return m, system
+
+
+async def _collect(gen: Any, emu: Emulator, n: int) -> list[tuple[float, Any]]:
+    out = []
+    async for item in gen:
+        out.append((emu.clock.now_s(), item))
+        if len(out) >= n:
+            break
+    await gen.aclose()
+    return out
+
+
+def _truth_at(states: list[dict[str, Any]], t_s: float) -> dict[str, Any]:
+    """Truth of vehicle 1 at the last record not after ``t_s``."""
+    times = [s["t_s"] for s in states]
+    i = max(0, bisect.bisect_right(times, t_s + 1e-9) - 1)
+    v: dict[str, Any] = states[i]["vehicles"][0]
+    return v
+
+
+def test_mavsdk_finds_the_autopilot_and_reads_position_and_attitude(tmp_path: Path) -> None:
+    truth_path = tmp_path / "truth.jsonl"
+
+    async def main() -> tuple[list[tuple[float, Any]], list[tuple[float, Any]], Any]:
+        config = EmulatorConfig(speedup=2.0, truth_path=str(truth_path), truth_rate_hz=50.0)
+        async with Emulator(config) as emu:
+            m, system = await _connect(emu)
+            try:
+                assert await system.get_system_id() == 1
+                assert {1, 100} <= set(await system.component_ids())
+                tel = TelemetryAsync(system)
+                positions = await _collect(tel.subscribe_position(), emu, 20)
+                attitudes = await _collect(tel.subscribe_attitude_euler(), emu, 20)
+                modes = await _collect(tel.subscribe_flight_mode(), emu, 1)
+                home = await _collect(tel.subscribe_home(), emu, 1)
+                assert abs(home[0][1].latitude_deg - emu.scenario.origin.lat_deg) < 1e-6
+            finally:
+                m.destroy()
+        return positions, attitudes, modes[0][1]
+
+    positions, attitudes, mode = asyncio.run(main())
+    assert mode == FlightMode.HOLD  # what MAVSDK calls ArduPlane's LOITER
+    states = [r for r in read_truth(truth_path) if r["kind"] == "state"]
+    for t, pos in positions:
+        v = _truth_at(states, t)
+        # Metres between MAVSDK's position and the truth (1e-7 deg resolution on the wire).
+        dn = (pos.latitude_deg - v["lat_deg"]) * 111_200.0
+        de = (pos.longitude_deg - v["lon_deg"]) * 111_200.0 * math.cos(math.radians(v["lat_deg"]))
+        assert math.hypot(dn, de) < 3.0, (t, dn, de)
+        assert abs(pos.relative_altitude_m - v["alt_m"]) < 0.1
+    for t, att in attitudes:
+        v = _truth_at(states, t)
+        assert abs(att.roll_deg - math.degrees(v["roll_rad"])) < 1.0
+        yaw_err = math.remainder(att.yaw_deg - math.degrees(v["heading_rad"]), 360.0)
+        assert abs(yaw_err) < 3.0
+
+
+def test_mavsdk_offboard_attitude_against_the_px4_personality() -> None:
+    async def main() -> tuple[str, float]:
+        async with Emulator(EmulatorConfig(personality="px4", speedup=2.0)) as emu:
+            m, system = await _connect(emu)
+            try:
+                off = OffboardAsync(system)
+                await off.set_attitude(Attitude(-15.0, 0.0, 0.0, 0.6))
+                await emu.run_for(0.5)  # MAVSDK streams the set-point before the switch
+                await off.start()
+                await emu.run_for(4.0)
+                mode = emu.vehicles[1].mode_name
+                bank = math.degrees(emu.vehicles[1].state.bank_rad)
+                await off.stop()
+            finally:
+                m.destroy()
+        return mode, bank
+
+    mode, bank = asyncio.run(main())
+    assert mode == "OFFBOARD"
+    assert abs(bank + 15.0) < 1.0
