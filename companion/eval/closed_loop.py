@@ -135,7 +135,7 @@ def _truth_kinematics(truth: TargetTruth) -> TargetKinematics:
                             truth.vel_east_m_s, truth.turn_rate_rad_s)
 
 
-class _EstimatorLoop:
+class EstimatorLoop:
     """Predict/update bookkeeping around a registry estimator.
 
     The filter runs at the detection rate (predict to the detection's time, then
@@ -194,7 +194,7 @@ def run(config: ClosedLoopConfig) -> ClosedLoopResult:
     ac = AircraftState(t0, cfg.own_north_m, cfg.own_east_m, cfg.alt_m, cfg.own_heading_rad,
                        cfg.airspeed_m_s, wind_north_m_s=wind_ne_m_s(cfg.wind, gust)[0],
                        wind_east_m_s=wind_ne_m_s(cfg.wind, gust)[1])
-    estimator = None if cfg.estimator == "truth" else _EstimatorLoop(cfg.estimator,
+    estimator = None if cfg.estimator == "truth" else EstimatorLoop(cfg.estimator,
                                                                       cfg.track_init, init_rng)
     sensor = None
     if estimator is not None:

@@ -1,1 +1,33 @@
-"""coordination (see the module docstrings)."""
+"""N-UAV phase separation: the paper's law (eqs. 35, 37) and a ring consensus through airspeed.
+
+See :mod:`companion.core.coordination.phase` for frames, equations and the
+handling of stale peers.
+"""
+
+from companion.core.coordination.phase import (
+    CoordinationGains,
+    ImprovedPhaseOutput,
+    PaperPhaseOutput,
+    PeerReport,
+    airspeed_for_relative_speed,
+    fresh_peers,
+    improved_airspeed,
+    paper_phase_accel,
+    phase_rad,
+    ring_gaps,
+    ring_phase_errors_rad,
+)
+
+__all__ = [
+    "CoordinationGains",
+    "ImprovedPhaseOutput",
+    "PaperPhaseOutput",
+    "PeerReport",
+    "airspeed_for_relative_speed",
+    "fresh_peers",
+    "improved_airspeed",
+    "paper_phase_accel",
+    "phase_rad",
+    "ring_gaps",
+    "ring_phase_errors_rad",
+]

@@ -1,0 +1,124 @@
+"""Phase-separation laws: ring geometry, stale peers, and bounded commands for any peer input."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from companion.core.coordination import (
+    CoordinationGains,
+    PeerReport,
+    airspeed_for_relative_speed,
+    fresh_peers,
+    improved_airspeed,
+    paper_phase_accel,
+    ring_gaps,
+    ring_phase_errors_rad,
+)
+from companion.core.geometry import TWO_PI
+
+G = CoordinationGains()
+anything = st.floats(allow_nan=True, allow_infinity=True)
+angle = st.floats(-10.0, 10.0)
+
+
+@given(st.lists(angle, min_size=2, max_size=8), angle)
+def test_ring_errors_are_wrapped_and_sum_to_zero(phases: list[float], shift: float) -> None:
+    errs = ring_phase_errors_rad(phases)
+    n = len(phases)
+    assert len(errs) == n
+    assert all(-TWO_PI / n - 1e-9 <= e <= TWO_PI - TWO_PI / n + 1e-9 for e in errs)
+    assert sum(errs) == pytest.approx(0.0, abs=1e-9)
+    # Rotating every phase (including through +-pi) changes nothing.
+    shifted = sorted(ring_phase_errors_rad([p + shift for p in phases]))
+    assert shifted == pytest.approx(sorted(errs), abs=1e-9)
+
+
+def test_equal_spacing_has_zero_error_and_equal_gaps() -> None:
+    phases = [0.3 + k * TWO_PI / 5 for k in range(5)]
+    assert ring_phase_errors_rad(phases) == pytest.approx([0.0] * 5, abs=1e-12)
+    ahead, behind = ring_gaps(phases[0], phases[1:])
+    assert ahead == pytest.approx(TWO_PI / 5) and behind == pytest.approx(TWO_PI / 5)
+    assert ring_gaps(1.0, []) == (TWO_PI, TWO_PI)
+
+
+def test_stale_future_non_finite_and_own_reports_drop_out() -> None:
+    peers = [PeerReport(1, 7.0, 0.1), PeerReport(2, 9.5, 0.2), PeerReport(3, 10.5, 0.3),
+             PeerReport(4, 9.9, math.nan), PeerReport(0, 9.9, 0.0), PeerReport(2, 9.0, 1.0)]
+    alive = fresh_peers(0, peers, 10.0, timeout_s=3.0)
+    assert [(p.uav_id, p.t_s) for p in alive] == [(1, 7.0), (2, 9.5)]
+    assert [p.uav_id for p in fresh_peers(0, peers, 10.0, timeout_s=1.0)] == [2]
+
+
+def test_improved_law_speeds_up_into_a_larger_gap_ahead() -> None:
+    # Static target, own phase 0, peers at +150 deg and -90 deg (cw orbit).
+    peers = [PeerReport(1, 0.0, math.radians(150.0)), PeerReport(2, 0.0, math.radians(-90.0))]
+    out = improved_airspeed(0, 0.0, peers, 0.0, G)
+    assert out.alive == 3
+    assert out.gap_ahead_rad == pytest.approx(math.radians(150.0))
+    assert out.gap_behind_rad == pytest.approx(math.radians(90.0))
+    expected = 25.0 + G.k_speed_1_s * 200.0 * 0.5 * math.radians(60.0)
+    assert out.airspeed_m_s == pytest.approx(expected)
+    # The mirror image for a ccw orbit gives the same command.
+    ccw = CoordinationGains(direction_sign=-1.0)
+    mirrored = [PeerReport(1, 0.0, math.radians(-150.0)), PeerReport(2, 0.0, math.radians(90.0))]
+    assert improved_airspeed(0, 0.0, mirrored, 0.0, ccw).airspeed_m_s == pytest.approx(expected)
+
+
+def test_survivors_re_space_to_the_remaining_number() -> None:
+    # Three left of four: the consensus balances gaps among the fresh peers only.
+    peers = [PeerReport(1, 99.0, math.radians(120.0)), PeerReport(2, 99.0, math.radians(-120.0)),
+             PeerReport(3, 50.0, math.radians(60.0))]  # UAV 3 went silent 50 s ago
+    out = improved_airspeed(0, 0.0, peers, 100.0, CoordinationGains(airspeed_lead_s=0.0))
+    assert out.alive == 3
+    assert out.airspeed_m_s == pytest.approx(25.0)  # already 120 deg apart
+
+
+def test_relative_speed_airspeed_conversion() -> None:
+    # At bearing 0 (north of the target) a cw orbit moves east; a target moving east
+    # at 8 m/s needs 8 m/s less airspeed for the same relative speed.
+    assert airspeed_for_relative_speed(25.0, 0.0, 1.0, (0.0, 8.0), (0.0, 0.0)) == \
+        pytest.approx(33.0)
+    assert airspeed_for_relative_speed(25.0, math.pi, 1.0, (0.0, 8.0), (0.0, 0.0)) == \
+        pytest.approx(17.0)
+
+
+def test_separation_guard_slows_the_follower() -> None:
+    peers = [PeerReport(1, 0.0, 0.05, 0.0, 200.0, 30.0)]
+    out = improved_airspeed(0, 0.0, peers, 0.0, G, 200.0, 0.0)
+    assert out.separation_guard and out.airspeed_m_s == G.airspeed_min_m_s
+
+
+def test_paper_law_chain_for_three() -> None:
+    # ids 0, 1, 2: the reference is id 1 (the paper's UAV 2); id 0 holds -120 deg from it.
+    peers = [PeerReport(1, 0.0, 0.0), PeerReport(2, 0.0, math.radians(120.0))]
+    on_slot = paper_phase_accel(0, math.radians(-120.0), peers, 0.0, G)
+    assert on_slot.neighbour_id == 1 and on_slot.lateral_accel_m_s2 == pytest.approx(0.0)
+    lagging = paper_phase_accel(0, math.radians(-130.0), peers, 0.0, G)
+    assert lagging.phase_error_rad == pytest.approx(math.radians(10.0))
+    assert lagging.lateral_accel_m_s2 == pytest.approx(25.0 * G.k_phase_1_s * math.radians(10.0))
+    ref = paper_phase_accel(1, 0.0, [PeerReport(0, 0.0, 1.0), PeerReport(2, 0.0, 2.0)], 0.0, G)
+    assert ref.lateral_accel_m_s2 == 0.0 and ref.neighbour_id is None
+
+
+peer = st.builds(PeerReport, st.integers(-3, 12), anything, anything, anything, anything,
+                 anything)
+
+
+@given(st.integers(0, 8), anything, st.lists(peer, max_size=10), anything,
+       st.tuples(anything, anything), st.tuples(anything, anything), anything, anything,
+       st.sampled_from([1.0, -1.0]))
+def test_any_peer_input_gives_finite_bounded_commands(
+        own_id: int, own_phase: float, peers: list[PeerReport], t: float,
+        vt: tuple[float, float], wind: tuple[float, float], n: float, e: float,
+        sign: float) -> None:
+    gains = CoordinationGains(direction_sign=sign)
+    out = improved_airspeed(own_id, own_phase, peers, t, gains, n, e, vt, wind)
+    assert gains.airspeed_min_m_s <= out.airspeed_m_s <= gains.airspeed_max_m_s
+    paper = paper_phase_accel(own_id, own_phase, peers, t, gains)
+    assert math.isfinite(paper.lateral_accel_m_s2)
+    # Bounded by V0 k pi: the phase error is wrapped.
+    assert abs(paper.lateral_accel_m_s2) <= 25.0 * gains.k_phase_1_s * math.pi + 1e-12
