@@ -97,12 +97,23 @@ class TrackingSettings:
                                         "must be in (20, 5000] m", "orbit radius about the target")
     direction: str = _setting("cw", "", _one_of("cw", "ccw"), "must be 'cw' or 'ccw'",
                               "orbit direction seen from above")
+    iclgl_eps: float = _setting(1.0, "1", _in(0.0, 10.0), "must be in (0, 10]",
+                                "ICLGL side-bearing gain epsilon (paper eq. 21; eps * k > 1)")
+    iclgl_k: float = _setting(10.0, "1", _in(0.0, 100.0), "must be in (0, 100]",
+                              "ICLGL gain k (paper eq. 21; eps * k > 1)")
+    turn_feedforward: bool = _setting(False, "", None, "",
+                                      "ICLGL: feed the estimated target turn forward "
+                                      "(not in the paper)")
     coast_time_s: float = _setting(2.0, "s", _in(0.0, 60.0), "must be in (0, 60] s",
                                    "estimate older than this: keep orbiting the prediction")
     lost_time_s: float = _setting(10.0, "s", _in(0.0, 600.0), "must be in (0, 600] s",
                                   "estimate older than this: loiter at it, stop commanding")
     detection_max_age_s: float = _setting(1.0, "s", _in(0.0, 10.0), "must be in (0, 10] s",
                                           "detections older than this on arrival are dropped")
+    init_window_s: float = _setting(3.0, "s", _in(0.0, 30.0, lo_open=False),
+                                    "must be in [0, 30] s",
+                                    "detections collected to fit a velocity before a track "
+                                    "starts (0: start on the first one)")
     tick_on_events: bool = _setting(True, "", None, "",
                                     "also run a tick at once on a new detection or position fix")
 
@@ -193,6 +204,11 @@ class Settings:
         if self.origin.source == "fixed" and (math.isnan(self.origin.lat_deg)
                                               or math.isnan(self.origin.lon_deg)):
             raise SettingsError("origin.lat_deg/lon_deg: required when origin.source = 'fixed'")
+        if not self.tracking.iclgl_eps * self.tracking.iclgl_k > 1.0:
+            raise SettingsError(
+                f"tracking.iclgl_eps * tracking.iclgl_k = "
+                f"{self.tracking.iclgl_eps * self.tracking.iclgl_k:g}: must be > 1 "
+                "(the stability proof of the paper, Lemma 1)")
         _check_estimator(self.tracking.estimator)
 
 

@@ -76,8 +76,9 @@ class Inputs:
     in_control_mode: bool  # last heartbeat shows GUIDED / OFFBOARD
     has_estimate: bool
     estimate_age_s: float  # now - time of the last accepted detection
-    inputs_finite: bool  # own state and estimate finite
+    inputs_finite: bool  # own state, estimate and command finite
     mode: str = ""
+    own_fresh: bool = True  # a recent own position fix exists
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,6 +98,7 @@ class SafetySupervisor:
         self.pilot_left = False
         self.was_in_control = False
         self.lost_latched = False
+        self.entry_reposition_pending = False
         self.attempts = 0
         self.last_request_t_s = -float("inf")
         self.prestream_start_t_s: float | None = None
@@ -132,10 +134,13 @@ class SafetySupervisor:
             self.pilot_left = False  # the pilot handed control back
             self.prestream_start_t_s = None
             self.attempts = 0
-            if c.reposition_on_entry and i.has_estimate and i.inputs_finite:
-                actions.append(Action.REPOSITION_ENTRY)
+            self.entry_reposition_pending = c.reposition_on_entry
             if c.set_airspeed:
                 actions.append(Action.SET_AIRSPEED)
+        if self.entry_reposition_pending and i.has_estimate and i.inputs_finite:
+            # On entry, or as soon as a track exists if there was none at entry.
+            self.entry_reposition_pending = False
+            actions.append(Action.REPOSITION_ENTRY)
         if not i.has_estimate:
             return Decision(State.WAIT_TRACK, False, tuple(actions), "no_estimate")
         if i.estimate_age_s > c.lost_time_s:
@@ -144,6 +149,8 @@ class SafetySupervisor:
                 actions += [Action.REPOSITION_LOST, Action.REINITIALISE]
             return Decision(State.LOST, False, tuple(actions), "estimate_lost")
         self.lost_latched = False
+        if not i.own_fresh:
+            return Decision(State.WAIT_TRACK, False, tuple(actions), "no_own_position")
         if not i.inputs_finite:
             return Decision(self.state if self.state in (State.TRACKING, State.COASTING)
                             else State.TRACKING, False, tuple(actions), "non_finite_input")
@@ -160,7 +167,7 @@ class SafetySupervisor:
             return Decision(State.STANDBY, False, (), reason)
         if self.attempts >= c.max_attempts and i.t_s - self.last_request_t_s > c.retry_s:
             return Decision(State.STANDBY, False, (), "engage_gave_up")
-        if not i.inputs_finite:
+        if not (i.inputs_finite and i.own_fresh):
             return Decision(State.ENGAGING, False, (), "non_finite_input")
         actions: list[Action] = []
         send = False

@@ -76,6 +76,7 @@ class VehicleTracker:
         self.fixes: deque[PositionFix] = deque(maxlen=history)
         self.roll_rad = math.nan
         self.yaw_rad = math.nan
+        self.attitude_t_s = math.nan
         self.airspeed_m_s = math.nan
         self.home: tuple[float, float, float] | None = None  # lat_rad, lon_rad, alt_m
         self.params: dict[str, float] = {}
@@ -97,6 +98,7 @@ class VehicleTracker:
         elif mtype == "ATTITUDE":
             self.roll_rad = float(msg.roll)
             self.yaw_rad = float(msg.yaw)
+            self.attitude_t_s = t_s
         elif mtype == "VFR_HUD":
             self.airspeed_m_s = float(msg.airspeed)
         elif mtype == "HOME_POSITION":
@@ -201,21 +203,51 @@ class VehicleTracker:
     def fix_age_s(self, t_s: float) -> float:
         return t_s - self.fixes[-1].t_s if self.fixes else math.inf
 
+    def course_rate_rad_s(self) -> float:
+        """Turn rate measured between the last two fixes (0 with fewer, or a gap > 1 s)."""
+        if len(self.fixes) < 2:
+            return 0.0
+        a, b = self.fixes[-2], self.fixes[-1]
+        dt = b.t_s - a.t_s
+        if not 0.0 < dt <= 1.0 or math.hypot(a.vel_north_m_s, a.vel_east_m_s) < 1.0:
+            return 0.0
+        ca = math.atan2(a.vel_east_m_s, a.vel_north_m_s)
+        cb = math.atan2(b.vel_east_m_s, b.vel_north_m_s)
+        return math.remainder(cb - ca, 2.0 * math.pi) / dt
+
     def state(self, t_s: float) -> VehicleState | None:
-        """Own state propagated to ``t_s`` from the latest fix (None before the first)."""
+        """Own state propagated to ``t_s`` from the latest fix (None before the first).
+
+        Telemetry comes at about 10 Hz while the loop runs at 20 Hz or more, and
+        a fix 0.1 s old is 0.0125 rad of course behind on a 200 m orbit at 25 m/s
+        (about 1 m of steady radial bias through the law's side-bearing gain), so
+        the fix is moved along a constant-rate turn at the fix-to-fix course rate.
+        """
         if not self.fixes:
             return None
         f = self.fixes[-1]
         dt = t_s - f.t_s
         vn, ve = f.vel_north_m_s, f.vel_east_m_s
         gs = math.hypot(vn, ve)
+        omega = self.course_rate_rad_s()
+        if abs(omega * dt) > 1e-9 and gs > 0.1:
+            c0 = math.atan2(ve, vn)
+            c1 = c0 + omega * dt
+            north = f.north_m + gs / omega * (math.sin(c1) - math.sin(c0))
+            east = f.east_m + gs / omega * (math.cos(c0) - math.cos(c1))
+            vn, ve = gs * math.cos(c1), gs * math.sin(c1)
+        else:
+            north, east = f.north_m + vn * dt, f.east_m + ve * dt
         course = math.atan2(ve, vn) if gs > 0.1 else (self.yaw_rad if math.isfinite(
             self.yaw_rad) else 0.0)
+        yaw = self.yaw_rad
+        if math.isfinite(yaw):
+            yaw = math.remainder(yaw + omega * (t_s - self.attitude_t_s), 2.0 * math.pi)
         airspeed = self.airspeed_m_s if math.isfinite(self.airspeed_m_s) else gs
         return VehicleState(
-            t_s=t_s, north_m=f.north_m + vn * dt, east_m=f.east_m + ve * dt,
+            t_s=t_s, north_m=north, east_m=east,
             alt_m=-(f.down_m + f.vel_down_m_s * dt), course_rad=course, groundspeed_m_s=gs,
             airspeed_m_s=airspeed, roll_rad=self.roll_rad if math.isfinite(self.roll_rad) else 0.0,
-            heading_rad=self.yaw_rad, vel_north_m_s=vn, vel_east_m_s=ve, mode=self.mode,
+            heading_rad=yaw, vel_north_m_s=vn, vel_east_m_s=ve, mode=self.mode,
             armed=self.armed,
         )

@@ -1,0 +1,99 @@
+"""``companion run --config companion.toml``: the onboard tracking daemon.
+
+Loads and validates the settings (a bad one stops the daemon before it opens
+any link, naming the setting and why), configures structured logging, opens
+the MAVLink link and runs the tracking service on the monotonic wall clock
+until SIGINT or SIGTERM. Exit codes: 0 stopped cleanly, 2 bad settings,
+1 the link could not be opened.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import logging
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from companion.service.clock import MonotonicClock
+from companion.service.logs import configure_logging, log_event
+from companion.service.settings import Settings, SettingsError, load_settings, with_overrides
+
+LOG = logging.getLogger("companion.daemon")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", type=Path, default=None,
+                        help="TOML settings file (see examples/companion.toml); "
+                             "without it every setting takes its default")
+    parser.add_argument("--connection", default=None,
+                        help="override vehicle.connection, e.g. udpin://0.0.0.0:14550, "
+                             "tcp://127.0.0.1:5760, serial:///dev/ttyAMA0:921600")
+    parser.add_argument("--record", type=Path, default=None,
+                        help="override record.directory (flight.tlog + ticks.jsonl)")
+    parser.add_argument("--duration", type=float, default=None,
+                        help="stop after this many seconds (default: run until signalled)")
+    parser.add_argument("--check", action="store_true",
+                        help="validate the settings, print them and exit")
+
+
+def build_settings(args: argparse.Namespace) -> Settings:
+    settings = load_settings(args.config) if args.config is not None else Settings()
+    vehicle: dict[str, Any] = {}
+    record: dict[str, Any] = {}
+    if args.connection:
+        vehicle["connection"] = args.connection
+    if args.record is not None:
+        record["directory"] = str(args.record)
+    if vehicle or record:
+        settings = with_overrides(settings, vehicle=vehicle, record=record)
+    return settings
+
+
+async def run_service(settings: Settings, duration_s: float | None = None) -> int:
+    from companion.service.loop import TrackingService
+    from companion.service.recorder import FlightRecorder
+
+    clock = MonotonicClock()
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        with contextlib.suppress(NotImplementedError, RuntimeError):
+            loop.add_signal_handler(sig, stop.set)
+    recorder = None
+    rec = settings.record
+    if rec.directory and (rec.tlog or rec.jsonl):
+        folder = Path(rec.directory) / time.strftime("%Y%m%d-%H%M%S")
+        recorder = FlightRecorder(folder, clock.now_s(), tlog=rec.tlog, jsonl=rec.jsonl)
+        log_event(LOG, "recording", directory=str(folder))
+    try:
+        service = TrackingService(settings, clock, recorder=recorder)
+        await service.run(duration_s, stop)
+    except OSError as exc:
+        log_event(LOG, "link_failed", logging.ERROR, connection=settings.vehicle.connection,
+                  reason=str(exc))
+        return 1
+    finally:
+        if recorder is not None:
+            recorder.close()
+    return 0
+
+
+def main(args: argparse.Namespace) -> int:
+    try:
+        settings = build_settings(args)
+    except SettingsError as exc:
+        print(f"companion run: {exc}", file=sys.stderr)
+        return 2
+    configure_logging(settings.log.format, settings.log.level)
+    if args.check:
+        from dataclasses import asdict
+        for section, values in asdict(settings).items():
+            for key, value in values.items():
+                print(f"{section}.{key} = {value!r}")
+        return 0
+    return asyncio.run(run_service(settings, args.duration))
