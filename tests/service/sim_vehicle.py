@@ -143,8 +143,9 @@ class SimVehicle:
                 0.0).pack(self.tx_ap))
         if n % 100 == 0:
             out.append(mavlink.MAVLink_home_position_message(
-                round(math.degrees(ORIGIN.lat_rad) * 1e7), round(math.degrees(ORIGIN.lon_rad) * 1e7),
-                round(ORIGIN.alt_m * 1000), 0, 0, 0, [1, 0, 0, 0], 0, 0, 0).pack(self.tx_ap))
+                round(math.degrees(ORIGIN.lat_rad) * 1e7),
+                round(math.degrees(ORIGIN.lon_rad) * 1e7), round(ORIGIN.alt_m * 1000),
+                0, 0, 0, [1, 0, 0, 0], 0, 0, 0).pack(self.tx_ap))
             name = "ROLL_LIMIT_DEG" if self.personality == "ardupilot" else "FW_R_LIM"
             out.append(mavlink.MAVLink_param_value_message(
                 name.encode(), self.roll_limit_deg, mavlink.MAV_PARAM_TYPE_REAL32, 1,
