@@ -2,9 +2,18 @@
 
 One process-noise setting serves every filter's common parts (position floor,
 speed random walk, turn-rate random walk); the CV model's heading random walk
-stands in for the turn rate it does not model. The defaults are the values
-tuned once on a ``paper-5.1`` calibration seed set disjoint from the
-evaluation's (README, "Estimation evaluation").
+stands in for the turn rate it does not model.
+
+The defaults were tuned once, on ``paper-5.1`` with calibration seed 1000
+(6 runs; the evaluation uses seed 1), by the textbook consistency rule: on a
+grid, the value whose ANEES is nearest the state dimension 4 among those with
+a position RMSE within 2 % of the grid's best. The speed random walk was set
+first to 0.05 m^2/s^3 so that the same setting also serves the paper-5.3
+weave, whose speed varies between 8 and 15 m/s (0.01, better on the
+constant-speed paper-5.1, let the closed-loop orbit error reach 49 m there).
+The IMM's own parameters (CV-mode heading noise, sojourn times) were tuned
+for its smallest RMSE with the same common parts. README, "Estimation
+evaluation", lists the grid.
 """
 
 from __future__ import annotations
@@ -20,12 +29,14 @@ class EstimatorConfig:
     - ``position_noise_m2_s`` >= 0: white-noise floor on north/east.
     - ``speed_noise_m2_s3`` > 0: speed random walk.
     - ``turn_rate_noise_rad2_s3`` > 0: turn-rate random walk ``q_b`` (bias models).
-    - ``heading_noise_rad2_s`` > 0: heading random walk of the constant-velocity
-      models (CV CKF, IMM's CV mode).
+    - ``heading_noise_rad2_s`` > 0: heading random walk of the CV CKF (large: it is
+      the only way that model can follow a turn).
     - ``gate_probability`` in (0, 1): chi-square gate on the 2-dof NIS.
     - ``min_range_m`` >= 0: detections closer than this are SINGULAR.
     - ``imm_cv_sojourn_s``, ``imm_ct_sojourn_s`` > 0: mean time in each IMM mode
       (continuous-time Markov switching, so any prediction interval works).
+    - ``imm_cv_heading_noise_rad2_s`` > 0: heading random walk of the IMM's CV mode
+      (small: the IMM's CT mode, not heading noise, absorbs the turns).
     - ``imm_ct_turn_rate_noise_rad2_s3`` > 0: the IMM's coordinated-turn mode ``q_b``.
     - ``imm_cv_turn_rate_sigma_rad_s`` > 0: the turn-rate spread the CV mode keeps
       (its turn rate is pinned to zero; a small floor keeps the 5x5 covariance PD).
@@ -33,13 +44,14 @@ class EstimatorConfig:
 
     position_noise_m2_s: float = 0.01
     speed_noise_m2_s3: float = 0.05
-    turn_rate_noise_rad2_s3: float = 1e-4
-    heading_noise_rad2_s: float = 2e-3
+    turn_rate_noise_rad2_s3: float = 5e-4
+    heading_noise_rad2_s: float = 0.14
     gate_probability: float = 0.999
     min_range_m: float = 1.0
-    imm_cv_sojourn_s: float = 30.0
+    imm_cv_sojourn_s: float = 100.0
     imm_ct_sojourn_s: float = 30.0
-    imm_ct_turn_rate_noise_rad2_s3: float = 1e-4
+    imm_cv_heading_noise_rad2_s: float = 1e-4
+    imm_ct_turn_rate_noise_rad2_s3: float = 5e-4
     imm_cv_turn_rate_sigma_rad_s: float = 1e-3
 
     def __post_init__(self) -> None:
@@ -51,6 +63,7 @@ class EstimatorConfig:
             raise ValueError("position_noise_m2_s and min_range_m must be >= 0")
         for name in ("speed_noise_m2_s3", "turn_rate_noise_rad2_s3", "heading_noise_rad2_s",
                      "imm_cv_sojourn_s", "imm_ct_sojourn_s", "imm_ct_turn_rate_noise_rad2_s3",
+                     "imm_cv_heading_noise_rad2_s",
                      "imm_cv_turn_rate_sigma_rad_s"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"{name} must be > 0")

@@ -81,7 +81,8 @@ class IMM:
     def models(self) -> tuple[MotionModel, MotionModel]:
         c = self.config
         return (PinnedTurnRateCVModel(c.position_noise_m2_s, c.speed_noise_m2_s3,
-                                      c.heading_noise_rad2_s, c.imm_cv_turn_rate_sigma_rad_s),
+                                      c.imm_cv_heading_noise_rad2_s,
+                                      c.imm_cv_turn_rate_sigma_rad_s),
                 TurnRateStateModel(c.position_noise_m2_s, c.speed_noise_m2_s3,
                                    c.imm_ct_turn_rate_noise_rad2_s3))
 
