@@ -86,6 +86,7 @@ class ClosedLoopConfig:
     wind: WindModel = field(default_factory=WindModel)
     estimator: str = "truth"
     track_init: TrackInit = "cued"
+    estimator_config: Any = None  # an EstimatorConfig; None = the estimator's defaults
     sensor: SensorConfig = field(default_factory=SensorConfig)
     seed: int = 0
 
@@ -144,10 +145,11 @@ class EstimatorLoop:
     the filter's predicted mean without the cost of its covariance.
     """
 
-    def __init__(self, name: str, init: TrackInit, init_rng: np.random.Generator) -> None:
+    def __init__(self, name: str, init: TrackInit, init_rng: np.random.Generator,
+                 config: Any = None) -> None:
         from companion.core.estimation import make_estimator
 
-        self.est: Any = make_estimator(name)
+        self.est: Any = make_estimator(name, config)
         self.init = init
         self.init_rng = init_rng
         self.state: Any = None
@@ -194,8 +196,8 @@ def run(config: ClosedLoopConfig) -> ClosedLoopResult:
     ac = AircraftState(t0, cfg.own_north_m, cfg.own_east_m, cfg.alt_m, cfg.own_heading_rad,
                        cfg.airspeed_m_s, wind_north_m_s=wind_ne_m_s(cfg.wind, gust)[0],
                        wind_east_m_s=wind_ne_m_s(cfg.wind, gust)[1])
-    estimator = None if cfg.estimator == "truth" else EstimatorLoop(cfg.estimator,
-                                                                      cfg.track_init, init_rng)
+    estimator = None if cfg.estimator == "truth" else EstimatorLoop(
+        cfg.estimator, cfg.track_init, init_rng, cfg.estimator_config)
     sensor = None
     if estimator is not None:
         s = cfg.sensor

@@ -106,6 +106,7 @@ class _Uav:
     uav_id: int
     ac: AircraftState
     prev_bank: float = math.nan
+    airspeed_rate_m_s2: float = 0.0
     estimator: EstimatorLoop | None = None
     sensor: RangeBearingSensor | None = None
     alive: bool = True
@@ -185,7 +186,7 @@ def run(cfg: CoordinationConfig) -> CoordinationResult:
             if seen is None:
                 seen = truth_kin  # cued start: the first detection arrives at t0 anyway
             own = OwnKinematics(ac.north_m, ac.east_m, ac.vel_north_m_s, ac.vel_east_m_s,
-                                ac.airspeed_m_s, ac.heading_rad)
+                                ac.airspeed_m_s, ac.heading_rad, u.airspeed_rate_m_s2)
             ph = phase_rad(ac.north_m, ac.east_m, seen.north_m, seen.east_m)
             a = iclgl(own, seen, wind, cfg.iclgl_gains).lateral_accel_m_s2
             v_cmd = cfg.gains.nominal_airspeed_m_s
@@ -210,6 +211,8 @@ def run(cfg: CoordinationConfig) -> CoordinationResult:
                         in_flight.append((t + cfg.delay_s, rx, rep))
             u.ac = step(ac, Controls(cmd.bank_rad, v_cmd, 1000.0), wind, cfg.dt_s,
                         cfg.airframe)
+            # What an IMU gives: the along-track acceleration over the last step.
+            u.airspeed_rate_m_s2 = (u.ac.airspeed_m_s - ac.airspeed_m_s) / cfg.dt_s
             bank[k, u.uav_id] = cmd.bank_rad
         truth = script.advance(truth, cfg.dt_s)
         t_out[k] = t + cfg.dt_s

@@ -8,7 +8,10 @@ Moving target (eqs. 17-18, GUIDANCE.md): the same law runs on the relative
 motion (v_r = v - v_t, chi_r from the course psi_r of v_r), giving a_r; the
 normal component of dv_r/dt is ``a cos(psi - psi_r)`` (psi the air heading,
 which equals the course without wind), hence ``a = a_r / cos(psi - psi_r)``.
-The paper prints psi^t in that denominator; the derivation gives psi_r. A
+The paper prints psi^t in that denominator; the derivation gives psi_r. When
+the airspeed changes (a coordination law flying speed), its acceleration V'
+along the heading adds ``V' sin(psi - psi_r)`` normal to v_r, subtracted from
+the numerator as well (zero at constant airspeed). A
 turning target adds its own normal acceleration ``V_t omega_t``; optionally it
 is fed forward (the paper does not): ``a = (a_r + V_t omega_t cos(psi_t - psi_r)) /
 cos(psi - psi_r)``.
@@ -119,6 +122,9 @@ def iclgl(own: OwnKinematics, target: TargetKinematics, wind_ne_m_s: tuple[float
         an, ae = target.normal_accel_ne_m_s2()
         numerator += -an * math.sin(psi_r) + ae * math.cos(psi_r)
     psi = own.air_heading_rad(wind_ne_m_s)
+    # An airspeed change accelerates along the heading, which has a component
+    # V' sin(psi - psi_r) normal to v_r: take it out too (zero at constant speed).
+    numerator -= own.airspeed_rate_m_s2 * math.sin(psi - psi_r)
     cos_c = max(math.cos(psi - psi_r), gains.min_cos_correction)
     return IclglOutput(
         lateral_accel_m_s2=numerator / cos_c,

@@ -42,6 +42,7 @@ class OwnKinematics:
 
     ``heading_rad`` is the air-relative heading; NaN means "not known", in which
     case the laws derive it from the ground velocity minus the wind estimate.
+    ``airspeed_rate_m_s2`` is the airspeed's rate of change (0 when holding speed).
     """
 
     north_m: float
@@ -50,10 +51,11 @@ class OwnKinematics:
     vel_east_m_s: float
     airspeed_m_s: float
     heading_rad: float = math.nan
+    airspeed_rate_m_s2: float = 0.0
 
     def __post_init__(self) -> None:
         _finite("OwnKinematics", self.north_m, self.east_m, self.vel_north_m_s,
-                self.vel_east_m_s, self.airspeed_m_s)
+                self.vel_east_m_s, self.airspeed_m_s, self.airspeed_rate_m_s2)
         if self.airspeed_m_s < 0.0:
             raise ValueError(f"airspeed_m_s {self.airspeed_m_s} must be >= 0")
 

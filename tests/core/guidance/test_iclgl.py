@@ -78,20 +78,25 @@ def test_ccw_is_the_mirror_image_of_cw(n: float, e: float, psi: float, v: float,
     assert ccw.side_bearing_rad == pytest.approx(cw.side_bearing_rad, abs=1e-9)
 
 
-@given(pos, pos, angle, speed, pos, pos, angle, tspeed, st.floats(-0.1, 0.1), st.booleans())
+@given(pos, pos, angle, speed, pos, pos, angle, tspeed, st.floats(-0.1, 0.1), st.booleans(),
+       st.floats(-2.0, 2.0))
 def test_relative_velocity_turns_as_the_relative_law_demands(
         n: float, e: float, psi: float, v: float, tn: float, te: float, psit: float,
-        vt: float, omega_t: float, feedforward: bool) -> None:
-    """eq. 18 with psi_r: the normal component of dv_r/dt equals a_r (when not floored)."""
-    own = OwnKinematics(n, e, v * math.cos(psi), v * math.sin(psi), v)
+        vt: float, omega_t: float, feedforward: bool, v_dot: float) -> None:
+    """eq. 18 with psi_r: the normal component of dv_r/dt equals a_r (when not floored).
+
+    dv_r/dt = a n(psi) + V' h(psi) - a_t: lateral and along-track own acceleration
+    minus the target's (fed forward only when asked).
+    """
+    own = OwnKinematics(n, e, v * math.cos(psi), v * math.sin(psi), v, math.nan, v_dot)
     tgt = TargetKinematics(tn, te, vt * math.cos(psit), vt * math.sin(psit), omega_t)
     out = iclgl(own, tgt, (0.0, 0.0), IclglGains(turn_feedforward=feedforward))
     if out.cos_correction <= 0.2:
         return  # floored: documented as unachievable
     a = out.lateral_accel_m_s2
     an, ae = tgt.normal_accel_ne_m_s2() if feedforward else (0.0, 0.0)
-    dvr_n = -a * math.sin(psi) - an
-    dvr_e = a * math.cos(psi) - ae
+    dvr_n = -a * math.sin(psi) + v_dot * math.cos(psi) - an
+    dvr_e = a * math.cos(psi) + v_dot * math.sin(psi) - ae
     psi_r = out.rel_course_rad
     normal = -dvr_n * math.sin(psi_r) + dvr_e * math.cos(psi_r)
     assert normal == pytest.approx(out.relative_accel_m_s2, rel=1e-9, abs=1e-9)
