@@ -8,6 +8,7 @@ TOML layout (every table and key optional; defaults are the ``loiter`` preset's)
 
     name = "my-scenario"
     duration_s = 300.0
+    extra_layout = "line"             # or "alternate": how --vehicles adds vehicles
     [origin]      lat_deg = 47.397742   lon_deg = 8.545594   alt_m = 488.0
     [target]      preset = "paper-5.3"  id = 1
     [target.params]                     # keyword arguments of the target preset
@@ -22,8 +23,12 @@ Presets: ``loiter`` (one vehicle loitering at 100 m, static target at
 (600, 600) m), ``paper-5.2`` (static target at (600, 600) m; UAV from the
 origin, paper section 5.2), ``paper-5.3`` (the section 5.3 weave from
 (200, 200) m), ``paper-5.4`` (three UAVs at (0, 0), (0, 100), (0, -100) m,
-1000 m, straight target from (200, 200) m, section 5.4), ``paper-5.1`` (the
-section 5.1 manoeuvring target).
+1000 m, straight target from (200, 200) m heading east at 8 m/s, section 5.4;
+more vehicles at east +-200, +-300 m ...), ``paper-5.1`` (the section 5.1
+manoeuvring target). They match ``companion eval``'s scenarios (UAVs at
+25 m/s heading north; the paper presets fly at 1000 m), except that the
+emulated vehicles start in their own LOITER, on a circle through their start
+point, until a client takes over.
 """
 
 from __future__ import annotations
@@ -113,8 +118,14 @@ class Scenario:
     sensor: SensorSpec = field(default_factory=SensorSpec)
     wind: WindModel = field(default_factory=WindModel)
     duration_s: float = 300.0
+    # How extra vehicles (``with_vehicle_count``) are placed: "line" (150 m further east
+    # and 10 m higher each) or "alternate" (east +-100 m, +-200 m, ... at the same
+    # altitude, as ``companion eval coordination`` places them).
+    extra_layout: str = "line"
 
     def __post_init__(self) -> None:
+        if self.extra_layout not in ("line", "alternate"):
+            raise ValueError(f"extra_layout {self.extra_layout!r} not 'line' or 'alternate'")
         if not self.vehicles:
             raise ValueError("a scenario needs at least one vehicle")
         if len(self.vehicles) > 250:
@@ -123,18 +134,24 @@ class Scenario:
             raise ValueError("duration_s must be > 0")
 
     def with_vehicle_count(self, n: int) -> Scenario:
-        """The first ``n`` vehicles, or more: extra ones copy the last, 150 m further east.
+        """The first ``n`` vehicles, or more placed by ``extra_layout``.
 
-        Each extra vehicle also flies 10 m higher, so co-located loiters do not collide.
+        "line": each extra copies the last, 150 m further east and 10 m higher (so
+        co-located loiters do not collide); "alternate": vehicle i (0-based) at east
+        0, +100, -100, +200, -200, ... m from the first, same altitude.
         """
         if n < 1:
             raise ValueError("need at least one vehicle")
         vs = list(self.vehicles[:n])
-        last = self.vehicles[-1]
+        last, first = self.vehicles[-1], self.vehicles[0]
         for k in range(len(vs), n):
-            step = k - len(self.vehicles) + 1
-            vs.append(replace(last, east_m=last.east_m + 150.0 * step,
-                              alt_m=last.alt_m + 10.0 * step))
+            if self.extra_layout == "alternate":
+                mag = 100.0 * ((k + 1) // 2)
+                vs.append(replace(first, east_m=first.east_m + (mag if k % 2 else -mag)))
+            else:
+                step = k - len(self.vehicles) + 1
+                vs.append(replace(last, east_m=last.east_m + 150.0 * step,
+                                  alt_m=last.alt_m + 10.0 * step))
         return replace(self, vehicles=tuple(vs))
 
 
@@ -149,15 +166,16 @@ PRESETS: dict[str, Scenario] = {
                           target=TargetSpec("paper-5.1"), duration_s=400.0),
     "paper-5.2": Scenario(name="paper-5.2", vehicles=(_paper_vehicle(),),
                           target=TargetSpec("static", {"north_m": 600.0, "east_m": 600.0}),
-                          duration_s=300.0),
+                          duration_s=200.0),
     "paper-5.3": Scenario(name="paper-5.3", vehicles=(_paper_vehicle(),),
-                          target=TargetSpec("paper-5.3"), duration_s=500.0),
+                          target=TargetSpec("paper-5.3"), duration_s=400.0),
     "paper-5.4": Scenario(
         name="paper-5.4",
         vehicles=(_paper_vehicle(0.0, 0.0), _paper_vehicle(0.0, 100.0),
                   _paper_vehicle(0.0, -100.0)),
-        target=TargetSpec("straight", {"north_m": 200.0, "east_m": 200.0}),
-        duration_s=500.0),
+        target=TargetSpec("straight", {"north_m": 200.0, "east_m": 200.0,
+                                       "heading_rad": math.pi / 2, "speed_m_s": 8.0}),
+        duration_s=500.0, extra_layout="alternate"),
 }
 
 
@@ -176,8 +194,8 @@ def _only(keys: Mapping[str, Any], allowed: set[str], where: str) -> None:
 
 def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
     """Build a scenario from parsed TOML (see the module docstring for the layout)."""
-    _only(data, {"name", "duration_s", "origin", "target", "sensor", "wind", "vehicles"},
-          "scenario")
+    _only(data, {"name", "duration_s", "origin", "target", "sensor", "wind", "vehicles",
+                 "extra_layout"}, "scenario")
     base = Scenario()
     origin_d = _table(data, "origin")
     _only(origin_d, {"lat_deg", "lon_deg", "alt_m"}, "[origin]")
@@ -202,6 +220,7 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
         sensor=SensorSpec(**{k: float(x) for k, x in sensor_d.items()}),
         wind=WindModel(**{k: float(x) for k, x in wind_d.items()}),
         duration_s=float(data.get("duration_s", base.duration_s)),
+        extra_layout=str(data.get("extra_layout", base.extra_layout)),
     )
 
 

@@ -63,6 +63,11 @@ def test_mavsdk_finds_the_autopilot_and_reads_position_and_attitude(tmp_path: Pa
             m, system = await _connect(emu)
             try:
                 assert await system.get_system_id() == 1
+                # The sensor's heartbeat may come a moment after the autopilot's.
+                for _ in range(50):
+                    if {1, 100} <= set(await system.component_ids()):
+                        break
+                    await emu.run_for(0.1)
                 assert {1, 100} <= set(await system.component_ids())
                 tel = TelemetryAsync(system)
                 positions = await _collect(tel.subscribe_position(), emu, 20)
