@@ -22,6 +22,7 @@ import signal
 import sys
 from collections.abc import Sequence
 
+from sim_bridge.autopilot.telemetry import DEFAULT_EPOCH_S
 from sim_bridge.endpoint import Emulator, EmulatorConfig
 from sim_bridge.scenario import PRESETS, load_scenario
 
@@ -71,6 +72,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--param", action="append", type=_param, default=[], metavar="NAME=VALUE",
                    help="set an autopilot parameter at start (repeatable), e.g. "
                         "GUIDED_TIMEOUT=2 or COM_OBL_RC_ACT=3")
+    p.add_argument("--legacy-params", action="store_true",
+                   help="ArduPlane before 4.5: LIM_ROLL_CD, TRIM_ARSPD_CM, ARSPD_FBW_*, and the "
+                        "3 s GUIDED timeout hard-coded (no GUIDED_TIMEOUT)")
+    p.add_argument("--epoch", type=float, default=DEFAULT_EPOCH_S, metavar="UNIX_S",
+                   help="UNIX time of simulated t = 0, for time_usec and detection timestamps "
+                        f"(default {DEFAULT_EPOCH_S:.0f}, 2026-01-01T00:00:00Z)")
     p.add_argument("--physics-rate", type=float, default=50.0, metavar="HZ",
                    help="simulation steps per simulated second (default 50)")
     p.add_argument("--log-level", default="WARNING",
@@ -116,7 +123,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             speedup=args.speedup, listen=listen, connect=args.connect,
             connect_same_port=args.connect_same_port, seed=args.seed, params=dict(args.param),
             truth_path=args.truth, truth_rate_hz=args.truth_rate,
-            physics_rate_hz=args.physics_rate)
+            physics_rate_hz=args.physics_rate, legacy_params=args.legacy_params,
+            epoch_s=args.epoch)
         if args.duration is not None and not args.duration > 0:
             raise ValueError("--duration must be > 0")
         emulator = Emulator(config)

@@ -78,6 +78,7 @@ class EmulatorConfig:
     physics_rate_hz: float = 50.0
     epoch_s: float = DEFAULT_EPOCH_S
     stream_rates_hz: Mapping[int, float] | None = None  # default telemetry rates by msg id
+    legacy_params: bool = False  # ArduPlane before 4.5: LIM_ROLL_CD, no GUIDED_TIMEOUT (3 s)
 
     def __post_init__(self) -> None:
         if self.personality not in ("ardupilot", "px4"):
@@ -231,7 +232,8 @@ class Emulator:
             param_overrides=overrides, sensor_sigma_range_m=sc.sensor.sigma_range_m,
             sensor_sigma_bearing_rad=sc.sensor.sigma_bearing_rad,
             sensor_rate_hz=sc.sensor.rate_hz,
-            stream_rates_hz=dict(cfg.stream_rates_hz) if cfg.stream_rates_hz else None)
+            stream_rates_hz=dict(cfg.stream_rates_hz) if cfg.stream_rates_hz else None,
+            legacy_params=cfg.legacy_params)
         handle = EmulatedVehicle(sim, None, self.clock.now_s)
         handle.sensor = self._make_sensor(sim, 0.0)
         def on_change(name: str, _value: float) -> None:

@@ -205,24 +205,34 @@ class Autopilot:
 
     @property
     def roll_limit_rad(self) -> float:
-        name = "ROLL_LIMIT_DEG" if self.personality == "ardupilot" else "FW_R_LIM"
-        return math.radians(self.params[name])
+        if self.personality == "px4":
+            return math.radians(self.params["FW_R_LIM"])
+        if "ROLL_LIMIT_DEG" in self.params:
+            return math.radians(self.params["ROLL_LIMIT_DEG"])
+        return math.radians(self.params["LIM_ROLL_CD"] / 100.0)  # builds before 4.5
 
     def _pitch_limits_rad(self) -> tuple[float, float]:
-        if self.personality == "ardupilot":
+        if self.personality == "ardupilot" and "PTCH_LIM_MIN_DEG" in self.params:
             lo, hi = self.params["PTCH_LIM_MIN_DEG"], self.params["PTCH_LIM_MAX_DEG"]
+        elif self.personality == "ardupilot":
+            lo, hi = self.params["LIM_PITCH_MIN"] / 100.0, self.params["LIM_PITCH_MAX"] / 100.0
         else:
             lo, hi = self.params["FW_P_LIM_MIN"], self.params["FW_P_LIM_MAX"]
         return math.radians(lo), math.radians(hi)
 
     @property
     def cruise_airspeed_m_s(self) -> float:
-        name = "AIRSPEED_CRUISE" if self.personality == "ardupilot" else "FW_AIRSPD_TRIM"
-        return self.params[name]
+        if self.personality == "px4":
+            return self.params["FW_AIRSPD_TRIM"]
+        if "AIRSPEED_CRUISE" in self.params:
+            return self.params["AIRSPEED_CRUISE"]
+        return self.params["TRIM_ARSPD_CM"] / 100.0
 
     def _airspeed_range_m_s(self) -> tuple[float, float]:
-        if self.personality == "ardupilot":
+        if self.personality == "ardupilot" and "AIRSPEED_MIN" in self.params:
             return self.params["AIRSPEED_MIN"], self.params["AIRSPEED_MAX"]
+        if self.personality == "ardupilot":
+            return self.params["ARSPD_FBW_MIN"], self.params["ARSPD_FBW_MAX"]
         return self.params["FW_AIRSPD_MIN"], self.params["FW_AIRSPD_MAX"]
 
     def _loiter_radius(self) -> tuple[float, int]:
@@ -364,7 +374,12 @@ class Autopilot:
                 and last_age <= self.params["COM_OF_LOSS_T"])
 
     def _axis_fresh(self, axis: tuple[float, float] | None, t_s: float) -> bool:
-        return axis is not None and t_s - axis[1] < self.params["GUIDED_TIMEOUT"]
+        return axis is not None and t_s - axis[1] < self.guided_timeout_s
+
+    @property
+    def guided_timeout_s(self) -> float:
+        """GUIDED_TIMEOUT, or the 3 s hard-coded in builds without the parameter."""
+        return self.params.get("GUIDED_TIMEOUT", 3.0)
 
     @property
     def guided_attitude_active(self) -> bool:

@@ -5,6 +5,8 @@ types, defaults and ranges of the real thing (ArduPlane 4.5/4.6, PX4 1.14/1.15)
 for what the emulator models: roll limit, guided / offboard timeouts and
 failsafe actions, airspeeds, loiter radius, and the simulated target sensor and
 wind (``SIM_*``, as ArduPilot SITL names its simulation parameters).
+:func:`arduplane_legacy_params` is the table of builds before 4.5 (``LIM_ROLL_CD``
+and friends, no ``GUIDED_TIMEOUT``).
 
 Wire encoding of ``param_value`` (a float field): ArduPilot casts the value to
 float (``MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST``); PX4 copies the integer
@@ -99,6 +101,9 @@ class ParamTable:
     def __getitem__(self, name: str) -> float:
         return self._values[name]
 
+    def get(self, name: str, default: float) -> float:
+        return self._values.get(name, default)
+
     def definition(self, name: str) -> ParamDef:
         return self._defs[self._index[name]]
 
@@ -171,6 +176,38 @@ def arduplane_params(
         ParamDef("TRIM_THROTTLE", INT8, 45, 0, 100, "cruise throttle (%)"),
         *_sim_params(sensor_sigma_range_m, sensor_sigma_bearing_rad, sensor_rate_hz),
     ]
+
+
+def arduplane_legacy_params(
+    sysid: int,
+    cruise_airspeed_m_s: float,
+    sensor_sigma_range_m: float,
+    sensor_sigma_bearing_rad: float,
+    sensor_rate_hz: float,
+) -> list[ParamDef]:
+    """ArduPlane before 4.5: centidegree roll/pitch limits, TRIM_ARSPD_CM, no GUIDED_TIMEOUT.
+
+    Those builds hard-code the 3 s external-attitude timeout.
+    """
+    renamed = {
+        "ROLL_LIMIT_DEG": ParamDef("LIM_ROLL_CD", INT16, 4500, 0, 9000,
+                                   "maximum bank (centidegrees)"),
+        "PTCH_LIM_MAX_DEG": ParamDef("LIM_PITCH_MAX", INT16, 2000, 0, 9000,
+                                     "maximum pitch up (centidegrees)"),
+        "PTCH_LIM_MIN_DEG": ParamDef("LIM_PITCH_MIN", INT16, -2500, -9000, 0,
+                                     "maximum pitch down (centidegrees)"),
+        "AIRSPEED_CRUISE": ParamDef("TRIM_ARSPD_CM", INT32, round(cruise_airspeed_m_s * 100),
+                                    500, 10000, "cruise airspeed (cm/s)"),
+        "AIRSPEED_MIN": ParamDef("ARSPD_FBW_MIN", INT16, 15, 5, 100, "minimum airspeed (m/s)"),
+        "AIRSPEED_MAX": ParamDef("ARSPD_FBW_MAX", INT16, 35, 5, 100, "maximum airspeed (m/s)"),
+    }
+    out = []
+    for d in arduplane_params(sysid, cruise_airspeed_m_s, sensor_sigma_range_m,
+                              sensor_sigma_bearing_rad, sensor_rate_hz):
+        if d.name == "GUIDED_TIMEOUT":
+            continue
+        out.append(renamed.get(d.name, d))
+    return out
 
 
 def px4_params(

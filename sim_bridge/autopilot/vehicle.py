@@ -38,6 +38,7 @@ from sim_bridge.autopilot.core import Autopilot, LoiterSpec, Personality, float_
 from sim_bridge.autopilot.geo import GeoOrigin
 from sim_bridge.autopilot.params import (
     ParamTable,
+    arduplane_legacy_params,
     arduplane_params,
     decode_value,
     encode_value,
@@ -92,6 +93,7 @@ class SimVehicle:
         sensor_sigma_bearing_rad: float = 0.01,
         sensor_rate_hz: float = 10.0,
         stream_rates_hz: dict[int, float] | None = None,
+        legacy_params: bool = False,
     ) -> None:
         if not 1 <= sysid <= 250:
             raise ValueError(f"sysid {sysid} outside 1..250")
@@ -99,7 +101,10 @@ class SimVehicle:
         self.personality: Personality = personality
         self.airframe = airframe or AirframeParams(bank_limit_rad=math.radians(65.0))
         self.origin = origin or GeoOrigin()
-        table = arduplane_params if personality == "ardupilot" else px4_params
+        if personality == "px4":
+            table = px4_params
+        else:
+            table = arduplane_legacy_params if legacy_params else arduplane_params
         defs = table(sysid, state.airspeed_m_s, sensor_sigma_range_m, sensor_sigma_bearing_rad,
                      sensor_rate_hz)
         self.params = ParamTable(defs, param_overrides)

@@ -260,3 +260,66 @@ def test_clock_sleepers_wake_at_their_deadline_in_simulated_time() -> None:
     assert asyncio.run(main()) == [0.1, 0.25, 0.3]
     with pytest.raises(ValueError):
         SimClock(speedup=0.0)
+
+
+def _fly(v: SimVehicle, seconds: float, t0: float = 0.0) -> float:
+    t = t0
+    for _ in range(round(seconds / 0.02)):
+        v.step(t, 0.02, (0.0, 0.0))
+        t += 0.02
+    return t
+
+
+def test_legacy_arduplane_params_limit_roll_in_centidegrees_and_time_out_at_3_s() -> None:
+    v = SimVehicle(1, "ardupilot", START, mode="GUIDED", legacy_params=True)
+    names = {d.name for d in v.params}
+    assert {"LIM_ROLL_CD", "TRIM_ARSPD_CM", "ARSPD_FBW_MIN"} <= names
+    assert not {"ROLL_LIMIT_DEG", "GUIDED_TIMEOUT", "AIRSPEED_CRUISE"} & names
+    v.params.set("LIM_ROLL_CD", 3000)
+    ap = v.autopilot
+    ap.handle_set_attitude_target(att(198, 60.0, 0.0, 0.5), 0.0)
+    assert ap.update(START, 0.02, 0.02).bank_rad == pytest.approx(math.radians(30.0))
+    assert ap.update(START, 2.99, 0.02).bank_rad == pytest.approx(math.radians(30.0))
+    assert ap.update(START, 3.01, 0.02).bank_rad != pytest.approx(math.radians(30.0))
+    assert ap.cruise_airspeed_m_s == 25.0
+
+
+def test_change_speed_commands() -> None:
+    v = SimVehicle(1, "ardupilot", START)
+    ack = v.handle(ENC.command_long_encode(1, 1, mavlink.MAV_CMD_DO_CHANGE_SPEED, 0,
+                                           0, 30.0, -1, 0, 0, 0, 0), 0.0)[0][1]
+    assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+    t = _fly(v, 20.0)
+    assert v.state.airspeed_m_s == pytest.approx(30.0, abs=0.1)
+    ack = v.handle(ENC.command_long_encode(1, 1, mavlink.MAV_CMD_DO_CHANGE_SPEED, 0,
+                                           0, 80.0, -1, 0, 0, 0, 0), t)[0][1]
+    assert ack.result == mavlink.MAV_RESULT_DENIED  # beyond AIRSPEED_MAX
+    # GUIDED_CHANGE_SPEED: GUIDED only, and forgotten when GUIDED is left.
+    gcs = ENC.command_long_encode(1, 1, mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 0,
+                                  0, 20.0, 0, 0, 0, 0, 0)
+    assert v.handle(gcs, t)[0][1].result == mavlink.MAV_RESULT_FAILED
+    v.set_mode("GUIDED", t)
+    assert v.handle(gcs, t)[0][1].result == mavlink.MAV_RESULT_ACCEPTED
+    t = _fly(v, 20.0, t)
+    assert v.state.airspeed_m_s == pytest.approx(20.0, abs=0.1)
+    v.set_mode("LOITER", t)
+    _fly(v, 20.0, t)
+    assert v.state.airspeed_m_s == pytest.approx(30.0, abs=0.1)
+    px4 = SimVehicle(1, "px4", START)
+    assert px4.handle(gcs, 0.0)[0][1].result == mavlink.MAV_RESULT_UNSUPPORTED
+
+
+def test_rtl_loiters_over_home_and_set_mode_message_is_acked() -> None:
+    v = SimVehicle(1, "ardupilot", AircraftState(0.0, 800.0, -300.0, 100.0, 0.0, 25.0))
+    out = v.handle(ENC.set_mode_encode(1, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 11), 0.0)
+    ack = out[0][1]
+    # ArduPilot acknowledges SET_MODE with the message id as the command.
+    assert ack.command == mavlink.MAVLINK_MSG_ID_SET_MODE
+    assert ack.result == mavlink.MAV_RESULT_ACCEPTED and v.mode_name == "RTL"
+    _fly(v, 150.0)
+    d = math.hypot(v.state.north_m, v.state.east_m)
+    assert abs(d - 80.0) < 5.0
+    bad = v.handle(ENC.set_mode_encode(1, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 99), 0.0)
+    assert bad[0][1].result == mavlink.MAV_RESULT_FAILED and v.mode_name == "RTL"
+    vtol = v.handle(ENC.set_mode_encode(1, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 17), 0.0)
+    assert vtol[0][1].result == mavlink.MAV_RESULT_FAILED  # QSTABILIZE: not a quadplane
