@@ -323,3 +323,33 @@ def test_rtl_loiters_over_home_and_set_mode_message_is_acked() -> None:
     assert bad[0][1].result == mavlink.MAV_RESULT_FAILED and v.mode_name == "RTL"
     vtol = v.handle(ENC.set_mode_encode(1, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 17), 0.0)
     assert vtol[0][1].result == mavlink.MAV_RESULT_FAILED  # QSTABILIZE: not a quadplane
+
+
+def _reposition(v: SimVehicle, north_m: float, east_m: float, flags: int, t_s: float) -> int:
+    lat, lon, _ = v.origin.to_geodetic(north_m, east_m, 0.0)
+    msg = ENC.command_int_encode(1, 1, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                                 mavlink.MAV_CMD_DO_REPOSITION, 0, 0, -1.0, float(flags), 120.0,
+                                 0.0, round(lat * 1e7), round(lon * 1e7), 0.0)
+    return int(v.handle(msg, t_s)[0][1].result)
+
+
+def test_px4_reposition_sets_the_hold_point_used_by_the_offboard_failsafe() -> None:
+    v = SimVehicle(1, "px4", START, param_overrides={"COM_OBL_RC_ACT": 5})
+    ap = v.autopilot
+    q = euler_to_quaternion(0.2, 0.0, 0.0)
+    t = 0.0
+    for _ in range(10):  # pre-stream at 10 Hz
+        v.handle(ENC.set_attitude_target_encode(0, 1, 1, 7, q, 0, 0, 0, 0.6), t)
+        t = _fly(v, 0.1, t)
+    assert ap.set_mode("OFFBOARD", t, v.state) == mavlink.MAV_RESULT_ACCEPTED
+    # Without the change-mode flag the point is kept for the next Hold (the failsafe's).
+    assert _reposition(v, 400.0, 250.0, 0, t) == mavlink.MAV_RESULT_ACCEPTED
+    assert v.mode_name == "OFFBOARD"
+    t = _fly(v, 1.5, t)  # no set-points: loss after COM_OF_LOSS_T -> Hold (5)
+    assert v.mode_name == "LOITER"
+    lo = ap.loiter
+    assert (round(lo.centre_north_m), round(lo.centre_east_m), lo.radius_m) == (400, 250, 120.0)
+    # With the flag, a reposition from another mode enters Hold at the point.
+    v.set_mode("POSCTL", t)
+    assert _reposition(v, -200.0, 0.0, mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, t) == 0
+    assert v.mode_name == "LOITER" and round(ap.loiter.centre_north_m) == -200
