@@ -42,6 +42,7 @@ from companion.core.coordination import (
     paper_phase_accel,
     phase_rad,
     ring_phase_errors_rad,
+    separation_accel,
 )
 from companion.core.guidance import (
     CommandLimits,
@@ -194,6 +195,9 @@ def run(cfg: CoordinationConfig) -> CoordinationResult:
                 a += paper_phase_accel(u.uav_id, ph, inbox[u.uav_id], t, cfg.gains) \
                     .lateral_accel_m_s2
             elif cfg.law == "improved":
+                a += separation_accel(ac.north_m, ac.east_m, ac.vel_north_m_s, ac.vel_east_m_s,
+                                      inbox[u.uav_id], t, cfg.gains,
+                                      cfg.limits.lateral_accel_limit_m_s2)
                 v_cmd = improved_airspeed(u.uav_id, ph, inbox[u.uav_id], t, cfg.gains,
                                           ac.north_m, ac.east_m,
                                           (seen.vel_north_m_s, seen.vel_east_m_s),

@@ -16,6 +16,7 @@ from companion.core.coordination.phase import (
     phase_rad,
     ring_gaps,
     ring_phase_errors_rad,
+    separation_accel,
 )
 
 __all__ = [
@@ -30,4 +31,5 @@ __all__ = [
     "phase_rad",
     "ring_gaps",
     "ring_phase_errors_rad",
+    "separation_accel",
 ]

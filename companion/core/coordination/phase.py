@@ -43,6 +43,10 @@ from dataclasses import dataclass
 
 from companion.core.geometry import TWO_PI, wrap_angle, wrap_two_pi
 
+# The separation guards act from this multiple of the minimum separation, so
+# that the airspeed loop's lag and the turn have time to work before the minimum.
+GUARD_FACTOR = 2.0
+
 
 @dataclass(frozen=True, slots=True)
 class PeerReport:
@@ -222,7 +226,7 @@ def improved_airspeed(own_id: int, own_phase_rad: float, peers: Sequence[PeerRep
             if not (math.isfinite(p.north_m) and math.isfinite(p.east_m)):
                 continue
             dist = math.hypot(p.north_m - own_north_m, p.east_m - own_east_m)
-            if dist < 2.0 * gains.min_separation_m and dist < nearest:
+            if dist < GUARD_FACTOR * gains.min_separation_m and dist < nearest:
                 nearest = dist
                 guard = True
                 ahead_of_us = wrap_two_pi(phi - own_phi) < math.pi
@@ -231,6 +235,45 @@ def improved_airspeed(own_id: int, own_phase_rad: float, peers: Sequence[PeerRep
         v = gains.nominal_airspeed_m_s
     v = min(max(v, gains.airspeed_min_m_s), gains.airspeed_max_m_s)
     return ImprovedPhaseOutput(v, ahead, behind, len(alive) + 1, guard)
+
+
+def separation_accel(own_north_m: float, own_east_m: float, own_vel_north_m_s: float,
+                     own_vel_east_m_s: float, peers: Sequence[PeerReport], t_s: float,
+                     gains: CoordinationGains, accel_limit_m_s2: float) -> float:
+    """Lateral acceleration turning outwards, away from a peer on the orbit's inner side.
+
+    Acts on the nearest peer inside ``2 * min_separation_m``, rising linearly to
+    ``accel_limit_m_s2`` at ``min_separation_m`` and closer, and only when the
+    peer is on the inner side (right for a clockwise orbit): turning away is then
+    turning out of the circle, which ICLGL recovers from quickly (d > 0 has the
+    stiff 2k branch). A peer on the outer side is left to the airspeed guard:
+    pushing inwards was measured to park the UAV tens of metres inside the circle,
+    where ICLGL's d < 0 branch recovers with a time constant of about
+    eps k R / V (80 s with the paper's gains). Peer positions are the reported ones.
+    Finite and within +-limit for any input.
+    """
+    d_min = gains.min_separation_m
+    if not (d_min > 0.0 and math.isfinite(accel_limit_m_s2)):
+        return 0.0
+    if not all(math.isfinite(v) for v in (own_north_m, own_east_m, own_vel_north_m_s,
+                                          own_vel_east_m_s)):
+        return 0.0
+    best, side = math.inf, 0.0
+    for p in fresh_peers(-1, peers, t_s, gains.peer_timeout_s):
+        if not (math.isfinite(p.north_m) and math.isfinite(p.east_m)):
+            continue
+        dn, de = p.north_m - own_north_m, p.east_m - own_east_m
+        dist = math.hypot(dn, de)
+        if dist < best:
+            best = dist
+            side = own_vel_north_m_s * de - own_vel_east_m_s * dn  # > 0: peer on the right
+    if best >= GUARD_FACTOR * d_min:
+        return 0.0
+    inner = side * gains.direction_sign > 0.0
+    if not inner:
+        return 0.0
+    strength = min(max((GUARD_FACTOR * d_min - best) / ((GUARD_FACTOR - 1.0) * d_min), 0.0), 1.0)
+    return -gains.direction_sign * abs(accel_limit_m_s2) * strength
 
 
 def paper_phase_accel(own_id: int, own_phase_rad: float, peers: Sequence[PeerReport],

@@ -122,3 +122,30 @@ def test_any_peer_input_gives_finite_bounded_commands(
     assert math.isfinite(paper.lateral_accel_m_s2)
     # Bounded by V0 k pi: the phase error is wrapped.
     assert abs(paper.lateral_accel_m_s2) <= 25.0 * gains.k_phase_1_s * math.pi + 1e-12
+
+
+def test_separation_turn_is_outwards_and_only_for_a_peer_inside() -> None:
+    from companion.core.coordination import separation_accel
+
+    # Flying east north of the target (cw orbit): inside is to the right (south).
+    inner = [PeerReport(1, 0.0, 0.0, 0.0, 170.0, 0.0)]  # 30 m to the right
+    outer = [PeerReport(1, 0.0, 0.0, 0.0, 230.0, 0.0)]  # 30 m to the left
+    far = [PeerReport(1, 0.0, 0.0, 0.0, 0.0, 0.0)]
+    limit = 9.8
+    assert separation_accel(200.0, 0.0, 0.0, 25.0, inner, 0.0, G, limit) == -limit
+    assert separation_accel(200.0, 0.0, 0.0, 25.0, outer, 0.0, G, limit) == 0.0
+    assert separation_accel(200.0, 0.0, 0.0, 25.0, far, 0.0, G, limit) == 0.0
+    half = [PeerReport(1, 0.0, 0.0, 0.0, 125.0, 0.0)]  # 75 m: half way into the guard
+    assert separation_accel(200.0, 0.0, 0.0, 25.0, half, 0.0, G, limit) == pytest.approx(
+        -limit / 2)
+
+
+@given(anything, anything, anything, anything, st.lists(peer, max_size=6), anything,
+       st.sampled_from([1.0, -1.0]))
+def test_separation_turn_is_bounded_for_any_input(n: float, e: float, vn: float, ve: float,
+                                                  peers: list[PeerReport], t: float,
+                                                  sign: float) -> None:
+    from companion.core.coordination import separation_accel
+
+    a = separation_accel(n, e, vn, ve, peers, t, CoordinationGains(direction_sign=sign), 9.8)
+    assert math.isfinite(a) and abs(a) <= 9.8
