@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from companion.adapters.mavlink.commands import CommandSender
-from companion.adapters.mavlink.connection import MavlinkLink
+from companion.adapters.mavlink.connection import LinkStats, MavlinkLink
 from companion.adapters.mavlink.detections import DetectionDecoder, Rejected
 from companion.adapters.mavlink.modes import Personality
 from companion.adapters.mavlink.tracker import VehicleTracker
@@ -119,7 +119,7 @@ class TrackingService:
                                         t.detection_max_age_s)
         self.sender = CommandSender(self.personality, v.sysid, 1,
                                     "body_rate" if settings.command.mode == "body_rate"
-                                    else "attitude", settings.command.thrust)
+                                    else "attitude")
         e = settings.engage
         self.supervisor = SafetySupervisor(SupervisorConfig(
             personality=self.personality, auto_engage=e.auto_engage,
@@ -141,6 +141,7 @@ class TrackingService:
         self.last_decision: Decision | None = None
         self.last_estimate: TargetEstimate | None = None
         self.link: MavlinkLink | None = None
+        self.link_stats: LinkStats | None = None
         self._non_finite_logged = 0
         self.on_tick: Callable[[float, dict[str, Any]], None] | None = None
 
@@ -272,6 +273,13 @@ class TrackingService:
         except (ValueError, np.linalg.LinAlgError):
             return None
 
+    def thrust(self) -> float:
+        """PX4 thrust: the configured one, else the autopilot's trim throttle (0.6 unread)."""
+        if self.settings.command.thrust >= 0.0:
+            return self.settings.command.thrust
+        trim = self.tracker.params.get("FW_THR_TRIM")
+        return trim if trim is not None and 0.0 <= trim <= 1.0 else self.sender.thrust
+
     def bank_limit_rad(self) -> float:
         own = math.radians(self.settings.limits.bank_limit_deg)
         autopilot = self.tracker.roll_limit_rad()
@@ -328,7 +336,8 @@ class TrackingService:
         sent = False
         if decision.send and cmd is not None and vs is not None:
             msg = self.sender.attitude_target(self.time_boot_ms(t_s), cmd.bank_rad,
-                                              cmd.turn_rate_rad_s, vs.heading_rad, vs.roll_rad)
+                                              cmd.turn_rate_rad_s, vs.heading_rad, vs.roll_rad,
+                                              self.thrust())
             sent = self.send(msg)
         if sent and cmd is not None:
             self.stats.commands_sent += 1
@@ -433,6 +442,10 @@ class TrackingService:
         if self.tracker.roll_limit_rad() is None:
             for m in self.sender.request_roll_limit():
                 self.send(m)
+        if (self.personality == "px4" and self.settings.command.thrust < 0.0
+                and "FW_THR_TRIM" not in self.tracker.params):
+            for m in self.sender.request_params(["FW_THR_TRIM"]):
+                self.send(m)
 
     def status(self, t_s: float) -> None:
         """NAMED_VALUE_FLOAT for the ground station: radial error, estimate quality, state."""
@@ -455,6 +468,7 @@ class TrackingService:
         async with MavlinkLink(v.connection, v.sysid, v.compid, self.on_message,
                                self.on_raw) as link:
             self.link = link
+            self.link_stats = link.stats
             self._send_fn = link.send
             await self.serve(duration_s, stop)
         self.link = None

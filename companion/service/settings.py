@@ -131,8 +131,10 @@ class CommandSettings:
     mode: str = _setting("attitude", "", _one_of("attitude", "body_rate"),
                          "must be 'attitude' or 'body_rate'",
                          "SET_ATTITUDE_TARGET flavour; body_rate is PX4 only")
-    thrust: float = _setting(0.5, "1", _in(0.0, 1.0, lo_open=False), "must be in [0, 1]",
-                             "PX4 thrust sent with the attitude (ArduPlane leaves it to TECS)")
+    thrust: float = _setting(-1.0, "1", lambda v: v == -1.0 or 0.0 <= v <= 1.0,
+                             "must be -1 (trim) or in [0, 1]",
+                             "PX4 thrust sent with the setpoint; -1: the autopilot's "
+                             "FW_THR_TRIM (ArduPlane leaves throttle to TECS)")
     airspeed_m_s: float = _setting(0.0, "m/s", lambda v: v == 0.0 or 5.0 <= v <= 60.0,
                                    "must be 0 (off) or in [5, 60] m/s",
                                    "airspeed to request with DO_CHANGE_SPEED on entry (0: off)")

@@ -121,9 +121,14 @@ async def test_udpin_replies_to_the_last_peer_and_survives_a_garbage_flood() -> 
     # Datagrams are independent: garbage in one never costs the next one its frame.
     assert len(heartbeats) == good
     assert link.stats.rx_errors > 0
+    # A garbage-only source does not take the replies over.
+    junk_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    junk_sock.sendto(b"\xfd\x09" + bytes(20), ("127.0.0.1", port))
+    await asyncio.sleep(0.02)
     assert link.send(_heartbeat())
     await asyncio.sleep(0.05)
     data = sock.recv(1024)
+    junk_sock.close()
     rx = mavlink.MAVLink(None, 1, 1)
     assert [m.get_type() for m in rx.parse_buffer(data) or ()] == ["HEARTBEAT"]
     sock.close()

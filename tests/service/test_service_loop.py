@@ -104,7 +104,7 @@ async def test_weaving_target_px4_auto_engages_after_prestreaming(
     entered = next(t for t, mode in v.mode_heartbeats if mode == v.guided)
     # Setpoints flowed (> 2 Hz) for the prestream second before OFFBOARD was asked for.
     assert entered - att[0].t_s >= 1.0
-    assert att[0].msg.type_mask == 7 and att[0].msg.thrust == pytest.approx(0.5)
+    assert att[0].msg.type_mask == 7 and att[0].msg.thrust == pytest.approx(0.6)
     rms, worst = _vehicle_metrics(v)
     print(f"lockstep px4 after capture: RMS {rms:.2f} m, max {worst:.2f} m")
     # One seed against the three-seed mean: a wider band.

@@ -52,7 +52,7 @@ class CommandSender:
     target_sysid: int
     target_compid: int = 1
     command_mode: CommandMode = "attitude"
-    thrust: float = 0.5  # PX4 only, normalised [0, 1]
+    thrust: float = 0.6  # PX4 only, normalised [0, 1] (PX4's FW_THR_TRIM default)
     roll_rate_gain_1_s: float = 2.0  # PX4 body-rate mode: p = gain * (bank_cmd - bank)
 
     def __post_init__(self) -> None:
@@ -65,9 +65,15 @@ class CommandSender:
             raise ValueError(f"thrust {self.thrust} not in [0, 1]")
 
     def attitude_target(self, time_boot_ms: int, bank_rad: float, turn_rate_rad_s: float = 0.0,
-                        yaw_rad: float = 0.0, roll_rad: float = 0.0) -> Any:
-        """SET_ATTITUDE_TARGET for a bank (and, for body rates, a turn rate)."""
+                        yaw_rad: float = 0.0, roll_rad: float = 0.0,
+                        thrust: float | None = None) -> Any:
+        """SET_ATTITUDE_TARGET for a bank (and, for body rates, a turn rate).
+
+        ``thrust`` (PX4 only) overrides the sender's default, e.g. with the
+        autopilot's trim throttle once its parameter has been read.
+        """
         tb = int(time_boot_ms) & 0xFFFFFFFF
+        thr = self.thrust if thrust is None or not 0.0 <= thrust <= 1.0 else thrust
         if self.personality == "ardupilot":
             return mavlink.MAVLink_set_attitude_target_message(
                 tb, self.target_sysid, self.target_compid, MASK_PLANE_ROLL_ONLY,
@@ -76,15 +82,14 @@ class CommandSender:
             yaw = yaw_rad if math.isfinite(yaw_rad) else 0.0
             return mavlink.MAVLink_set_attitude_target_message(
                 tb, self.target_sysid, self.target_compid, MASK_ATTITUDE_THRUST,
-                quaternion_from_euler(bank_rad, 0.0, yaw), 0.0, 0.0, 0.0, self.thrust)
+                quaternion_from_euler(bank_rad, 0.0, yaw), 0.0, 0.0, 0.0, thr)
         # Coordinated turn at bank phi and turn rate w: body q = w sin(phi), r = w cos(phi);
         # p closes the bank error so the aircraft rolls into the turn.
         roll = roll_rad if math.isfinite(roll_rad) else 0.0
         p = self.roll_rate_gain_1_s * (bank_rad - roll)
         return mavlink.MAVLink_set_attitude_target_message(
             tb, self.target_sysid, self.target_compid, MASK_RATES_THRUST, [1.0, 0.0, 0.0, 0.0],
-            p, turn_rate_rad_s * math.sin(bank_rad), turn_rate_rad_s * math.cos(bank_rad),
-            self.thrust)
+            p, turn_rate_rad_s * math.sin(bank_rad), turn_rate_rad_s * math.cos(bank_rad), thr)
 
     def _long(self, command: int, *params: float) -> Any:
         p = [*params, *([0.0] * (7 - len(params)))]
@@ -120,11 +125,13 @@ class CommandSender:
     def request_message(self, message_id: int) -> Any:
         return self._long(mavlink.MAV_CMD_REQUEST_MESSAGE, float(message_id))
 
+    def request_params(self, names: list[str]) -> list[Any]:
+        return [mavlink.MAVLink_param_request_read_message(
+            self.target_sysid, self.target_compid, name.encode(), -1) for name in names]
+
     def request_roll_limit(self) -> list[Any]:
         """PARAM_REQUEST_READ for each name the roll limit goes by on this autopilot."""
-        return [mavlink.MAVLink_param_request_read_message(
-            self.target_sysid, self.target_compid, name.encode(), -1)
-            for name, _ in ROLL_LIMIT_PARAMS[self.personality]]
+        return self.request_params([name for name, _ in ROLL_LIMIT_PARAMS[self.personality]])
 
     def heartbeat(self) -> Any:
         """The companion's own heartbeat: onboard controller, no autopilot."""

@@ -2,8 +2,9 @@
 
 Connection strings follow MAVSDK's spelling:
 
-- ``udpin://HOST:PORT``   listen on HOST:PORT; replies go to the last peer heard
-  (what a companion does when the autopilot or a router sends to it);
+- ``udpin://HOST:PORT``   listen on HOST:PORT; replies go to the last peer that
+  sent a good frame from our system id (what a companion does when the
+  autopilot or a router sends to it; garbage cannot redirect the replies);
 - ``udpout://HOST:PORT``  send to HOST:PORT from an ephemeral port and accept
   what comes back to that port;
 - ``tcp://HOST:PORT``     connect as a TCP client (ArduPilot SITL's 5760);
@@ -21,6 +22,7 @@ import asyncio
 import contextlib
 import os
 import re
+import socket
 import termios
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -94,6 +96,9 @@ def parse_connection_string(text: str) -> ConnectionSpec:
     return ConnectionSpec(scheme, host=host, port=port)  # type: ignore[arg-type]
 
 
+RECV_BUFFER_BYTES = 4 * 1024 * 1024
+UDP_BATCH = 256
+
 MessageHandler = Callable[[Any], None]
 """Called with each decoded pymavlink message (in the event loop's thread)."""
 
@@ -138,7 +143,7 @@ class MavlinkLink:
         self.stats = LinkStats()
         self._tx = new_codec(sysid, compid)
         self._parsers: dict[object, Any] = {}
-        self._udp: asyncio.DatagramTransport | None = None
+        self._udp: socket.socket | None = None
         self._stream: asyncio.Transport | None = None
         self._udp_peer: tuple[str, int] | None = None
         self._fd: int | None = None
@@ -147,10 +152,12 @@ class MavlinkLink:
     @property
     def local_address(self) -> tuple[str, int] | None:
         """The bound (host, port) of a UDP or TCP socket, None for serial."""
-        transport = self._udp or self._stream
-        if transport is None:
+        if self._udp is not None:
+            sockname = self._udp.getsockname()
+            return (str(sockname[0]), int(sockname[1]))
+        if self._stream is None:
             return None
-        sockname = transport.get_extra_info("sockname")
+        sockname = self._stream.get_extra_info("sockname")
         return (str(sockname[0]), int(sockname[1])) if sockname else None
 
     async def __aenter__(self) -> MavlinkLink:
@@ -164,13 +171,11 @@ class MavlinkLink:
         loop = asyncio.get_running_loop()
         self._loop = loop
         s = self.spec
-        if s.scheme == "udpin":
-            self._udp, _ = await loop.create_datagram_endpoint(
-                lambda: _Datagram(self), local_addr=(s.host, s.port))
-        elif s.scheme == "udpout":
-            self._udp_peer = (s.host, s.port)
-            self._udp, _ = await loop.create_datagram_endpoint(
-                lambda: _Datagram(self), remote_addr=(s.host, s.port))
+        if s.scheme in ("udpin", "udpout"):
+            self._udp = await _open_udp(loop, s)
+            if s.scheme == "udpout":
+                self._udp_peer = (s.host, s.port)
+            loop.add_reader(self._udp.fileno(), self._read_udp)
         elif s.scheme == "tcp":
             self._stream, _ = await loop.create_connection(lambda: _Stream(self), s.host, s.port)
         else:
@@ -179,6 +184,8 @@ class MavlinkLink:
 
     def close(self) -> None:
         if self._udp is not None:
+            if self._loop is not None:
+                self._loop.remove_reader(self._udp.fileno())
             self._udp.close()
             self._udp = None
         if self._stream is not None:
@@ -220,10 +227,31 @@ class MavlinkLink:
             if msg.get_type() == "BAD_DATA":
                 self.stats.rx_errors += 1
                 continue
+            if (self.spec.scheme == "udpin" and msg.get_srcSystem() == self.sysid
+                    and isinstance(peer, tuple)):
+                # Reply to whoever speaks for our vehicle, never to a source of garbage.
+                self._udp_peer = peer
             self.stats.rx_messages += 1
             if self.on_raw is not None:
                 self.on_raw(bytes(msg.get_msgbuf()))
             self.on_message(msg)
+
+    def _read_udp(self) -> None:
+        """Drain the socket (up to a batch per wake-up): one loop pass per datagram would
+        let a flood of garbage starve the good frames behind it in the kernel buffer."""
+        sock = self._udp
+        if sock is None:
+            return
+        for _ in range(UDP_BATCH):
+            try:
+                data, addr = sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                return  # e.g. ICMP port unreachable reported on a connected socket
+            self.feed(data, (str(addr[0]), int(addr[1])), datagram=True)
+            if self._udp is None:
+                return
 
     def _read_serial(self) -> None:
         assert self._fd is not None
@@ -251,13 +279,20 @@ class MavlinkLink:
     def write(self, frame: bytes) -> bool:
         """Write raw bytes (already packed) to the peer."""
         if self._udp is not None:
-            if self.spec.scheme == "udpout":
-                self._udp.sendto(frame)
-                return True
             if self._udp_peer is None:
                 self.stats.tx_dropped_no_peer += 1
                 return False
-            self._udp.sendto(frame, self._udp_peer)
+            try:
+                if self.spec.scheme == "udpout":
+                    self._udp.send(frame)
+                else:
+                    self._udp.sendto(frame, self._udp_peer)
+            except (BlockingIOError, InterruptedError):
+                self.stats.tx_dropped_no_peer += 1
+                return False
+            except OSError:
+                # ICMP port unreachable while the autopilot is not up yet: keep going.
+                return False
             return True
         if self._stream is not None:
             self._stream.write(frame)
@@ -273,19 +308,25 @@ class MavlinkLink:
         return False
 
 
-class _Datagram(asyncio.DatagramProtocol):
-    def __init__(self, link: MavlinkLink) -> None:
-        self.link = link
-
-    def datagram_received(self, data: bytes, addr: tuple[str | Any, int]) -> None:
-        peer = (str(addr[0]), int(addr[1]))
-        if self.link.spec.scheme == "udpin":
-            self.link._udp_peer = peer
-        self.link.feed(data, peer, datagram=True)
-
-    def error_received(self, exc: Exception) -> None:
-        # ICMP port unreachable while the autopilot is not up yet: keep going.
-        pass
+async def _open_udp(loop: asyncio.AbstractEventLoop, spec: ConnectionSpec) -> socket.socket:
+    """A non-blocking UDP socket, bound (udpin) or connected (udpout) to ``spec``."""
+    infos = await loop.getaddrinfo(spec.host, spec.port, type=socket.SOCK_DGRAM)
+    family, _, _, _, addr = infos[0]
+    sock = socket.socket(family, socket.SOCK_DGRAM)
+    try:
+        sock.setblocking(False)
+        # Room for bursts: a flood must overflow a larger buffer before good frames drop.
+        with contextlib.suppress(OSError):
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECV_BUFFER_BYTES)
+        if spec.scheme == "udpin":
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            sock.bind(addr)
+        else:
+            sock.connect(addr)  # the kernel then drops datagrams from anyone else
+    except OSError:
+        sock.close()
+        raise
+    return sock
 
 
 class _Stream(asyncio.Protocol):

@@ -1,0 +1,231 @@
+"""End to end: the emulator (sim_bridge) and the service over real UDP loopback.
+
+Both run in this process on the emulator's accelerated simulated clock (the
+service is given ``emu.clock``; wall and simulated time are never mixed). The
+vehicle starts in its own LOITER; the service auto-engages (ArduPlane GUIDED,
+PX4 OFFBOARD after pre-streaming), as the demo does. Radial errors are taken
+from the emulator's truth (aircraft and target), after the first capture of
+the +-5 % band around R = 200 m, the window of the paper's "< 30 m" figure.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import random
+import socket
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+import pytest
+
+from companion.eval.closed_loop import capture_time_s, run
+from companion.eval.guidance import Options, scenario_cases
+from companion.service.loop import TrackingService
+from companion.service.settings import settings_from_dict
+from sim_bridge.endpoint import Emulator, EmulatorConfig
+from tracking_dialect import mavlink
+
+RADIUS_M = 200.0
+SPEEDUP = 20.0
+SEED = 1  # fixed before any run was looked at
+
+
+def _after_capture(t_s: np.ndarray, range_m: np.ndarray) -> tuple[float, float]:
+    start = capture_time_s(t_s, range_m, RADIUS_M)
+    assert start is not None, "never reached the standoff circle"
+    err = range_m[t_s >= start] - RADIUS_M
+    return float(np.sqrt(np.mean(err**2))), float(np.max(np.abs(err)))
+
+
+class Flight:
+    """One emulator + one service; samples the truth range every 0.1 s of simulated time."""
+
+    def __init__(self, personality: str, speedup: float = SPEEDUP, seed: int = SEED,
+                 listen: bool = False, **sections: dict[str, Any]) -> None:
+        self.personality = personality
+        self.listen_port = _free_udp_port() if listen else None
+        self.cfg = EmulatorConfig(
+            scenario="paper-5.3", personality=personality,  # type: ignore[arg-type]
+            speedup=speedup, seed=seed,
+            listen=None if listen else "udpin://127.0.0.1:0",
+            connect=f"udpout://127.0.0.1:{self.listen_port}" if listen else None)
+        self.sections = sections
+        self.samples: list[tuple[float, float]] = []
+        self.ticks: list[tuple[float, str, int]] = []  # (t, supervisor state, commands sent)
+
+    async def fly(self, duration_s: float, script: Any = None) -> tuple[TrackingService, Any]:
+        async with Emulator(self.cfg) as emu:
+            if self.listen_port is None:
+                host, port = emu.address(1)
+                connection = f"udpout://{host}:{port}"
+            else:  # the service listens, the autopilot sends to it (as with a router)
+                connection = f"udpin://127.0.0.1:{self.listen_port}"
+            data: dict[str, dict[str, Any]] = {
+                "vehicle": {"connection": connection,
+                            "personality": self.personality},
+                "engage": {"auto_engage": True}}
+            for k, v in self.sections.items():
+                data.setdefault(k, {}).update(v)
+            svc = TrackingService(settings_from_dict(data), emu.clock)
+            svc.on_tick = lambda t, rec: self.ticks.append(
+                (t, rec["state"], svc.stats.commands_sent))
+            task = asyncio.create_task(svc.run(duration_s))
+            actions = asyncio.create_task(script(emu, svc)) if script else None
+            while not task.done():
+                await emu.clock.sleep(0.1)
+                st, tg = emu.vehicles[1].state, emu.target_truth
+                self.samples.append((emu.clock.now_s(),
+                                     math.hypot(st.north_m - tg.north_m, st.east_m - tg.east_m)))
+            await task
+            if actions is not None:
+                actions.cancel()
+            self.emu_stats = emu.stats
+            self.events = list(emu.vehicles[1].events)
+            self.final_mode = emu.vehicles[1].mode_name
+            return svc, emu
+
+    def radial(self) -> tuple[float, float]:
+        a = np.array(self.samples)
+        return _after_capture(a[:, 0], a[:, 1])
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture(scope="module")
+def offline() -> tuple[float, float]:
+    """The offline evaluation of the same scenario and seed (no MAVLink, the same core)."""
+    case = scenario_cases("paper-5.3", Options(estimator="otsckf"))[0].config
+    r = run(replace(case, seed=SEED, duration_s=250.0))
+    return _after_capture(r.t_s, r.range_m)
+
+
+@pytest.mark.parametrize("personality", ["ardupilot", "px4"])
+async def test_paper_5_3_over_udp_close_to_the_offline_evaluation(
+        personality: str, offline: tuple[float, float]) -> None:
+    flight = Flight(personality)
+    svc, _ = await flight.fly(250.0)
+    rms, worst = flight.radial()
+    print(f"e2e {personality}: after capture RMS {rms:.2f} m, max {worst:.2f} m; offline "
+          f"RMS {offline[0]:.2f} m, max {offline[1]:.2f} m; commands {svc.stats.commands_sent}, "
+          f"detections {svc.stats.detections_used}")
+    stats = flight.emu_stats
+    # Every command sent arrived (loopback loses nothing) and was flown, except PX4's
+    # pre-stream before OFFBOARD, which PX4 only counts.
+    assert stats.set_attitude_target[1] == svc.stats.commands_sent
+    prestream = max(n for _, s, n in flight.ticks if s == "engaging")
+    unused = svc.stats.commands_sent - stats.set_attitude_target_used[1]
+    assert unused == 0 if personality == "ardupilot" else 20 <= unused <= prestream
+    assert svc.stats.detections_used >= 0.95 * stats.detections[1]
+    assert svc.stats.non_finite == 0
+    assert rms <= 1.5 * offline[0] + 1.0 and worst <= 1.5 * offline[1] + 5.0
+
+
+async def test_pilot_switches_to_loiter_mid_run() -> None:
+    async def pilot(emu: Any, svc: TrackingService) -> None:
+        await emu.clock.sleep(60.0)
+        emu.vehicles[1].set_mode("LOITER")
+
+    flight = Flight("ardupilot", speedup=30.0)
+    svc, _ = await flight.fly(90.0, pilot)
+    # The tick the LOITER heartbeat triggered: what had been sent up to then.
+    t_seen, _, sent_then = next(x for x in flight.ticks if x[1] == "override")
+    assert 60.0 <= t_seen <= 61.1  # heartbeats are 1 Hz
+    assert sent_then > 1000
+    # Counted at the emulator: nothing arrived that was sent after that heartbeat.
+    assert flight.emu_stats.set_attitude_target[1] == sent_then == svc.stats.commands_sent
+    assert flight.final_mode == "LOITER"  # and the service never switched it back
+    assert svc.stats.mode_requests == 1  # the single auto-engage at start
+
+
+async def test_detections_stop_coast_then_reposition() -> None:
+    async def blind(emu: Any, svc: TrackingService) -> None:
+        await emu.clock.sleep(40.0)
+        emu.vehicles[1].sensor = None
+
+    flight = Flight("ardupilot", speedup=30.0, tracking={"coast_time_s": 2.0,
+                                                         "lost_time_s": 8.0})
+    svc, _ = await flight.fly(60.0, blind)
+    states = [(t, s) for t, s, _ in flight.ticks]
+    coast = next(t for t, s in states if s == "coasting")
+    lost = next(t for t, s in states if s == "lost")
+    assert 41.5 <= coast <= 42.3 and 47.5 <= lost <= 48.3
+    sent_at_lost = next(n for t, s, n in flight.ticks if s == "lost")
+    assert sent_at_lost == svc.stats.commands_sent  # attitude commands stopped
+    sent_at_coast = next(n for t, s, n in flight.ticks if s == "coasting")
+    assert sent_at_lost - sent_at_coast > 20 * 5  # kept orbiting the prediction meanwhile
+    repositions = [e for e in flight.events if e.kind == "reposition" and e.t_s > 45.0]
+    assert len(repositions) == 1 and abs(repositions[0].t_s - lost) < 0.2
+    assert flight.emu_stats.set_attitude_target[1] == svc.stats.commands_sent
+
+
+async def test_heartbeats_stop_commands_stop() -> None:
+    async def mute(emu: Any, svc: TrackingService) -> None:
+        await emu.clock.sleep(40.0)
+        emu.vehicles[1].sim.streams.set_interval_us(mavlink.MAVLINK_MSG_ID_HEARTBEAT, -1,
+                                                    emu.clock.now_s())
+
+    flight = Flight("ardupilot", speedup=30.0)
+    svc, _ = await flight.fly(55.0, mute)
+    wait = next(t for t, s, _ in flight.ticks if s == "wait_link" and t > 30.0)
+    assert 42.0 <= wait <= 44.1  # the last heartbeat (<= 40 s) + 3 s
+    sent_at_wait = next(n for t, s, n in flight.ticks if s == "wait_link" and t > 30.0)
+    assert sent_at_wait == svc.stats.commands_sent == flight.emu_stats.set_attitude_target[1]
+
+
+async def test_garbage_flood_on_the_link_the_service_keeps_control() -> None:
+    rng = random.Random(11)
+    sent = [0]
+
+    async def flood(emu: Any, svc: TrackingService) -> None:
+        await emu.clock.sleep(30.0)
+        assert svc.link is not None and svc.link.local_address is not None
+        addr = ("127.0.0.1", svc.link.local_address[1])
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.setblocking(False)
+        mav = mavlink.MAVLink(None, 1, 1)
+        try:
+            while True:
+                for _ in range(20):
+                    kind = rng.random()
+                    if kind < 0.6:
+                        junk = bytes(rng.getrandbits(8) for _ in range(rng.randint(1, 300)))
+                    elif kind < 0.8:  # a good-looking frame with a broken CRC
+                        frame = bytearray(mavlink.MAVLink_heartbeat_message(
+                            1, 3, 0, 12, 4, 3).pack(mav))
+                        frame[-2] ^= 0x5A
+                        junk = bytes(frame)
+                    else:  # a truncated frame
+                        frame = mavlink.MAVLink_global_position_int_message(
+                            0, 0, 0, 0, 0, 0, 0, 0, 0).pack(mav)
+                        junk = bytes(frame[: rng.randint(1, len(frame) - 1)])
+                    try:
+                        sock.sendto(junk, addr)
+                        sent[0] += 1
+                    except BlockingIOError:
+                        pass
+                await asyncio.sleep(0.002)  # wall time: several thousand datagrams/s
+        finally:
+            sock.close()
+
+    # The service listens (udpin), so the flood reaches its socket; a udpout socket is
+    # connected and the kernel would drop datagrams from any other source.
+    flight = Flight("ardupilot", speedup=20.0, listen=True)
+    svc, _ = await flight.fly(120.0, flood)
+    assert svc.link is None and svc.link_stats is not None  # closed at the end of run()
+    a = np.array(flight.samples)
+    late = a[a[:, 0] >= 60.0, 1] - RADIUS_M
+    rms, worst = float(np.sqrt(np.mean(late**2))), float(np.max(np.abs(late)))
+    print(f"flood: {sent[0]} garbage datagrams; radial RMS {rms:.2f} m, max {worst:.2f} m "
+          f"from 60 s; commands {svc.stats.commands_sent}")
+    assert sent[0] > 10_000
+    assert svc.link_stats.rx_errors > 0.5 * sent[0]  # counted, and nothing else
+    assert worst < 60.0  # still orbiting the target, not drifting off
+    during = [n for t, s, n in flight.ticks if t >= 35.0]
+    assert during[-1] - during[0] >= 20 * 80  # commands kept flowing at >= 20 Hz
+    assert flight.emu_stats.set_attitude_target[1] == svc.stats.commands_sent
