@@ -10,8 +10,10 @@ Topics (``PREFIX`` = ``companion/v1/<swarm_id>``):
 - ``PREFIX/<uav_id>/detections``: :class:`DetectionPayload`, the TARGET_RELATIVE
   fields of the MAVLink path, from a perception pipeline on that companion.
 
-Times in payloads are the *sender's* UNIX seconds; a receiver maps them onto
-its own clock with a per-peer offset estimate (aircraft clocks differ).
+Times in payloads (``stamp_s``, ``t_s``) are seconds on the *sender's* clock
+(UNIX time in flight, the simulated clock in the emulator); a receiver maps
+them onto its own clock with a per-peer offset estimate, since aircraft
+clocks differ and need not even share an epoch.
 Positions are geodetic (degrees, metres above the WGS-84 ellipsoid) because
 peers do not share a local origin; covariances are in the local NED tangent
 plane at the point they describe (m, rad, m/s).
@@ -56,7 +58,7 @@ def _check_id(name: str, value: str) -> None:
 class TargetEstimatePayload:
     """A peer's target estimate: geodetic position, heading, speed, turn rate."""
 
-    t_unix_s: float
+    t_s: float
     lat_deg: float
     lon_deg: float
     heading_rad: float
@@ -71,9 +73,11 @@ class PeerState:
     """What each companion tells the others, version 1."""
 
     uav_id: str
+    sysid: int  # MAVLink system id, unique in the swarm: the coordination laws order by it
     seq: int
-    stamp_unix_s: float
-    phase_rad: float
+    stamp_s: float
+    phase_rad: float  # bearing of the UAV seen from its target estimate
+    phase_rate_rad_s: float
     radius_m: float
     lat_deg: float
     lon_deg: float
@@ -94,7 +98,7 @@ class DetectionPayload:
     """
 
     uav_id: str
-    stamp_unix_s: float
+    stamp_s: float
     target_id: int
     x_m: float
     y_m: float
@@ -171,9 +175,11 @@ def encode_state(state: PeerState) -> bytes:
         "schema": STATE_SCHEMA,
         "version": SUPPORTED_VERSION,
         "uav_id": state.uav_id,
+        "sysid": state.sysid,
         "seq": state.seq,
-        "stamp_unix_s": state.stamp_unix_s,
+        "stamp_s": state.stamp_s,
         "phase_rad": state.phase_rad,
+        "phase_rate_rad_s": state.phase_rate_rad_s,
         "radius_m": state.radius_m,
         "lat_deg": state.lat_deg,
         "lon_deg": state.lon_deg,
@@ -185,7 +191,7 @@ def encode_state(state: PeerState) -> bytes:
         "estimate": None
         if est is None
         else {
-            "t_unix_s": est.t_unix_s,
+            "t_s": est.t_s,
             "lat_deg": est.lat_deg,
             "lon_deg": est.lon_deg,
             "heading_rad": est.heading_rad,
@@ -207,13 +213,16 @@ def decode_state(data: bytes, topic_uav_id: str | None = None) -> PeerState:
     seq = obj.get("seq")
     if isinstance(seq, bool) or not isinstance(seq, int) or seq < 0:
         raise PayloadError("bad_type", "seq must be a non-negative integer")
+    sysid = obj.get("sysid")
+    if isinstance(sysid, bool) or not isinstance(sysid, int) or not 1 <= sysid <= 255:
+        raise PayloadError("bad_type", "sysid must be an integer in 1..255")
     est_obj = obj.get("estimate")
     estimate: TargetEstimatePayload | None = None
     if est_obj is not None:
         if not isinstance(est_obj, dict):
             raise PayloadError("bad_type", "estimate must be an object or null")
         estimate = TargetEstimatePayload(
-            t_unix_s=_num(est_obj, "t_unix_s", 0.0),
+            t_s=_num(est_obj, "t_s"),
             lat_deg=_num(est_obj, "lat_deg", -90.0, 90.0),
             lon_deg=_num(est_obj, "lon_deg", -180.0, 180.0),
             heading_rad=_num(est_obj, "heading_rad", -4.0, 4.0),
@@ -224,9 +233,11 @@ def decode_state(data: bytes, topic_uav_id: str | None = None) -> PeerState:
         )
     return PeerState(
         uav_id=uav_id,
+        sysid=sysid,
         seq=seq,
-        stamp_unix_s=_num(obj, "stamp_unix_s", 0.0),
+        stamp_s=_num(obj, "stamp_s"),
         phase_rad=_num(obj, "phase_rad", -4.0, 7.0),
+        phase_rate_rad_s=_num(obj, "phase_rate_rad_s", -10.0, 10.0),
         radius_m=_num(obj, "radius_m", 1.0, 100_000.0),
         lat_deg=_num(obj, "lat_deg", -90.0, 90.0),
         lon_deg=_num(obj, "lon_deg", -180.0, 180.0),
@@ -259,7 +270,7 @@ def encode_detection(det: DetectionPayload) -> bytes:
         "schema": DETECTION_SCHEMA,
         "version": SUPPORTED_VERSION,
         "uav_id": det.uav_id,
-        "stamp_unix_s": det.stamp_unix_s,
+        "stamp_s": det.stamp_s,
         "target_id": det.target_id,
         "x_m": det.x_m,
         "y_m": det.y_m,
@@ -286,7 +297,7 @@ def decode_detection(data: bytes, topic_uav_id: str | None = None) -> DetectionP
         raise PayloadError("out_of_range", "range and cross-range sigmas must be > 0")
     return DetectionPayload(
         uav_id=uav_id,
-        stamp_unix_s=_num(obj, "stamp_unix_s", 0.0),
+        stamp_s=_num(obj, "stamp_s"),
         target_id=target_id,
         x_m=_num(obj, "x_m", -1e6, 1e6),
         y_m=_num(obj, "y_m", -1e6, 1e6),

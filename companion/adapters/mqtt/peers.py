@@ -2,7 +2,7 @@
 
 Sans-io: fed with decoded payloads and the local receive time (``now_s`` on
 the service clock); no sockets, no sleeps. Each peer stamps its payloads with
-its own UNIX clock, which may be offset from ours by seconds; the table keeps
+its own clock, which may be offset from ours by any amount; the table keeps
 a per-peer offset ``local_receive - remote_stamp`` as the minimum over a
 sliding window, which converges to the clock offset plus the smallest
 transport latency and is robust to delayed packets. A peer's state time on our
@@ -64,14 +64,14 @@ class PeerTable:
         if state.uav_id == self.own_id:
             return False
         offset = self._offsets.setdefault(state.uav_id, ClockOffset())
-        offset.add(now_s, state.stamp_unix_s)
+        offset.add(now_s, state.stamp_s)
         held = self._latest.get(state.uav_id)
         if held is not None and state.seq <= held.state.seq and \
-                state.stamp_unix_s <= held.state.stamp_unix_s:
+                state.stamp_s <= held.state.stamp_s:
             self.out_of_order += 1
             return False
         self._offline.discard(state.uav_id)
-        self._latest[state.uav_id] = PeerView(state, state.stamp_unix_s + offset.offset_s, now_s)
+        self._latest[state.uav_id] = PeerView(state, state.stamp_s + offset.offset_s, now_s)
         return True
 
     def on_status(self, uav_id: str, online: bool, now_s: float) -> None:

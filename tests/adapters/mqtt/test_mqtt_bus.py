@@ -18,8 +18,8 @@ from companion.adapters.mqtt.peers import PeerTable
 
 
 def _state(uav: str, seq: int) -> PeerState:
-    return PeerState(uav, seq, 1.7e9 + seq, 0.1 * seq, 200.0, 47.0, 8.0, 500.0, 25.0, 25.0,
-                     False, True, None)
+    return PeerState(uav, int(uav[-1]), seq, 1.7e9 + seq, 0.1 * seq, 0.125, 200.0, 47.0, 8.0,
+                     500.0, 25.0, 25.0, False, True, None)
 
 
 async def _until(cond: Callable[[], bool], timeout_s: float = 10.0) -> None:

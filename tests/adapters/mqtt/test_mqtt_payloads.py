@@ -26,7 +26,8 @@ def _state(**kw: object) -> PeerState:
     est = TargetEstimatePayload(1.7e9, 47.4, 8.5, 0.3, 8.0, tuple(float(i == j) for i in range(4)
                                                                  for j in range(4)), 0.01, 1e-4)
     base: dict[str, object] = dict(
-        uav_id="uav1", seq=3, stamp_unix_s=1.7e9, phase_rad=1.0, radius_m=200.0, lat_deg=47.4,
+        uav_id="uav1", sysid=1, seq=3, stamp_s=1.7e9, phase_rad=1.0, phase_rate_rad_s=0.125,
+        radius_m=200.0, lat_deg=47.4,
         lon_deg=8.5, alt_m=600.0, groundspeed_m_s=25.0, airspeed_m_s=25.0, orbit_ccw=False,
         tracking=True, estimate=est)
     base.update(kw)
@@ -64,9 +65,11 @@ def _mutate(**changes: object) -> bytes:
         (_mutate(radius_m=-5.0), "out_of_range"),
         (_mutate(lat_deg=91.0), "out_of_range"),
         (_mutate(seq=-1), "bad_type"),
+        (_mutate(sysid=0), "bad_type"),
+        (_mutate(phase_rate_rad_s=50.0), "out_of_range"),
         (_mutate(uav_id="uav1/state"), "bad_id"),
         (b'{"schema": "companion.peer_state", "version": 1, "uav_id": "uav1", "seq": 1,'
-         b' "stamp_unix_s": NaN}', "non_finite"),
+         b' "sysid": 1, "stamp_s": NaN}', "non_finite"),
     ],
 )
 def test_bad_state_payloads_are_refused_with_a_reason(data: bytes, reason: str) -> None:
@@ -104,7 +107,7 @@ def test_arbitrary_bytes_never_raise_anything_but_payload_error(data: bytes) -> 
             decode(data)
 
 
-@given(st.dictionaries(st.sampled_from(["schema", "version", "uav_id", "seq", "stamp_unix_s",
+@given(st.dictionaries(st.sampled_from(["schema", "version", "uav_id", "seq", "stamp_s",
                                         "phase_rad", "estimate", "pos_std_m", "target_id"]),
                        st.one_of(st.none(), st.booleans(), st.integers(), st.floats(),
                                  st.text(max_size=5), st.lists(st.floats(), max_size=20))))

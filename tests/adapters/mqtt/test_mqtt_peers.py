@@ -7,7 +7,8 @@ from companion.adapters.mqtt.peers import ClockOffset, PeerTable
 
 
 def _state(uav: str, seq: int, stamp: float) -> PeerState:
-    return PeerState(uav, seq, stamp, 0.5, 200.0, 47.0, 8.0, 500.0, 25.0, 25.0, False, True, None)
+    return PeerState(uav, int(uav[-1]), seq, stamp, 0.5, 0.125, 200.0, 47.0, 8.0, 500.0, 25.0,
+                     25.0, False, True, None)
 
 
 def test_clock_offset_is_the_minimum_over_the_window() -> None:
