@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import struct
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any, cast
@@ -105,7 +106,13 @@ class Peer:
         return enc
 
     def send(self, compid: int, msg: Any) -> None:
-        self._send_raw(msg.pack(self.encoder(compid)), self.addr)
+        try:
+            data = msg.pack(self.encoder(compid))
+        except (struct.error, ValueError, TypeError):
+            # A field out of its wire range is a bug in a builder: never let it kill the link.
+            log.exception("cannot pack %s", msg.get_type())
+            return
+        self._send_raw(data, self.addr)
 
 
 def _reset_parser(rx: Any) -> None:

@@ -253,6 +253,8 @@ class SimVehicle:
             return (C.MAV_RESULT_ACCEPTED if ok else C.MAV_RESULT_DENIED), []
         if cmd == C.MAV_CMD_GET_MESSAGE_INTERVAL:
             msg_id = float_to_int(p[0])
+            if not 0 <= msg_id <= 0xFFFF:
+                return C.MAV_RESULT_DENIED, []
             reply = self.telemetry._enc.message_interval_encode(
                 msg_id, self.streams.interval_us(msg_id))
             return C.MAV_RESULT_ACCEPTED, [(AUTOPILOT_COMPID, reply)]

@@ -8,8 +8,12 @@ import math
 import random
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from simbridge_client import MavClient
 
+from sim_bridge.autopilot.vehicle import SimVehicle
+from sim_bridge.dynamics.fixed_wing import AircraftState
 from sim_bridge.endpoint import Emulator, EmulatorConfig
 from tracking_dialect import mavlink
 
@@ -115,3 +119,28 @@ def test_flood_of_bad_input_is_counted_and_the_vehicle_keeps_answering(
     asyncio.run(main())
     # No handler raised on the hostile values (the sink would have logged it).
     assert not [r for r in caplog.records if r.levelno >= logging.ERROR]
+
+
+@settings(max_examples=40)
+@given(st.integers(0, 2**32 - 1), st.sampled_from(["ardupilot", "px4"]))
+def test_hostile_messages_never_make_the_vehicle_non_finite(seed: int, personality: str) -> None:
+    rng = random.Random(seed)
+    enc = mavlink.MAVLink(None, 255, 190)
+    v = SimVehicle(1, personality, AircraftState(0.0, 0.0, 0.0, 100.0, 0.0, 25.0),  # type: ignore[arg-type]
+                   mode="GUIDED" if personality == "ardupilot" else "LOITER")
+    t = 0.0
+    for _ in range(30):
+        msg = semantic_garbage(enc, rng)
+        # Through the wire and back, as the emulator would see it.
+        decoded = mavlink.MAVLink(None, 0, 0).parse_buffer(msg.pack(enc))  # type: ignore[attr-defined]
+        for m in decoded or ():
+            for _compid, reply in v.handle(m, t):
+                reply.pack(enc)  # every reply is encodable
+        for _ in range(10):
+            v.step(t, 0.02, (0.0, 0.0))
+            t += 0.02
+        s = v.state
+        assert all(math.isfinite(x) for x in (s.north_m, s.east_m, s.alt_m, s.heading_rad,
+                                              s.bank_rad, s.airspeed_m_s))
+        assert abs(s.bank_rad) <= v.autopilot.roll_limit_rad + 1e-9
+        assert v.mode_name in v.autopilot.flyable_modes()
