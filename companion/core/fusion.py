@@ -21,7 +21,10 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
+from companion.core.estimation.cubature import cubature_offsets, mean_and_deviations, symmetrise
+from companion.core.estimation.models import HEADING, constant_turn
 from companion.core.geometry import FloatArray, wrap_angle
+from companion.core.types import TargetEstimate
 
 
 def _spd_inverse(p: FloatArray) -> FloatArray:
@@ -73,3 +76,34 @@ def fuse_all(
     for x_b, p_b in estimates[1:]:
         x, p, _ = covariance_intersection(x, p, x_b, p_b, angle_indices)
     return x, p
+
+
+def predict_estimate(est: TargetEstimate, t_s: float, position_noise_m2_s: float = 1.0,
+                     heading_noise_rad2_s: float = 1e-3, speed_noise_m2_s3: float = 0.1
+                     ) -> TargetEstimate:
+    """A shared estimate carried to ``t_s`` along its own turn rate (cubature transform).
+
+    Used to align a peer's estimate, made a message delay ago, with ours before
+    fusing; the added white noise (per second of prediction) covers the unknown
+    manoeuvre over that short span. ``t_s`` earlier than the estimate is an error.
+    """
+    dt = t_s - est.t_s
+    if not dt >= 0.0:
+        raise ValueError(f"cannot predict an estimate back in time ({est.t_s} -> {t_s})")
+    if dt == 0.0:
+        return est
+    x = np.asarray(est.mean, dtype=np.float64)
+    p = symmetrise(np.asarray(est.covariance, dtype=np.float64))
+    offs = cubature_offsets(p)
+    m, d = mean_and_deviations(constant_turn(x + offs, est.turn_rate_rad_s, dt), HEADING)
+    p_f = d.T @ d / offs.shape[0]
+    v = float(x[3])
+    # The turn rate's own uncertainty spreads the heading and the cross-track position.
+    p_f[HEADING, HEADING] += est.turn_rate_var * dt * dt + heading_noise_rad2_s * dt
+    cross = est.turn_rate_var * (v * dt * dt / 2.0) ** 2
+    p_f[0, 0] += position_noise_m2_s * dt + cross
+    p_f[1, 1] += position_noise_m2_s * dt + cross
+    p_f[3, 3] += speed_noise_m2_s3 * dt
+    m[HEADING] = wrap_angle(float(m[HEADING]))
+    return TargetEstimate(t_s, m, symmetrise(p_f), est.turn_rate_rad_s,
+                          est.turn_rate_var)

@@ -7,7 +7,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from companion.core.fusion import covariance_intersection, fuse_all
+from companion.core.fusion import covariance_intersection, fuse_all, predict_estimate
+from companion.core.types import TargetEstimate
 
 
 def _random_spd(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -81,3 +82,18 @@ def test_fuse_all_needs_an_estimate() -> None:
     xf, pf = fuse_all([(x, p), (x, 2 * p), (x, 3 * p)])
     np.testing.assert_allclose(xf, x)
     assert np.trace(pf) <= 4.0 + 1e-9
+
+
+def test_predict_estimate_follows_the_turn_and_grows_the_covariance() -> None:
+    # 8 m/s heading north, turning clockwise at 0.04 rad/s: a quarter circle in 39.27 s.
+    est = TargetEstimate(10.0, np.array([0.0, 0.0, 0.0, 8.0]), np.diag([4.0, 4.0, 1e-4, 0.01]),
+                         0.04, 1e-6)
+    out = predict_estimate(est, 10.0 + (math.pi / 2) / 0.04)
+    r = 8.0 / 0.04
+    # (the cubature mean over the heading spread sits ~1 cm inside the nominal arc)
+    np.testing.assert_allclose(out.mean[:2], [r, r], atol=0.05)
+    assert out.mean[2] == pytest.approx(math.pi / 2, abs=1e-9)
+    assert np.all(np.diag(out.covariance) > np.diag(est.covariance))
+    assert predict_estimate(est, 10.0) is est
+    with pytest.raises(ValueError):
+        predict_estimate(est, 9.0)
