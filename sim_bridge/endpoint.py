@@ -22,6 +22,7 @@ Python API (tests and the one-process demo)::
         await emu.clock.sleep(5.0)           # 5 s of simulated time (0.25 s wall)
         emu.vehicles[1].set_mode("GUIDED")   # a pilot's RC switch (keys are sysids)
         emu.vehicles[1].state                # truth AircraftState
+        emu.vehicles[1].sensor = None        # blind the target sensor (RangeBearingSensor)
         emu.target_truth                     # truth TargetTruth
         emu.stats.bad_frames, emu.stats.set_attitude_target[1]
 

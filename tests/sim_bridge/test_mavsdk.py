@@ -116,3 +116,31 @@ def test_mavsdk_offboard_attitude_against_the_px4_personality() -> None:
     mode, bank = asyncio.run(main())
     assert mode == "OFFBOARD"
     assert abs(bank + 15.0) < 1.0
+
+
+@pytest.mark.parametrize("personality", ["ardupilot", "px4"])
+def test_mavsdk_param_plugin_reads_and_writes_both_encodings(personality: str) -> None:
+    from mavsdk.asyncio.plugins.param import ParamAsync
+
+    async def main() -> None:
+        async with Emulator(EmulatorConfig(personality=personality, speedup=2.0)) as emu:  # type: ignore[arg-type]
+            m, system = await _connect(emu)
+            try:
+                p = ParamAsync(system)
+                v = emu.vehicles[1]
+                if personality == "ardupilot":  # C-cast floats
+                    assert await p.get_param_float("ROLL_LIMIT_DEG") == 45.0
+                    assert await p.get_param_int("WP_LOITER_RAD") == 80
+                    await p.set_param_float("GUIDED_TIMEOUT", 2.0)
+                    assert v.params["GUIDED_TIMEOUT"] == 2.0
+                else:  # PX4's byte-wise integers
+                    assert await p.get_param_float("FW_R_LIM") == 50.0
+                    assert await p.get_param_int("COM_OBL_RC_ACT") == 0
+                    await p.set_param_int("COM_OBL_RC_ACT", 3)
+                    assert v.params["COM_OBL_RC_ACT"] == 3
+                allp = await p.get_all_params()
+                assert len(allp.int_params) + len(allp.float_params) == len(v.params)
+            finally:
+                m.destroy()
+
+    asyncio.run(main())
