@@ -16,7 +16,7 @@ Frame: local NED, angles from north clockwise, bank positive right-wing-down.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -44,13 +44,15 @@ from sim_bridge.world.sensor import RangeBearingSensor, SensorDetection
 from sim_bridge.world.target import TargetScript, TargetTruth
 from sim_bridge.world.wind import WindModel, initial_gust, step_gust, wind_ne_m_s
 
-LawName = Literal["iclgl", "lvfg", "l1"]
+# iclgl: the paper's eq. 21; iclgl_sym: the same with the symmetric inside branch
+# (IclglGains.inside = "symmetric", this project's variant).
+LawName = Literal["iclgl", "iclgl_sym", "lvfg", "l1"]
 TrackInit = Literal["cued", "cold"]
 # A cued track (hand-over from an operator or another sensor): the first detection
 # plus a speed and heading prior this far from the truth (1 sigma, drawn per run).
 CUED_SPEED_SIGMA_M_S = 3.0
 CUED_HEADING_SIGMA_RAD = 0.3
-LAWS: tuple[LawName, ...] = ("iclgl", "lvfg", "l1")
+LAWS: tuple[LawName, ...] = ("iclgl", "iclgl_sym", "lvfg", "l1")
 ESTIMATORS = ("truth", "otsckf", "ckf_aug", "ckf_cv", "imm")
 
 
@@ -102,7 +104,8 @@ class ClosedLoopConfig:
 
     @property
     def radius_m(self) -> float:
-        return {"iclgl": self.iclgl_gains.radius_m, "lvfg": self.lvfg_gains.radius_m,
+        return {"iclgl": self.iclgl_gains.radius_m, "iclgl_sym": self.iclgl_gains.radius_m,
+                "lvfg": self.lvfg_gains.radius_m,
                 "l1": self.l1_gains.radius_m}[self.law]
 
 
@@ -211,6 +214,7 @@ def run(config: ClosedLoopConfig) -> ClosedLoopResult:
     sat = np.zeros(n, dtype=bool)
     prev_bank = math.nan
     last_nu = 0.0
+    sym_gains = replace(cfg.iclgl_gains, inside="symmetric")
     controls_speed, controls_alt = cfg.airspeed_m_s, cfg.alt_m
     for i in range(n):
         t = t0 + i * cfg.dt_s
@@ -230,6 +234,8 @@ def run(config: ClosedLoopConfig) -> ClosedLoopResult:
             seen_ne = (seen.north_m, seen.east_m)
             if cfg.law == "iclgl":
                 demand = iclgl(own, seen, wind_est, cfg.iclgl_gains).lateral_accel_m_s2
+            elif cfg.law == "iclgl_sym":
+                demand = iclgl(own, seen, wind_est, sym_gains).lateral_accel_m_s2
             elif cfg.law == "lvfg":
                 demand = lvfg(own, seen, wind_est, cfg.lvfg_gains).lateral_accel_m_s2
             else:

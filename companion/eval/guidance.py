@@ -9,6 +9,13 @@ Scenarios (paper sections 5.2-5.3; R = 200 m, UAV at the origin, 25 m/s):
   which have no eps, are flown once).
 - ``paper-5.3``: the weaving target (start 200 m N, 200 m E, velocity
   (8, 4 pi cos(pi t / 250)) m/s), 400 s.
+- ``inside-circle`` (not in the paper): static target at (600, 600) m, the UAV
+  100 m north of it flying the tangent (heading 90 deg), 300 s: recovery from
+  inside the circle.
+
+Laws: ``iclgl`` (paper eq. 21), ``iclgl_sym`` (eq. 21 with the symmetric
+inside branch, this project's variant, see ``companion.core.guidance.iclgl``),
+``lvfg``, ``l1``.
 
 Airframe (documented defaults of ``sim_bridge``): first-order bank response,
 time constant 0.5 s, bank limit 45 deg, roll-rate limit 60 deg/s; the command's
@@ -49,7 +56,7 @@ from companion.eval.closed_loop import (
 from sim_bridge.world.target import WeavingTarget, static_target
 from sim_bridge.world.wind import WindModel
 
-SCENARIOS = ("paper-5.2", "paper-5.2-headings", "paper-5.2-eps", "paper-5.3")
+SCENARIOS = ("paper-5.2", "paper-5.2-headings", "paper-5.2-eps", "paper-5.3", "inside-circle")
 RADIUS_M = 200.0
 
 
@@ -104,8 +111,13 @@ def scenario_cases(name: str, opts: Options) -> list[Case]:
     if name == "paper-5.2-eps":
         cases = [Case(f"eps {e:g}, k 10",
                       replace(base, iclgl_gains=replace(base.iclgl_gains, eps=e, k=10.0)),
-                      ("iclgl",)) for e in (0.5, 1.0, 1.5)]
+                      ("iclgl", "iclgl_sym")) for e in (0.5, 1.0, 1.5)]
         return [*cases, Case("baseline", base, ("lvfg", "l1"))]
+    if name == "inside-circle":
+        return [Case("100 m inside, on the tangent",
+                     replace(base, own_north_m=700.0, own_east_m=600.0,
+                             own_heading_rad=math.radians(90.0) * (1 if direction == "cw" else -1),
+                             duration_s=opts.duration_s or 300.0))]
     return [Case("weave", replace(base, target=WeavingTarget(),
                                   duration_s=opts.duration_s or 400.0))]
 
@@ -227,7 +239,8 @@ def plot(kept: dict[str, list[ClosedLoopResult]], path: Path, title: str) -> Non
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 3, figsize=(16, 5))
-    colours = {"iclgl": "tab:blue", "lvfg": "tab:orange", "l1": "tab:green"}
+    colours = {"iclgl": "tab:blue", "iclgl_sym": "tab:purple", "lvfg": "tab:orange",
+               "l1": "tab:green"}
     for law, results in kept.items():
         for j, res in enumerate(results):
             label = law if j == 0 else None

@@ -67,11 +67,22 @@ def test_iclgl_converges_for_each_paper_eps(eps: float) -> None:
     assert metrics(res)["converged"]
 
 
-def test_weaving_target_with_truth_holds_the_radius_within_5_m_rms() -> None:
-    res = run(ClosedLoopConfig(law="iclgl", target=WeavingTarget(), duration_s=400.0))
+@pytest.mark.parametrize("law", ["iclgl", "iclgl_sym"])
+def test_weaving_target_with_truth_holds_the_radius_within_5_m_rms(law: str) -> None:
+    res = run(ClosedLoopConfig(law=law, target=WeavingTarget(), duration_s=400.0))  # type: ignore[arg-type]
     m = metrics(res)
     assert m["converged"]
     assert m["radial_error_rms_m"] <= 5.0  # type: ignore[operator]
+
+
+def test_start_inside_the_circle_the_symmetric_branch_recovers_fast() -> None:
+    cfg = ClosedLoopConfig(law="iclgl", target=static_target(0.0, 0.0), duration_s=300.0,
+                           own_north_m=100.0, own_heading_rad=math.radians(90.0))
+    paper = metrics(run(cfg))
+    sym = metrics(run(replace(cfg, law="iclgl_sym")))
+    # eq. 21 inside: slow time constant eps k R / V = 80 s; mirrored branch: stiff.
+    assert paper["converged"] and sym["converged"]
+    assert sym["converge_time_s"] < 30.0 < 100.0 < paper["converge_time_s"]  # type: ignore[operator]
 
 
 def test_weaving_target_defeats_the_recentred_l1_loiter() -> None:

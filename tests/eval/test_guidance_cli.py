@@ -19,7 +19,7 @@ def test_eval_guidance_writes_json_report_and_plot(tmp_path: Path) -> None:
     assert rc == 0
     data = json.loads((out / "g.json").read_text())
     assert data["scenario"] == "paper-5.2" and data["wind_ne_m_s"] == [0.0, 3.0]
-    assert set(data["laws"]) == {"iclgl", "lvfg", "l1"}
+    assert set(data["laws"]) == {"iclgl", "iclgl_sym", "lvfg", "l1"}
     for m in data["laws"].values():
         for key in ("converge_time_s", "dubins_min_time_s", "radial_error_rms_m",
                     "radial_error_max_m", "radial_error_mean_m", "bank_max_deg",

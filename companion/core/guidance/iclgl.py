@@ -16,6 +16,18 @@ turning target adds its own normal acceleration ``V_t omega_t``; optionally it
 is fed forward (the paper does not): ``a = (a_r + V_t omega_t cos(psi_t - psi_r)) /
 cos(psi - psi_r)``.
 
+Inside the circle (d < 0) eq. 21 has no distance stiffness on the tangent
+(its d term is ``-k (V/R)^2 d sin chi``, zero at chi = 0): linearised, d obeys
+``d'' + eps k (V/r) d' + (V/R)^2 d = 0``, heavily overdamped, with a slow time
+constant of about ``eps k R / V`` (80 s at R = 200 m, V = 25 m/s, eps k = 10),
+against the stiff ``(2k + 1) (V/R)^2`` outside. Measured consequences: slow
+recovery from inside, and an inward bias when the target estimate is noisy
+(the kink at d = 0 rectifies the noise). ``inside="symmetric"`` mirrors the
+outside term, ``+2 k (V/R)^2 d (1 - sin chi)`` (zero when flying straight out,
+as the outside one is zero flying straight in; continuous at d = 0). It is this
+project's variant, not the paper's, and the paper's Lyapunov proof does not
+cover it: it is an option, measured, with the paper's law the default.
+
 Guards (all documented limits of the geometry, not tuning):
 - r -> 0: the bearing from the target is undefined and R/r diverges; r is
   floored at ``min_range_fraction * R`` inside the law.
@@ -30,6 +42,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 from companion.core.guidance.kinematics import (
     OrbitDirection,
@@ -39,6 +52,8 @@ from companion.core.guidance.kinematics import (
     relative_motion,
     side_bearing_rad,
 )
+
+InsideBranch = Literal["paper", "symmetric"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -52,6 +67,8 @@ class IclglGains:
     turn_feedforward: subtract the target's normal acceleration V_t omega_t.
     min_cos_correction: floor of cos(psi - psi_r) in (0, 1].
     min_range_fraction: floor of r / R in (0, 1).
+    inside: "paper" (eq. 21) or "symmetric" (the d < 0 distance term mirrored
+        from the d >= 0 one; not in the paper, no proof, measured only).
     """
 
     radius_m: float = 200.0
@@ -61,10 +78,13 @@ class IclglGains:
     turn_feedforward: bool = False
     min_cos_correction: float = 0.2
     min_range_fraction: float = 1e-3
+    inside: InsideBranch = "paper"
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.radius_m) and self.radius_m > 0.0):
             raise ValueError(f"radius_m {self.radius_m} must be finite and > 0")
+        if self.inside not in ("paper", "symmetric"):
+            raise ValueError(f"inside {self.inside!r} must be 'paper' or 'symmetric'")
         if not (math.isfinite(self.eps) and self.eps > 0.0):
             raise ValueError(f"eps {self.eps} must be finite and > 0")
         if not (math.isfinite(self.k) and self.k > 0.0):
@@ -93,8 +113,13 @@ class IclglOutput:
 
 
 def iclgl_accel_cw(speed_m_s: float, chi_rad: float, range_m: float, radius_m: float,
-                   eps: float, k: float) -> float:
-    """Eq. 21 for a clockwise orbit: lateral acceleration (m/s^2) from (V, chi, r)."""
+                   eps: float, k: float, inside: InsideBranch = "paper") -> float:
+    """Eq. 21 for a clockwise orbit: lateral acceleration (m/s^2) from (V, chi, r).
+
+    ``inside="symmetric"`` replaces the d < 0 distance term ``-k (V/R)^2 d sin chi``
+    by the mirror of the d >= 0 one, ``2 k (V/R)^2 d (1 - sin chi)`` (not the
+    paper's; see the module docstring).
+    """
     d = range_m - radius_m
     v_over_r = speed_m_s / radius_m
     # Products, not ** (which raises OverflowError on floats instead of giving inf).
@@ -102,8 +127,10 @@ def iclgl_accel_cw(speed_m_s: float, chi_rad: float, range_m: float, radius_m: f
     s = math.sin(chi_rad)
     if d >= 0.0:
         return speed_m_s * v_over_r * (1.0 + eps * k * s) + 2.0 * k * v_over_r_sq * d * (1.0 + s)
-    return speed_m_s * v_over_r * (1.0 + eps * k * (radius_m / range_m) * s) \
-        - k * v_over_r_sq * d * s
+    centre = speed_m_s * v_over_r * (1.0 + eps * k * (radius_m / range_m) * s)
+    if inside == "symmetric":
+        return centre + 2.0 * k * v_over_r_sq * d * (1.0 - s)
+    return centre - k * v_over_r_sq * d * s
 
 
 def iclgl(own: OwnKinematics, target: TargetKinematics, wind_ne_m_s: tuple[float, float],
@@ -115,7 +142,8 @@ def iclgl(own: OwnKinematics, target: TargetKinematics, wind_ne_m_s: tuple[float
     psi_r = rel.rel_course_rad
     v_r = rel.rel_speed_m_s
     chi_r = side_bearing_rad(rel.bearing_from_target_rad, psi_r, sign)
-    a_r = sign * iclgl_accel_cw(v_r, chi_r, range_m, gains.radius_m, gains.eps, gains.k)
+    a_r = sign * iclgl_accel_cw(v_r, chi_r, range_m, gains.radius_m, gains.eps, gains.k,
+                                gains.inside)
     numerator = a_r
     if gains.turn_feedforward:
         # The target's own normal acceleration, projected on the right normal of v_r.

@@ -41,16 +41,18 @@ def _within(limits: CommandLimits, bank: float, prev: float, dt: float) -> None:
        tgt=st.tuples(anything, anything, anything, anything, anything),
        wind=st.tuples(anything, anything), law=st.sampled_from(["iclgl", "lvfg", "l1"]),
        direction=direction, feedforward=st.booleans(), last_nu=anything,
+       inside=st.sampled_from(["paper", "symmetric"]),
        prev=st.floats(-0.785, 0.785), dt=st.floats(0.0, 1.0), t=anything)
 def test_any_finite_input_gives_a_finite_command_within_limits(
         own: tuple[float, ...], tgt: tuple[float, ...], wind: tuple[float, float], law: str,
-        direction: str, feedforward: bool, last_nu: float, prev: float, dt: float,
-        t: float) -> None:
+        direction: str, feedforward: bool, last_nu: float, inside: str, prev: float,
+        dt: float, t: float) -> None:
     o = OwnKinematics(*own)
     g = TargetKinematics(*tgt)
     if law == "iclgl":
         a = iclgl(o, g, wind, IclglGains(direction=direction,  # type: ignore[arg-type]
-                                         turn_feedforward=feedforward)).lateral_accel_m_s2
+                                         turn_feedforward=feedforward,
+                                         inside=inside)).lateral_accel_m_s2  # type: ignore[arg-type]
     elif law == "lvfg":
         a = lvfg(o, g, wind, LvfgGains(direction=direction)).lateral_accel_m_s2  # type: ignore[arg-type]
     else:

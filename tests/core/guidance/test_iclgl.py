@@ -56,6 +56,30 @@ def test_linearisation_matches_eq_31(eps: float) -> None:
     assert det == pytest.approx((2.0 * k + 1.0) * (V / R) ** 2, rel=1e-4)
 
 
+@pytest.mark.parametrize("eps", [0.5, 1.0, 1.5])
+def test_inside_branches_linearised(eps: float) -> None:
+    """From inside (d < 0): eq. 21 has only the geometric stiffness (V/R)^2; the
+    symmetric variant has the outside's (2k + 1) (V/R)^2; both keep eps k V/R damping."""
+    k, h = 10.0, 1e-6
+
+    def rhs(x: np.ndarray, inside: str) -> np.ndarray:
+        d, chi = x
+        r = R + d
+        a = iclgl_accel_cw(V, chi, r, R, eps, k, inside)  # type: ignore[arg-type]
+        return np.array([V * math.sin(chi), V * math.cos(chi) / r - a / V])
+
+    for inside, stiffness in (("paper", 1.0), ("symmetric", 2.0 * k + 1.0)):
+        x0 = np.zeros(2)
+        jac = np.column_stack([(rhs(x0, inside) - rhs(x0 - h * e, inside)) / h
+                               for e in np.eye(2)])
+        assert -np.trace(jac) == pytest.approx(eps * k * V / R, rel=1e-4)
+        assert np.linalg.det(jac) == pytest.approx(stiffness * (V / R) ** 2, rel=1e-4)
+    # Continuous across d = 0 for any chi.
+    for chi in np.linspace(-3.0, 3.0, 13):
+        out = iclgl_accel_cw(V, chi, R, R, eps, k)
+        assert iclgl_accel_cw(V, chi, R - 1e-9, R, eps, k, "symmetric") == pytest.approx(out)
+
+
 def test_gains_are_validated() -> None:
     with pytest.raises(ValueError, match="eps \\* k"):
         IclglGains(eps=0.09, k=10.0)
@@ -63,6 +87,8 @@ def test_gains_are_validated() -> None:
         IclglGains(radius_m=0.0)
     with pytest.raises(ValueError, match="direction"):
         IclglGains(direction="up")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="inside"):
+        IclglGains(inside="both")  # type: ignore[arg-type]
 
 
 @given(pos, pos, angle, speed, pos, pos, angle, tspeed)
