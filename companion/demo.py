@@ -1,32 +1,228 @@
-"""``companion demo``: the main job on embedded defaults.
+"""``companion demo``: the emulator and the onboard service in one process, end to end.
 
-Until the onboard service and the emulator exist end to end, the demo runs the
-estimation evaluation of the paper's scenario 5.1 and writes its table and plot.
+The ``paper-5.3`` scenario (the weaving ground target of the paper's section
+5.3, standoff radius 200 m) flown by ``sim_bridge``'s emulated ArduPlane or PX4
+and the tracking service talking MAVLink to it over UDP loopback, both on the
+emulator's accelerated simulated clock. The service starts with the vehicle in
+its own LOITER, builds a track from the TARGET_RELATIVE detections, engages
+GUIDED (or OFFBOARD) itself and orbits the target. Radial errors are measured
+on the emulator's truth, from the first capture of the +-5 % band around R (the
+window of the paper's "maximum deviation less than 30 m"); the same scenario
+and seed through the offline evaluation (``companion eval``, no MAVLink) are
+shown beside them.
+
+Writes into ``--out``: ``summary.md`` (the table printed), ``demo.json``,
+``demo.png`` (plan view, range, bank), the emulator's ``truth.jsonl`` and the
+service's flight record under ``record/`` (``flight.tlog``, ``ticks.jsonl``;
+``companion replay out/demo/record --plot ...`` plots it).
 """
 
 from __future__ import annotations
 
 import argparse
+import asyncio
+import json
+import math
+import time
+from dataclasses import replace
 from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+RADIUS_M = 200.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, default=Path("out/demo"),
-                        help="folder for the report, JSON and plot (default out/demo)")
-    parser.add_argument("--runs", type=int, default=20, help="Monte Carlo runs (default 20)")
+    parser.add_argument("--personality", choices=("ardupilot", "px4"), default="ardupilot",
+                        help="autopilot personality of the emulator (default ardupilot)")
+    parser.add_argument("--duration", type=float, default=300.0,
+                        help="simulated seconds to fly (default 300)")
     parser.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    parser.add_argument("--speedup", type=float, default=20.0,
+                        help="simulated seconds per wall second (default 20)")
+    parser.add_argument("--out", type=Path, default=Path("out/demo"),
+                        help="folder for the table, JSON, plot and records (default out/demo)")
+    parser.add_argument("--json", type=Path, default=None,
+                        help="also write the JSON summary here (default OUT/demo.json)")
+    parser.add_argument("--no-offline", action="store_true",
+                        help="skip the offline evaluation shown for comparison")
+
+
+def _after(t_s: np.ndarray, range_m: np.ndarray, start_s: float | None
+           ) -> tuple[float | None, float | None]:
+    if start_s is None:
+        return None, None
+    err = range_m[t_s >= start_s] - RADIUS_M
+    return float(np.sqrt(np.mean(err**2))), float(np.max(np.abs(err)))
+
+
+def radial_metrics(t_s: np.ndarray, range_m: np.ndarray) -> dict[str, float | None]:
+    """Capture / convergence times and radial errors, as ``companion eval`` defines them."""
+    from companion.eval.closed_loop import capture_time_s, converge_time_s
+
+    t_cap = capture_time_s(t_s, range_m, RADIUS_M)
+    t_conv = converge_time_s(t_s, range_m, RADIUS_M)
+    rms_cap, max_cap = _after(t_s, range_m, t_cap)
+    rms_conv, max_conv = _after(t_s, range_m, t_conv)
+    return {"capture_time_s": t_cap, "converge_time_s": t_conv,
+            "radial_error_rms_m": rms_cap, "radial_error_max_m": max_cap,
+            "radial_error_rms_after_convergence_m": rms_conv,
+            "radial_error_max_after_convergence_m": max_conv}
+
+
+async def fly(personality: str, duration_s: float, seed: int, speedup: float,
+              out: Path) -> dict[str, Any]:
+    """One end-to-end flight; returns the summary and the sampled series."""
+    from companion.service.loop import TrackingService
+    from companion.service.recorder import FlightRecorder
+    from companion.service.settings import settings_from_dict
+    from sim_bridge.endpoint import Emulator, EmulatorConfig
+
+    cfg = EmulatorConfig(scenario="paper-5.3", personality=personality,  # type: ignore[arg-type]
+                         speedup=speedup, seed=seed, truth_path=str(out / "truth.jsonl"))
+    series: list[tuple[float, ...]] = []
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    async with Emulator(cfg) as emu:
+        host, port = emu.address(1)
+        settings = settings_from_dict({
+            "vehicle": {"connection": f"udpout://{host}:{port}", "personality": personality},
+            "engage": {"auto_engage": True}})
+        with FlightRecorder(out / "record", emu.clock.now_s()) as recorder:
+            svc = TrackingService(settings, emu.clock, recorder=recorder)
+            task = asyncio.create_task(svc.run(duration_s))
+            while not task.done():
+                await emu.clock.sleep(0.1)
+                st, tg = emu.vehicles[1].state, emu.target_truth
+                est = svc.last_estimate
+                series.append((emu.clock.now_s(), st.north_m, st.east_m, tg.north_m, tg.east_m,
+                               est.north_m if est is not None else math.nan,
+                               est.east_m if est is not None else math.nan,
+                               math.degrees(st.bank_rad)))
+            stats = await task
+        emu_stats = emu.stats
+        mode = emu.vehicles[1].mode_name
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    a = np.array(series)
+    rng = np.hypot(a[:, 1] - a[:, 3], a[:, 2] - a[:, 4])
+    est_err = np.hypot(a[:, 5] - a[:, 3], a[:, 6] - a[:, 4])
+    est_err = est_err[np.isfinite(est_err)]
+    summary: dict[str, Any] = {
+        "scenario": "paper-5.3", "personality": personality, "seed": seed,
+        "duration_s": duration_s, "speedup": speedup, "radius_m": RADIUS_M,
+        **radial_metrics(a[:, 0], rng),
+        "commands_sent": stats.commands_sent,
+        "commands_received_by_autopilot": emu_stats.set_attitude_target[1],
+        "commands_used_by_autopilot": emu_stats.set_attitude_target_used[1],
+        "detections_sent": emu_stats.detections[1],
+        "detections_used": stats.detections_used,
+        "detections_rejected": stats.detections_rejected,
+        "estimate_error_rms_m": float(np.sqrt(np.mean(est_err**2))) if est_err.size else None,
+        "final_mode": mode, "supervisor_state": svc.supervisor.state.value,
+        "wall_s": wall, "cpu_s": cpu,
+    }
+    return {"summary": summary, "series": a}
+
+
+def offline(duration_s: float, seed: int) -> dict[str, Any]:
+    """The same scenario and seed through ``companion eval``'s offline closed loop."""
+    from companion.eval.closed_loop import run
+    from companion.eval.guidance import Options, scenario_cases
+
+    case = scenario_cases("paper-5.3", Options(estimator="otsckf"))[0].config
+    r = run(replace(case, seed=seed, duration_s=duration_s))
+    return radial_metrics(r.t_s, r.range_m)
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.2f}"
+    return str(v)
+
+
+def table(summary: dict[str, Any], off: dict[str, Any] | None) -> str:
+    rows = [("radial error RMS after capture (m)", "radial_error_rms_m"),
+            ("radial error max after capture (m)", "radial_error_max_m"),
+            ("capture time, +-5 % band (s)", "capture_time_s"),
+            ("converge time, stays in band (s)", "converge_time_s"),
+            ("radial error RMS after convergence (m)", "radial_error_rms_after_convergence_m")]
+    lines = [f"## companion demo: paper-5.3, {summary['personality']}, seed {summary['seed']}, "
+             f"{summary['duration_s']:g} s at x{summary['speedup']:g}", "",
+             "| figure | end to end (MAVLink/UDP) | offline evaluation |", "|---|---|---|"]
+    for label, key in rows:
+        lines.append(f"| {label} | {_fmt(summary.get(key))} | "
+                     f"{_fmt(off.get(key)) if off else '-'} |")
+    for label, key in (("SET_ATTITUDE_TARGET sent", "commands_sent"),
+                       ("... received / flown by the autopilot",
+                        "commands_received_by_autopilot"),
+                       ("detections sent by the sensor", "detections_sent"),
+                       ("detections used by the estimator", "detections_used"),
+                       ("target estimate error RMS (m)", "estimate_error_rms_m"),
+                       ("final mode / supervisor state", "final_mode"),
+                       ("wall / CPU seconds", "wall_s")):
+        value = _fmt(summary.get(key))
+        if key == "commands_received_by_autopilot":
+            value += f" / {summary['commands_used_by_autopilot']}"
+        elif key == "final_mode":
+            value += f" / {summary['supervisor_state']}"
+        elif key == "wall_s":
+            value += f" / {summary['cpu_s']:.2f}"
+        lines.append(f"| {label} | {value} | |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(series: np.ndarray, path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = series[:, 0]
+    fig, (ax0, ax1, ax2) = plt.subplots(1, 3, figsize=(16, 5))
+    ax0.plot(series[:, 2], series[:, 1], lw=0.8, label="UAV (truth)")
+    ax0.plot(series[:, 4], series[:, 3], lw=1.2, label="target (truth)")
+    ax0.plot(series[:, 6], series[:, 5], lw=0.6, ls="--", label="target estimate")
+    ax0.set_xlabel("east (m)")
+    ax0.set_ylabel("north (m)")
+    ax0.set_aspect("equal", adjustable="datalim")
+    ax0.legend()
+    ax0.set_title(title)
+    rng = np.hypot(series[:, 1] - series[:, 3], series[:, 2] - series[:, 4])
+    ax1.plot(t, rng, lw=0.8, label="range to target (truth)")
+    ax1.axhline(RADIUS_M, color="k", ls="--", lw=0.8, label="R = 200 m")
+    ax1.axhspan(RADIUS_M - 30, RADIUS_M + 30, color="g", alpha=0.1, label="+-30 m")
+    ax1.set_xlabel("t (s)")
+    ax1.set_ylabel("m")
+    ax1.legend()
+    ax2.plot(t, series[:, 7], lw=0.8, label="bank (truth)")
+    ax2.set_xlabel("t (s)")
+    ax2.set_ylabel("deg")
+    ax2.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def main(args: argparse.Namespace) -> int:
-    from companion.eval import estimation
-
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
-    parser = argparse.ArgumentParser()
-    estimation.add_arguments(parser)
-    ev_args = parser.parse_args([
-        "--scenario", "paper-5.1", "--runs", str(args.runs), "--seed", str(args.seed),
-        "--json", str(out / "estimation.json"), "--report", str(out / "estimation.md"),
-        "--plot", str(out / "estimation.png"),
-    ])
-    return estimation.main(ev_args)
+    result = asyncio.run(fly(args.personality, args.duration, args.seed, args.speedup, out))
+    summary = result["summary"]
+    off = None if args.no_offline else offline(args.duration, args.seed)
+    if off is not None:
+        summary["offline"] = off
+    text = table(summary, off)
+    print(text)
+    (out / "summary.md").write_text(text)
+    plot(result["series"], out / "demo.png",
+         f"paper-5.3 over MAVLink ({args.personality}, seed {args.seed})")
+    blob = json.dumps(summary, indent=2, default=str)
+    (out / "demo.json").write_text(blob)
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(blob)
+    print(f"wrote {out / 'summary.md'}, {out / 'demo.json'}, {out / 'demo.png'}, "
+          f"{out / 'record'}/, {out / 'truth.jsonl'}")
+    return 0

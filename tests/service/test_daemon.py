@@ -1,0 +1,57 @@
+"""``companion run``: settings checked before anything opens, then the real daemon path."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from pathlib import Path
+
+import pytest
+
+from companion.cli import main
+from companion.service import daemon
+from companion.service.settings import settings_from_dict
+from sim_bridge.endpoint import Emulator, EmulatorConfig
+
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "companion.toml"
+
+
+def test_check_prints_the_settings(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["run", "--config", str(EXAMPLE), "--check"]) == 0
+    out = capsys.readouterr().out
+    assert "tracking.rate_hz = 20.0" in out and "vehicle.compid = 191" in out
+
+
+def test_a_bad_setting_stops_the_daemon_with_its_name(tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[vehicle]\npersonality = "ardupilot"\n[command]\nmode = "body_rate"\n')
+    assert main(["run", "--config", str(cfg)]) == 2
+    err = capsys.readouterr().err
+    assert "command.mode = 'body_rate': refused" in err and "ignores" in err
+    assert main(["run", "--connection", "udp://nowhere:1", "--check"]) == 2
+
+
+async def test_daemon_flies_against_the_emulator_in_real_time(tmp_path: Path) -> None:
+    # Real time (speedup 1): the daemon's own monotonic wall clock and the emulator agree.
+    async with Emulator(EmulatorConfig(scenario="paper-5.3", speedup=1.0, seed=3)) as emu:
+        host, port = emu.address(1)
+        settings = settings_from_dict({
+            "vehicle": {"connection": f"udpout://{host}:{port}"},
+            "engage": {"auto_engage": True},
+            "tracking": {"init_window_s": 1.0},
+            "record": {"directory": str(tmp_path)}})
+        rc = await daemon.run_service(settings, duration_s=4.0)
+        assert rc == 0
+        assert emu.vehicles[1].mode_name == "GUIDED"
+        sent = emu.stats.set_attitude_target[1]
+    assert sent > 20  # about 20 Hz once engaged (track after 1 s, GUIDED at the next heartbeat)
+    (record,) = tmp_path.iterdir()
+    ticks = [json.loads(line) for line in (record / "ticks.jsonl").read_text().splitlines()]
+    assert sum(1 for t in ticks if t.get("sent")) == sent
+    assert (record / "flight.tlog").stat().st_size > 1000
+
+
+def test_run_service_reports_a_link_that_cannot_open() -> None:
+    settings = settings_from_dict({"vehicle": {"connection": "udpin://192.0.2.1:14550"}})
+    assert asyncio.run(daemon.run_service(settings, duration_s=0.1)) == 1

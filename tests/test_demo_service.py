@@ -1,0 +1,39 @@
+"""``companion demo``: the emulator and the service end to end, on a short flight."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from pymavlink import mavutil
+
+from companion.cli import main
+
+
+def test_demo_writes_its_table_json_plot_and_records(tmp_path: Path) -> None:
+    out = tmp_path / "demo"
+    rc = main(["demo", "--out", str(out), "--duration", "80", "--speedup", "30", "--seed", "2",
+               "--no-offline", "--json", str(tmp_path / "d.json")])
+    assert rc == 0
+    summary = json.loads((tmp_path / "d.json").read_text())
+    for key in ("radial_error_rms_m", "radial_error_max_m", "converge_time_s", "commands_sent",
+                "detections_used"):
+        assert key in summary
+    assert summary["commands_sent"] > 20 * 60
+    assert summary["commands_received_by_autopilot"] == summary["commands_sent"]
+    assert summary["detections_used"] >= 0.9 * summary["detections_sent"]
+    assert summary["final_mode"] == "GUIDED"
+    assert summary["capture_time_s"] is not None and math.isfinite(summary["radial_error_rms_m"])
+    assert (out / "demo.png").stat().st_size > 10_000
+    assert "end to end" in (out / "summary.md").read_text()
+    log = mavutil.mavlink_connection(str(out / "record" / "flight.tlog"))
+    n = 0
+    while (m := log.recv_match(type="SET_ATTITUDE_TARGET")) is not None:
+        n += 1
+        assert m.type_mask == 198
+    log.close()
+    assert n == summary["commands_sent"]
+    assert (out / "truth.jsonl").stat().st_size > 0
+    assert main(["replay", str(out / "record"), "--plot", str(tmp_path / "r.png")]) == 0
+    assert (tmp_path / "r.png").stat().st_size > 10_000
