@@ -18,10 +18,11 @@ from mavlink_peer import (
     target_relative,
 )
 
-from companion.adapters.mavlink.detections import DetectionDecoder, Rejected, StampMapper
+from companion.adapters.mavlink.detections import DetectionDecoder, Rejected
 from companion.adapters.mavlink.modes import mode_name
 from companion.adapters.mavlink.tracker import VehicleTracker
 from companion.core.geometry import GeodeticOrigin
+from companion.core.timesync import StampMapper
 from companion.core.types import Detection
 from tracking_dialect import mavlink
 

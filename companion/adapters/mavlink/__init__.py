@@ -7,9 +7,10 @@ from companion.adapters.mavlink.connection import (
     MavlinkLink,
     parse_connection_string,
 )
-from companion.adapters.mavlink.detections import DetectionDecoder, Rejected, StampMapper
+from companion.adapters.mavlink.detections import DetectionDecoder, Rejected
 from companion.adapters.mavlink.modes import Personality, mode_name
 from companion.adapters.mavlink.tracker import VehicleTracker
+from companion.core.timesync import StampMapper
 
 __all__ = [
     "CommandSender",

@@ -16,31 +16,15 @@ sample bounds the offset best); with no usable stamp the arrival time is used.
 from __future__ import annotations
 
 import math
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from companion.core.timesync import StampMapper
 from companion.core.types import Detection
 from tracking_dialect import mavlink
 
 SENSOR_COMPID = mavlink.MAV_COMP_ID_CAMERA  # 100
-
-
-class StampMapper:
-    """Map a remote clock's stamps (s) onto the local clock with a min-filtered offset."""
-
-    def __init__(self, window: int = 64) -> None:
-        self._offsets: deque[float] = deque(maxlen=window)
-
-    def map(self, stamp_s: float, arrival_s: float) -> float:
-        self._offsets.append(arrival_s - stamp_s)
-        mapped = stamp_s + min(self._offsets)
-        # A stamp can never be later than its own arrival.
-        return min(mapped, arrival_s)
-
-    def reset(self) -> None:
-        self._offsets.clear()
 
 
 @dataclass(frozen=True, slots=True)

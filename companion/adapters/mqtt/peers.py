@@ -2,37 +2,16 @@
 
 Sans-io: fed with decoded payloads and the local receive time (``now_s`` on
 the service clock); no sockets, no sleeps. Each peer stamps its payloads with
-its own clock, which may be offset from ours by any amount; the table keeps
-a per-peer offset ``local_receive - remote_stamp`` as the minimum over a
-sliding window, which converges to the clock offset plus the smallest
-transport latency and is robust to delayed packets. A peer's state time on our
-clock is then ``remote_stamp + offset``.
+its own clock, which may be offset from ours by any amount; a per-peer
+:class:`~companion.core.timesync.StampMapper` maps those stamps onto our clock.
 """
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass, field
 
 from companion.adapters.mqtt.payloads import PeerState
-
-
-@dataclass(slots=True)
-class ClockOffset:
-    """Min-filtered offset between a remote clock and ours over the last ``window`` samples."""
-
-    window: int = 50
-    _samples: deque[float] = field(default_factory=deque)
-
-    def add(self, local_s: float, remote_s: float) -> float:
-        self._samples.append(local_s - remote_s)
-        while len(self._samples) > self.window:
-            self._samples.popleft()
-        return self.offset_s
-
-    @property
-    def offset_s(self) -> float:
-        return min(self._samples) if self._samples else 0.0
+from companion.core.timesync import StampMapper
 
 
 @dataclass(frozen=True, slots=True)
@@ -51,7 +30,7 @@ class PeerTable:
     own_id: str
     timeout_s: float = 3.0
     _latest: dict[str, PeerView] = field(default_factory=dict)
-    _offsets: dict[str, ClockOffset] = field(default_factory=dict)
+    _offsets: dict[str, StampMapper] = field(default_factory=dict)
     _offline: set[str] = field(default_factory=set)
     out_of_order: int = 0
 
@@ -63,15 +42,14 @@ class PeerTable:
         """Record a peer state received at ``now_s``; False if it is older than the one held."""
         if state.uav_id == self.own_id:
             return False
-        offset = self._offsets.setdefault(state.uav_id, ClockOffset())
-        offset.add(now_s, state.stamp_s)
+        state_t_s = self._offsets.setdefault(state.uav_id, StampMapper()).map(state.stamp_s, now_s)
         held = self._latest.get(state.uav_id)
         if held is not None and state.seq <= held.state.seq and \
                 state.stamp_s <= held.state.stamp_s:
             self.out_of_order += 1
             return False
         self._offline.discard(state.uav_id)
-        self._latest[state.uav_id] = PeerView(state, state.stamp_s + offset.offset_s, now_s)
+        self._latest[state.uav_id] = PeerView(state, state_t_s, now_s)
         return True
 
     def on_status(self, uav_id: str, online: bool, now_s: float) -> None:
@@ -86,5 +64,6 @@ class PeerTable:
                 if uav_id not in self._offline and now_s - view.received_t_s <= self.timeout_s]
 
     def offset_s(self, uav_id: str) -> float | None:
+        """Our clock minus the peer's, as estimated so far (None if never heard)."""
         off = self._offsets.get(uav_id)
         return None if off is None else off.offset_s

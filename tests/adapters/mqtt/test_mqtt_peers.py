@@ -3,7 +3,7 @@ from __future__ import annotations
 import pytest
 
 from companion.adapters.mqtt.payloads import PeerState
-from companion.adapters.mqtt.peers import ClockOffset, PeerTable
+from companion.adapters.mqtt.peers import PeerTable
 
 
 def _state(uav: str, seq: int, stamp: float) -> PeerState:
@@ -11,24 +11,14 @@ def _state(uav: str, seq: int, stamp: float) -> PeerState:
                      25.0, False, True, None)
 
 
-def test_clock_offset_is_the_minimum_over_the_window() -> None:
-    off = ClockOffset(window=3)
-    # remote clock 100 s behind ours; latencies 0.05, 0.30, 0.02 s
-    off.add(1000.05, 900.0)
-    off.add(1001.30, 901.0)
-    assert off.offset_s == pytest.approx(100.05)
-    off.add(1002.02, 902.0)
-    assert off.offset_s == pytest.approx(100.02)
-    for k in range(3):  # the old minimum slides out
-        off.add(1010.5 + k, 910.0 + k)
-    assert off.offset_s == pytest.approx(100.5)
-
-
 def test_peer_time_is_mapped_onto_our_clock() -> None:
     table = PeerTable("uav1")
     table.on_state(_state("uav2", 1, 5000.0), now_s=10.1)  # peer clock offset by -4990 s
     (view,) = table.active(10.2)
     assert view.state_t_s == pytest.approx(10.1)
+    assert table.offset_s("uav2") == pytest.approx(10.1 - 5000.0)
+    table.on_state(_state("uav2", 2, 5001.0), now_s=11.4)  # a delayed one: offset holds
+    assert table.active(11.5)[0].state_t_s == pytest.approx(11.1)
 
 
 def test_stale_and_offline_peers_drop_out() -> None:
