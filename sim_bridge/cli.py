@@ -25,6 +25,7 @@ from collections.abc import Sequence
 from sim_bridge.autopilot.telemetry import DEFAULT_EPOCH_S
 from sim_bridge.endpoint import Emulator, EmulatorConfig
 from sim_bridge.scenario import PRESETS, load_scenario
+from sim_bridge.transport import Signing
 
 
 def _param(text: str) -> tuple[str, float]:
@@ -78,6 +79,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--epoch", type=float, default=DEFAULT_EPOCH_S, metavar="UNIX_S",
                    help="UNIX time of simulated t = 0, for time_usec and detection timestamps "
                         f"(default {DEFAULT_EPOCH_S:.0f}, 2026-01-01T00:00:00Z)")
+    p.add_argument("--signing-passphrase", default=None, metavar="TEXT",
+                   help="sign MAVLink 2 traffic with SHA-256(TEXT) as the key (as MAVProxy's "
+                        "'signing setup' does) and refuse unsigned frames except RADIO_STATUS")
     p.add_argument("--physics-rate", type=float, default=50.0, metavar="HZ",
                    help="simulation steps per simulated second (default 50)")
     p.add_argument("--log-level", default="WARNING",
@@ -124,7 +128,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             connect_same_port=args.connect_same_port, seed=args.seed, params=dict(args.param),
             truth_path=args.truth, truth_rate_hz=args.truth_rate,
             physics_rate_hz=args.physics_rate, legacy_params=args.legacy_params,
-            epoch_s=args.epoch)
+            epoch_s=args.epoch,
+            signing_key=(Signing.from_passphrase(args.signing_passphrase).secret_key
+                         if args.signing_passphrase else None))
         if args.duration is not None and not args.duration > 0:
             raise ValueError("--duration must be > 0")
         emulator = Emulator(config)

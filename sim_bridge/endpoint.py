@@ -51,7 +51,7 @@ from sim_bridge.autopilot.vehicle import SimVehicle, VehicleStats
 from sim_bridge.clock import ClockMode, SimClock
 from sim_bridge.dynamics.fixed_wing import AircraftState
 from sim_bridge.scenario import Scenario, VehicleSpec, load_scenario
-from sim_bridge.transport import Link, LinkSpec, LinkStats, Peer, open_link
+from sim_bridge.transport import Link, LinkSpec, LinkStats, Peer, Signing, open_link
 from sim_bridge.truth import TruthLog
 from sim_bridge.world.sensor import RangeBearingSensor
 from sim_bridge.world.target import TargetScript, TargetTruth, make_target
@@ -80,6 +80,7 @@ class EmulatorConfig:
     epoch_s: float = DEFAULT_EPOCH_S
     stream_rates_hz: Mapping[int, float] | None = None  # default telemetry rates by msg id
     legacy_params: bool = False  # ArduPlane before 4.5: LIM_ROLL_CD, no GUIDED_TIMEOUT (3 s)
+    signing_key: bytes | None = None  # 32 bytes: MAVLink 2 signing on every link
 
     def __post_init__(self) -> None:
         if self.personality not in ("ardupilot", "px4"):
@@ -97,6 +98,8 @@ class EmulatorConfig:
             raise ValueError("physics_rate_hz must be in [1, 1000]")
         if not 0.0 < self.truth_rate_hz <= self.physics_rate_hz:
             raise ValueError("truth_rate_hz must be in (0, physics_rate_hz]")
+        if self.signing_key is not None and len(self.signing_key) != 32:
+            raise ValueError("signing_key must be 32 bytes")
 
 
 @dataclass(frozen=True, slots=True)
@@ -111,6 +114,7 @@ class EmulatorStats:
     bad_frames: int
     unknown_ids: int
     crc_errors: int
+    bad_signatures: int
     parse_exceptions: int
     messages_out: int
     commands: dict[int, int]
@@ -294,9 +298,11 @@ class Emulator:
                 if cfg.connect is not None:
                     c = LinkSpec.parse(cfg.connect)
                     specs.append(c if cfg.connect_same_port else c.with_offset(sysid - 1))
+                signing = (Signing(cfg.signing_key, epoch_s=cfg.epoch_s)
+                           if cfg.signing_key is not None else None)
                 for spec in specs:
                     handle.links.append(await open_link(spec, sysid, self._sink(handle),
-                                                        self.clock.now_s))
+                                                        self.clock.now_s, signing))
         except BaseException:
             await self.close()
             raise
@@ -344,6 +350,7 @@ class Emulator:
             bad_frames=sum(s.bad_frames for s in links),
             unknown_ids=sum(s.unknown_ids for s in links),
             crc_errors=sum(s.crc_errors for s in links),
+            bad_signatures=sum(s.bad_signatures for s in links),
             parse_exceptions=sum(s.parse_exceptions for s in links),
             messages_out=sum(s.messages_out for s in links),
             commands={i: h.stats.commands for i, h in self.vehicles.items()},

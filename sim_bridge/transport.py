@@ -8,20 +8,22 @@ component. A datagram is parsed with ``parse_buffer(data) or ()``.
 Addressing:
 
 - ``udpin://HOST:PORT``: bind and learn peers from the datagrams they send (as
-  ArduPilot SITL and PX4 do); telemetry goes to every peer heard so far (at
-  most ``MAX_PEERS``, the longest-silent evicted first). Port 0 binds an
-  ephemeral port; ``local_address`` reports it.
+  ArduPilot SITL and PX4 do); telemetry goes to every peer that has sent a
+  valid message (at most ``MAX_PEERS``, the longest-silent evicted first).
+  Port 0 binds an ephemeral port; ``local_address`` reports it.
 - ``udpout://HOST:PORT``: send to that address from an ephemeral port; replies
   from anywhere are accepted and answered.
 - ``tcpin://HOST:PORT``: a TCP server, each connection a peer.
 
-Bad input (random bytes, truncated frames, wrong CRCs, unknown message ids) is
-counted in :class:`LinkStats` and otherwise ignored.
+Bad input (random bytes, truncated frames, wrong CRCs, unknown message ids,
+and with :class:`Signing` unsigned or badly signed frames) is counted in
+:class:`LinkStats` and otherwise ignored.
 """
 
 from __future__ import annotations
 
 import asyncio
+import hashlib
 import logging
 import struct
 from collections.abc import Callable, Iterable
@@ -34,6 +36,7 @@ from tracking_dialect import mavlink
 log = logging.getLogger(__name__)
 
 MAX_PEERS = 8
+MAX_STRANGERS = 64
 
 Outgoing = tuple[int, Any]
 MessageSink = Callable[[list[Any], "Peer"], None]
@@ -79,22 +82,66 @@ class LinkStats:
     datagrams_in: int = 0
     bytes_in: int = 0
     messages_in: int = 0
-    bad_frames: int = 0  # CRC errors, truncated or garbled frames, unknown ids
+    bad_frames: int = 0  # CRC errors, truncated or garbled frames, unknown ids, bad signatures
     unknown_ids: int = 0
     crc_errors: int = 0
+    bad_signatures: int = 0
     parse_exceptions: int = 0
     messages_out: int = 0
     send_errors: int = 0
 
 
+SIGNING_EPOCH_S = 1_420_070_400.0  # 2015-01-01T00:00:00Z, MAVLink 2 signing's time origin
+
+
+@dataclass(frozen=True, slots=True)
+class Signing:
+    """MAVLink 2 message signing of a link, as ArduPilot and PX4 do it.
+
+    Outgoing frames are signed with ``secret_key`` (32 bytes) and ``link_id``;
+    incoming frames must carry a valid signature, except the message ids in
+    ``allow_unsigned_ids`` (RADIO_STATUS, as the firmwares allow). The
+    signing timestamp (10 us units since 2015-01-01) comes from the simulated
+    clock and ``epoch_s``, so it is the same in accelerated runs as in real time.
+    """
+
+    secret_key: bytes
+    link_id: int = 0
+    allow_unsigned_ids: frozenset[int] = frozenset({mavlink.MAVLINK_MSG_ID_RADIO_STATUS})
+    epoch_s: float = 1_767_225_600.0
+
+    def __post_init__(self) -> None:
+        if len(self.secret_key) != 32:
+            raise ValueError("the signing secret key must be 32 bytes")
+        if not 0 <= self.link_id <= 255:
+            raise ValueError("link_id must fit in a uint8")
+
+    @classmethod
+    def from_passphrase(cls, passphrase: str, **kw: Any) -> Signing:
+        """The key MAVProxy and QGC derive from a passphrase: SHA-256 of its UTF-8 bytes."""
+        return cls(hashlib.sha256(passphrase.encode("utf-8")).digest(), **kw)
+
+    def timestamp(self, t_s: float) -> int:
+        return int((self.epoch_s + t_s - SIGNING_EPOCH_S) * 1e5)
+
+
 class Peer:
     """A remote endpoint: its parser and our encoders (one per source component)."""
 
-    def __init__(self, addr: Any, sysid: int, send_raw: Callable[[bytes, Any], None]) -> None:
+    def __init__(self, addr: Any, sysid: int, send_raw: Callable[[bytes, Any], None],
+                 signing: Signing | None = None, now_s: Callable[[], float] = lambda: 0.0,
+                 ) -> None:
         self.addr = addr
         self.sysid = sysid
+        self.signing = signing
+        self._now_s = now_s
         self.rx = mavlink.MAVLink(None, 0, 0)
         self.rx.robust_parsing = True
+        if signing is not None:
+            allowed = signing.allow_unsigned_ids
+            self.rx.signing.secret_key = signing.secret_key
+            self.rx.signing.timestamp = signing.timestamp(now_s())
+            self.rx.signing.allow_unsigned_callback = lambda _mav, msg_id: msg_id in allowed
         self._tx: dict[int, Any] = {}
         self._send_raw = send_raw
         self.last_rx_s = 0.0
@@ -103,6 +150,15 @@ class Peer:
         enc = self._tx.get(compid)
         if enc is None:
             enc = self._tx[compid] = mavlink.MAVLink(None, self.sysid, compid)
+            if self.signing is not None:
+                enc.signing.secret_key = self.signing.secret_key
+                enc.signing.link_id = self.signing.link_id
+                enc.signing.sign_outgoing = True
+                enc.signing.timestamp = self.signing.timestamp(self._now_s())
+        elif self.signing is not None:
+            # Keep the signing clock on simulated time (pymavlink only counts it up by one).
+            enc.signing.timestamp = max(enc.signing.timestamp,
+                                        self.signing.timestamp(self._now_s()))
         return enc
 
     def send(self, compid: int, msg: Any) -> None:
@@ -150,6 +206,8 @@ def parse_into(peer: Peer, data: bytes, stats: LinkStats, datagram: bool = True)
             reason = str(getattr(m, "reason", ""))
             if "CRC" in reason.upper():
                 stats.crc_errors += 1
+            elif "signature" in reason:
+                stats.bad_signatures += 1
         else:
             good.append(m)
     stats.messages_in += len(good)
@@ -160,26 +218,28 @@ class UdpLink(asyncio.DatagramProtocol):
     """One vehicle's UDP socket (udpin or udpout)."""
 
     def __init__(self, spec: LinkSpec, sysid: int, sink: MessageSink,
-                 now_s: Callable[[], float]) -> None:
+                 now_s: Callable[[], float], signing: Signing | None = None) -> None:
+        self.signing = signing
         self.spec = spec
         self.sysid = sysid
         self.sink = sink
         self.now_s = now_s
         self.stats = LinkStats()
         self.peers: dict[Any, Peer] = {}
+        self._strangers: dict[Any, Peer] = {}  # heard from, nothing valid yet
         self.transport: asyncio.DatagramTransport | None = None
 
     @classmethod
     async def open(cls, spec: LinkSpec, sysid: int, sink: MessageSink,
-                   now_s: Callable[[], float]) -> UdpLink:
+                   now_s: Callable[[], float], signing: Signing | None = None) -> UdpLink:
         loop = asyncio.get_running_loop()
-        link = cls(spec, sysid, sink, now_s)
+        link = cls(spec, sysid, sink, now_s, signing)
         if spec.kind == "udpin":
             await loop.create_datagram_endpoint(lambda: link, local_addr=(spec.host, spec.port))
         else:
             await loop.create_datagram_endpoint(lambda: link, local_addr=("0.0.0.0", 0))
             remote = (spec.host, spec.port)
-            link.peers[remote] = Peer(remote, sysid, link._send_raw)
+            link.peers[remote] = link._peer(remote)
         return link
 
     @property
@@ -194,15 +254,28 @@ class UdpLink(asyncio.DatagramProtocol):
     def datagram_received(self, data: bytes, addr: Any) -> None:
         self.stats.datagrams_in += 1
         peer = self.peers.get(addr)
+        known = peer is not None
         if peer is None:
-            if len(self.peers) >= MAX_PEERS:
-                oldest = min(self.peers.values(), key=lambda p: p.last_rx_s)
-                del self.peers[oldest.addr]
-            peer = self.peers[addr] = Peer(addr, self.sysid, self._send_raw)
+            peer = self._strangers.pop(addr, None) or self._peer(addr)
         peer.last_rx_s = self.now_s()
         msgs = parse_into(peer, data, self.stats)
+        if not known:
+            if msgs:
+                # A sender becomes a peer (gets telemetry) with its first valid message,
+                # so garbage or unsigned floods cannot push real peers out.
+                if len(self.peers) >= MAX_PEERS:
+                    oldest = min(self.peers.values(), key=lambda p: p.last_rx_s)
+                    del self.peers[oldest.addr]
+                self.peers[addr] = peer
+            else:
+                if len(self._strangers) >= MAX_STRANGERS:
+                    self._strangers.pop(next(iter(self._strangers)))
+                self._strangers[addr] = peer  # keep its parser state for the next datagram
         if msgs:
             self.sink(msgs, peer)
+
+    def _peer(self, addr: Any) -> Peer:
+        return Peer(addr, self.sysid, self._send_raw, self.signing, self.now_s)
 
     def error_received(self, exc: Exception) -> None:
         # ICMP port unreachable when nobody listens yet on a udpout address: keep going.
@@ -239,7 +312,8 @@ class TcpLink:
     """A TCP server for one vehicle; each accepted connection is a peer."""
 
     def __init__(self, spec: LinkSpec, sysid: int, sink: MessageSink,
-                 now_s: Callable[[], float]) -> None:
+                 now_s: Callable[[], float], signing: Signing | None = None) -> None:
+        self.signing = signing
         self.spec = spec
         self.sysid = sysid
         self.sink = sink
@@ -251,8 +325,8 @@ class TcpLink:
 
     @classmethod
     async def open(cls, spec: LinkSpec, sysid: int, sink: MessageSink,
-                   now_s: Callable[[], float]) -> TcpLink:
-        link = cls(spec, sysid, sink, now_s)
+                   now_s: Callable[[], float], signing: Signing | None = None) -> TcpLink:
+        link = cls(spec, sysid, sink, now_s, signing)
         link._server = await asyncio.start_server(link._serve, spec.host, spec.port)
         return link
 
@@ -264,7 +338,8 @@ class TcpLink:
 
     async def _serve(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
         addr = writer.get_extra_info("peername")
-        peer = self.peers[addr] = Peer(addr, self.sysid, self._send_raw)
+        peer = self.peers[addr] = Peer(addr, self.sysid, self._send_raw, self.signing,
+                                       self.now_s)
         self._writers[addr] = writer
         try:
             while data := await reader.read(4096):
@@ -308,7 +383,7 @@ Link = UdpLink | TcpLink
 
 
 async def open_link(spec: LinkSpec, sysid: int, sink: MessageSink,
-                    now_s: Callable[[], float]) -> Link:
+                    now_s: Callable[[], float], signing: Signing | None = None) -> Link:
     if spec.kind == "tcpin":
-        return await TcpLink.open(spec, sysid, sink, now_s)
-    return await UdpLink.open(spec, sysid, sink, now_s)
+        return await TcpLink.open(spec, sysid, sink, now_s, signing)
+    return await UdpLink.open(spec, sysid, sink, now_s, signing)
