@@ -221,6 +221,8 @@ class _Accumulator:
     turn_sq: float = 0.0
     count: int = 0
     rejected: dict[str, int] = field(default_factory=dict)
+    run_rmse: list[float] = field(default_factory=list)
+    lost_runs: int = 0
 
     def __post_init__(self) -> None:
         self.pos_sq = np.zeros(self.n_steps)
@@ -236,6 +238,12 @@ class _Accumulator:
         self.count += int(keep.sum())
         for k, v in track.rejected.items():
             self.rejected[k] = self.rejected.get(k, 0) + v
+        pos_sq = err[keep, 0] ** 2 + err[keep, 1] ** 2
+        self.run_rmse.append(math.sqrt(float(np.mean(pos_sq))))
+        # A run has lost the track when the gate turns away more than a tenth of
+        # its detections (a consistent filter rejects 0.1 %).
+        if sum(track.rejected.values()) > 0.1 * len(track.mean):
+            self.lost_runs += 1
 
 
 def evaluate(sc: EstimationScenario, filters: Sequence[str], runs: int, seed: int,
@@ -295,6 +303,9 @@ def evaluate(sc: EstimationScenario, filters: Sequence[str], runs: int, seed: in
                 (mean_nees[keep] >= band[0]) & (mean_nees[keep] <= band[1]))),
             "rejected": int(sum(a.rejected.values())),
             "rejected_by_reason": dict(sorted(a.rejected.items())),
+            "position_rmse_median_run_m": float(np.median(a.run_rmse)),
+            "position_rmse_worst_run_m": float(np.max(a.run_rmse)),
+            "lost_runs": a.lost_runs,
         }
         series["position_rms_m"][f] = np.sqrt(a.pos_sq / runs)
         series["nees_mean"][f] = mean_nees
@@ -311,17 +322,26 @@ def markdown_report(summary: dict[str, Any]) -> str:
         f"ANEES of [n, e, psi, v], 95 % band [{lo:.3f}, {hi:.3f}] (chi-square, "
         f"dof 4 x {summary['runs']}).",
         "",
-        "| filter | position RMSE (m) | speed RMSE (m/s) | heading RMSE (rad) "
-        "| turn-rate RMSE (rad/s) | ANEES | in band | rejected |",
-        "|---|---:|---:|---:|---:|---:|:---:|---:|",
+        "| filter | position RMSE (m) | median run (m) | speed RMSE (m/s) "
+        "| heading RMSE (rad) | turn-rate RMSE (rad/s) | ANEES | in band | rejected "
+        "| lost runs |",
+        "|---|---:|---:|---:|---:|---:|---:|:---:|---:|---:|",
     ]
     for name, m in summary["filters"].items():
         inside = "yes" if lo <= m["anees"] <= hi else "no"
         lines.append(
-            f"| {name} | {m['position_rmse_m']:.2f} | {m['speed_rmse_m_s']:.3f} "
-            f"| {m['heading_rmse_rad']:.4f} | {m['turn_rate_rmse_rad_s']:.4f} "
-            f"| {m['anees']:.2f} | {inside} | {m['rejected']} |")
-    lines.append(f"| PCRLB (bound) | {summary['pcrlb_position_m']:.2f} | | | | | | |")
+            f"| {name} | {m['position_rmse_m']:.2f} | {m['position_rmse_median_run_m']:.2f} "
+            f"| {m['speed_rmse_m_s']:.3f} | {m['heading_rmse_rad']:.4f} "
+            f"| {m['turn_rate_rmse_rad_s']:.4f} | {m['anees']:.2f} | {inside} "
+            f"| {m['rejected']} | {m['lost_runs']} |")
+    lines.append(f"| PCRLB (model bound) | {summary['pcrlb_position_m']:.2f} | | | | | | | | |")
+    lines += [
+        "",
+        "Median run: the median over runs of each run's position RMSE. Lost runs: runs in "
+        "which the gate rejected more than 10 % of the detections. The PCRLB is the bound "
+        "for a target that moves as the filters' random-walk model says; the scenario's "
+        "truth is smoother (straight legs and scripted turns), so a filter can beat it.",
+    ]
     return "\n".join(lines) + "\n"
 
 

@@ -62,7 +62,8 @@ def test_cli_writes_json_report_and_plot(tmp_path: Path, monkeypatch: pytest.Mon
     for name in ("otsckf", "ckf_aug", "ckf_cv", "imm"):
         m = summary["filters"][name]
         assert {"position_rmse_m", "speed_rmse_m_s", "heading_rmse_rad",
-                "turn_rate_rmse_rad_s", "anees", "rejected"} <= set(m)
+                "turn_rate_rmse_rad_s", "anees", "rejected", "lost_runs",
+                "position_rmse_median_run_m"} <= set(m)
         assert all(math.isfinite(m[k]) for k in ("position_rmse_m", "anees"))
     assert "| otsckf |" in (tmp_path / "e.md").read_text()
     assert "PCRLB" in (tmp_path / "e.md").read_text()
