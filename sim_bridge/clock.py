@@ -50,6 +50,7 @@ class SimClock:
         self._t_s = 0.0
         self._sleepers: list[tuple[float, int, asyncio.Future[None]]] = []
         self._seq = itertools.count()
+        self._failure: BaseException | None = None
 
     def now_s(self) -> float:
         """Current simulated time (s since the emulator started)."""
@@ -67,6 +68,8 @@ class SimClock:
 
     async def sleep_until(self, t_s: float) -> None:
         """Sleep until simulated time reaches ``t_s``."""
+        if self._failure is not None:
+            raise RuntimeError("the simulation stopped") from self._failure
         if t_s <= self._t_s:
             # Still yield, so a loop of zero sleeps cannot starve the simulation.
             await asyncio.sleep(0)
@@ -93,6 +96,14 @@ class SimClock:
             _, _, fut = heapq.heappop(self._sleepers)
             if not fut.done():
                 fut.set_result(None)
+
+    def fail(self, exc: BaseException) -> None:
+        """The simulation died: every sleeper, now and later, raises instead of hanging."""
+        self._failure = exc
+        for _, _, fut in self._sleepers:
+            if not fut.done():
+                fut.set_exception(RuntimeError(f"the simulation stopped: {exc!r}"))
+        self._sleepers.clear()
 
     def cancel_all(self) -> None:
         """Cancel every pending sleeper (emulator shutdown)."""

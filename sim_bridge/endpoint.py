@@ -211,7 +211,7 @@ class Emulator:
         self.vehicles: dict[int, EmulatedVehicle] = {}
         for i, spec in enumerate(scenario.vehicles, start=1):
             self.vehicles[i] = self._make_vehicle(i, spec)
-        self.truth = TruthLog(config.truth_path)
+        self.truth = TruthLog(None)  # opened by start(), so an unstarted emulator holds no file
         self._task: asyncio.Task[None] | None = None
         self._started = False
 
@@ -281,6 +281,7 @@ class Emulator:
             raise RuntimeError("emulator already started")
         self._started = True
         cfg = self.config
+        self.truth = TruthLog(cfg.truth_path)
         self.truth.write({
             "kind": "header", "t_s": 0.0, "format": 1, "scenario": self.scenario.name,
             "personality": cfg.personality, "epoch_s": cfg.epoch_s,
@@ -310,17 +311,20 @@ class Emulator:
             self._task = asyncio.create_task(self._run(), name="sim-bridge")
 
     async def close(self) -> None:
-        if self._task is not None:
-            self._task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await self._task
-            self._task = None
-        self.clock.cancel_all()
-        for handle in self.vehicles.values():
-            for link in handle.links:
-                link.close()
-            handle.links.clear()
-        self.truth.close()
+        """Stop the simulation and close every link; re-raises the simulation's own error."""
+        task, self._task = self._task, None
+        try:
+            if task is not None:
+                task.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await task
+        finally:
+            self.clock.cancel_all()
+            for handle in self.vehicles.values():
+                for link in handle.links:
+                    link.close()
+                handle.links.clear()
+            self.truth.close()
 
     def address(self, sysid: int = 1) -> tuple[str, int]:
         """The bound local address of vehicle ``sysid``'s first link."""
@@ -459,6 +463,17 @@ class Emulator:
         return True
 
     async def _run(self) -> None:
+        try:
+            await self._run_clock()
+        except asyncio.CancelledError:
+            raise
+        except Exception as exc:
+            # Waiters on the simulated clock must fail loudly, not hang.
+            log.exception("simulation task failed")
+            self.clock.fail(exc)
+            raise
+
+    async def _run_clock(self) -> None:
         loop = asyncio.get_running_loop()
         speedup = self.clock.speedup
         wall0 = loop.time()

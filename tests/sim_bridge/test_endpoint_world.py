@@ -245,3 +245,24 @@ def test_target_truth_follows_the_scenario_script() -> None:
     t = asyncio.run(main())
     assert t.north_m == pytest.approx(200.0, abs=1e-6)
     assert t.east_m == pytest.approx(280.0, abs=1e-6)
+
+
+def test_a_failing_simulation_wakes_its_sleepers_with_an_error(
+        caplog: pytest.LogCaptureFixture) -> None:
+    async def main() -> None:
+        emu = Emulator(EmulatorConfig(speedup=40.0))
+        await emu.start()
+
+        def broken(*_args: object) -> None:
+            raise ZeroDivisionError("physics")
+
+        emu.vehicles[1].sim.step = broken  # type: ignore[method-assign]
+        with pytest.raises(RuntimeError, match="simulation stopped"):
+            await emu.clock.sleep(1.0)
+        with pytest.raises(RuntimeError, match="simulation stopped"):
+            await emu.clock.sleep(1.0)  # and later sleeps too
+        with pytest.raises(ZeroDivisionError):
+            await emu.close()  # the task's own error surfaces on close
+
+    asyncio.run(main())
+    assert any("simulation task failed" in r.message for r in caplog.records)
