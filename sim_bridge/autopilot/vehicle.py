@@ -48,6 +48,7 @@ from sim_bridge.autopilot.telemetry import (
     DATA_STREAM_GROUPS,
     DEFAULT_EPOCH_S,
     PROTOCOL_VERSION_MSG_ID,
+    ProtocolVersionMessage,
     StreamTable,
     TelemetryBuilder,
 )
@@ -186,15 +187,24 @@ class SimVehicle:
             return []
         tcomp = getattr(msg, "target_component", 0)
         if tcomp == SENSOR_COMPID:
-            if mtype in ("COMMAND_LONG", "COMMAND_INT"):
-                return [(SENSOR_COMPID, self._cam.command_ack_encode(
-                    msg.command, mavlink.MAV_RESULT_UNSUPPORTED, 0, 0, msg.get_srcSystem(),
-                    msg.get_srcComponent()))]
-            return []
+            return self._sensor_command(msg) if mtype in ("COMMAND_LONG", "COMMAND_INT") else []
         if tcomp not in (0, AUTOPILOT_COMPID):
             return []
         handler = _HANDLERS.get(mtype)
         return handler(self, msg, t_s) if handler is not None else []
+
+    def _sensor_command(self, msg: Any) -> list[Outgoing]:
+        """The sensor component answers PROTOCOL_VERSION requests (every node should); the
+        rest of the camera protocol is not emulated."""
+        asks_version = msg.command == mavlink.MAV_CMD_REQUEST_PROTOCOL_VERSION or (
+            msg.command == mavlink.MAV_CMD_REQUEST_MESSAGE
+            and float_to_int(float(msg.param1)) == PROTOCOL_VERSION_MSG_ID)
+        result = mavlink.MAV_RESULT_ACCEPTED if asks_version else mavlink.MAV_RESULT_UNSUPPORTED
+        out: list[Outgoing] = [(SENSOR_COMPID, self._cam.command_ack_encode(
+            msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))]
+        if asks_version:
+            out.append((SENSOR_COMPID, ProtocolVersionMessage()))
+        return out
 
     def _on_set_attitude_target(self, msg: Any, t_s: float) -> list[Outgoing]:
         self.stats.set_attitude_target += 1

@@ -353,3 +353,16 @@ def test_px4_reposition_sets_the_hold_point_used_by_the_offboard_failsafe() -> N
     v.set_mode("POSCTL", t)
     assert _reposition(v, -200.0, 0.0, mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, t) == 0
     assert v.mode_name == "LOITER" and round(ap.loiter.centre_north_m) == -200
+
+
+def test_sensor_component_answers_protocol_version_and_refuses_the_rest() -> None:
+    v = SimVehicle(3, "ardupilot", START)
+    out = v.handle(ENC.command_long_encode(3, 100, mavlink.MAV_CMD_REQUEST_PROTOCOL_VERSION, 0,
+                                           1, 0, 0, 0, 0, 0, 0), 0.0)
+    assert [c for c, _ in out] == [100, 100]
+    assert out[0][1].result == mavlink.MAV_RESULT_ACCEPTED
+    frame = out[1][1].pack(mavlink.MAVLink(None, 3, 100))
+    assert int.from_bytes(frame[7:10], "little") == 300 and frame[5:7] == bytes([3, 100])
+    out = v.handle(ENC.command_long_encode(3, 100, mavlink.MAV_CMD_IMAGE_START_CAPTURE, 0,
+                                           0, 0, 0, 0, 0, 0, 0), 0.0)
+    assert out[0][1].result == mavlink.MAV_RESULT_UNSUPPORTED and out[0][0] == 100
