@@ -48,9 +48,21 @@ def log_event(logger: logging.Logger, event: str, level: int = logging.INFO,
         logger.log(level, event, extra={"fields": fields})
 
 
+class _StderrHandler(logging.StreamHandler):  # type: ignore[type-arg]
+    """Writes to whatever ``sys.stderr`` is at the time (it may be replaced, e.g. by a test)."""
+
+    @property
+    def stream(self) -> Any:
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, _value: Any) -> None:
+        pass
+
+
 def configure_logging(fmt: str = "kv", level: str = "info") -> None:
     """Send the ``companion`` loggers to stderr in ``kv`` or ``json`` lines."""
-    handler = logging.StreamHandler(sys.stderr)
+    handler = _StderrHandler()
     handler.setFormatter(JsonFormatter() if fmt == "json" else KeyValueFormatter())
     root = logging.getLogger("companion")
     root.handlers[:] = [handler]

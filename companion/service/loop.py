@@ -130,6 +130,7 @@ class TrackingService:
         self.estimator = estimator if estimator is not None else make_estimator(t.estimator)
         self.law = guidance_law if guidance_law is not None else make_guidance_law(settings)
         self.filter_state: Any | None = None
+        self.posterior: TargetEstimate | None = None  # estimate at the last update
         self._init_buffer: list[Detection] = []
         self.last_detection_t_s = -math.inf
         self.stats = ServiceStats()
@@ -216,7 +217,7 @@ class TrackingService:
                       "heading_sigma_rad": prior.heading_sigma_rad}
         window, self._init_buffer = list(buf), []
         try:
-            self.filter_state = self.estimator.initialise(window[0], **kwargs)
+            self._set_filter_state(self.estimator.initialise(window[0], **kwargs))
         except ValueError as exc:
             self._count_rejection("initialise")
             log_event(LOG, "track_init_failed", logging.WARNING, reason=str(exc))
@@ -246,7 +247,7 @@ class TrackingService:
             self._count_rejection(reason)
             self._record_detection(det.t_s, det, reason, result.nis)
             return False
-        self.filter_state = result.state
+        self._set_filter_state(result.state)
         self.last_detection_t_s = det.t_s
         self.stats.detections_used += 1
         self._record_detection(det.t_s, det, "accepted", result.nis)
@@ -264,14 +265,29 @@ class TrackingService:
 
     # -- the tick --------------------------------------------------------
     def current_estimate(self, t_s: float) -> TargetEstimate | None:
-        fs = self.filter_state
-        if fs is None:
+        """The last posterior moved to ``t_s`` along the filter's own constant-turn model.
+
+        That is the filter's predicted mean without the cost of predicting its
+        covariance every tick (the covariance reported is the posterior's); the
+        offline evaluation feeds guidance the same way.
+        """
+        post = self.posterior
+        if post is None:
             return None
-        try:
-            return self.estimator.estimate(
-                self.estimator.predict(fs, max(t_s, fs.t_s)))
-        except (ValueError, np.linalg.LinAlgError):
-            return None
+        k = gd.extrapolate_target(gd.target_from_estimate(post), max(t_s - post.t_s, 0.0))
+        speed = k.speed_m_s
+        heading = k.course_rad if speed > 0.0 else post.heading_rad
+        return TargetEstimate(t_s, np.array([k.north_m, k.east_m, heading, speed]),
+                              post.covariance, post.turn_rate_rad_s, post.turn_rate_var)
+
+    def _set_filter_state(self, state: Any | None) -> None:
+        self.filter_state = state
+        self.posterior = None
+        if state is not None:
+            try:
+                self.posterior = self.estimator.estimate(state)
+            except (ValueError, np.linalg.LinAlgError):
+                self.posterior = None
 
     def thrust(self) -> float:
         """PX4 thrust: the configured one, else the autopilot's trim throttle (0.6 unread)."""
@@ -360,14 +376,13 @@ class TrackingService:
                 log_event(LOG, "request_mode", t_s=round(t_s, 3),
                           mode="GUIDED" if self.personality == "ardupilot" else "OFFBOARD")
             elif action in (Action.REPOSITION_ENTRY, Action.REPOSITION_LOST):
-                where = est
-                if action is Action.REPOSITION_LOST and self.filter_state is not None:
-                    where = self.estimator.estimate(self.filter_state)  # the last update
+                # Lost: the last estimate itself, not a prediction gone stale.
+                where = self.posterior if action is Action.REPOSITION_LOST else est
                 self._reposition(t_s, where, vs, action.value)
             elif action is Action.SET_AIRSPEED:
                 self.send(self.sender.change_airspeed(self.settings.command.airspeed_m_s))
             elif action is Action.REINITIALISE:
-                self.filter_state = None
+                self._set_filter_state(None)
                 self._init_buffer = []
                 log_event(LOG, "track_lost", logging.WARNING, t_s=round(t_s, 3),
                           age_s=round(t_s - self.last_detection_t_s, 2))

@@ -1,0 +1,253 @@
+"""The onboard service: event-to-command latency and CPU per flight second at 20 Hz.
+
+A pymavlink peer in its own process (so it shares no interpreter lock with the
+service) plays the autopilot and its camera over real UDP loopback (blocking
+sockets): it flies a 200 m circle at 25 m/s around a
+static target, sends HEARTBEAT (GUIDED) at 1 Hz and, alternately every 50 ms,
+either a GLOBAL_POSITION_INT (telemetry) or a TARGET_RELATIVE (detection),
+then times how long the first SET_ATTITUDE_TARGET takes to come back. The
+service runs as in flight: wall monotonic clock, 20 Hz loop, ``tick_on_events``
+(the default: a fix or a detection is acted on at once). Figures:
+
+- telemetry-to-command and detection-to-command latency, p50 / p99 / max, as
+  the peer sees them (send -> receive, so the two loopback hops are included);
+- the service's CPU seconds per flight second (``process_time`` of the service's
+  process over the measured wall time: the peer runs in another process);
+- the baseline, run side by side: one pymavlink pack + parse of a
+  SET_ATTITUDE_TARGET, the codec work any MAVLink companion does per command;
+  latencies are also given as a ratio to it.
+
+Target (issue 6): p99 <= 2 ms on this machine. Writes ``out/bench/service.json``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import multiprocessing
+import socket
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from companion.service.clock import MonotonicClock
+from companion.service.loop import TrackingService
+from companion.service.settings import settings_from_dict
+from tracking_dialect import mavlink
+
+WARMUP_S = 5.0  # the track starts after its 3 s initiation window
+MEASURE_S = 20.0
+EVENT_PERIOD_S = 0.05
+RADIUS_M = 200.0
+SPEED_M_S = 25.0
+LAT0, LON0, ALT0 = -35.363261, 149.165230, 584.0
+TARGET_P99_MS = 2.0
+
+
+class Peer:
+    """The autopilot (compid 1) and its camera (compid 100), sysid 1."""
+
+    def __init__(self, stop: Any) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.1)
+        self.port = int(self.sock.getsockname()[1])
+        self.ap = mavlink.MAVLink(None, 1, 1)
+        self.cam = mavlink.MAVLink(None, 1, 100)
+        self.rx = mavlink.MAVLink(None, 1, 1)
+        self.rx.robust_parsing = True
+        self.service_addr: tuple[str, int] | None = None
+        self.latency_s: dict[str, list[float]] = {"telemetry": [], "detection": []}
+        self.timeouts = 0
+        self.stop = stop
+        self.commands = 0
+
+    def _send(self, frame: bytes) -> None:
+        if self.service_addr is not None:
+            self.sock.sendto(frame, self.service_addr)
+
+    def _wait_command(self, deadline: float) -> float | None:
+        """Receive until a SET_ATTITUDE_TARGET arrives; its arrival time, or None."""
+        while True:
+            left = deadline - time.perf_counter()
+            if left <= 0:
+                return None
+            self.sock.settimeout(left)
+            try:
+                data, addr = self.sock.recvfrom(4096)
+            except TimeoutError:
+                return None
+            t = time.perf_counter()
+            self.service_addr = addr
+            for m in self.rx.parse_buffer(data) or ():
+                if m.get_type() == "SET_ATTITUDE_TARGET":
+                    self.commands += 1
+                    return t
+
+    def run(self) -> None:
+        # The service sends first (heartbeat, requests): learn its address.
+        while self.service_addr is None and not self.stop.is_set():
+            try:
+                _, self.service_addr = self.sock.recvfrom(4096)
+            except TimeoutError:
+                continue
+        t0 = time.perf_counter()
+        next_hb = t0
+        k = 0
+        self._send(mavlink.MAVLink_home_position_message(
+            round(LAT0 * 1e7), round(LON0 * 1e7), round(ALT0 * 1000), 0, 0, 0, [1, 0, 0, 0],
+            0, 0, 0).pack(self.ap))
+        while not self.stop.is_set():
+            now = time.perf_counter()
+            t = now - t0
+            if now >= next_hb:
+                self._send(mavlink.MAVLink_heartbeat_message(
+                    mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                    mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_SAFETY_ARMED,
+                    15, mavlink.MAV_STATE_ACTIVE, 3).pack(self.ap))
+                next_hb += 1.0
+            # Own position on the circle (clockwise), target static at the origin.
+            theta = SPEED_M_S / RADIUS_M * t
+            n, e = RADIUS_M * math.cos(theta), -RADIUS_M * math.sin(theta)
+            vn, ve = -SPEED_M_S * math.sin(theta), -SPEED_M_S * math.cos(theta)
+            kind = "telemetry" if k % 2 == 0 else "detection"
+            if kind == "telemetry":
+                lat = LAT0 + math.degrees(n / 6356752.0)
+                lon = LON0 + math.degrees(e / (6378137.0 * math.cos(math.radians(LAT0))))
+                frames = [
+                    mavlink.MAVLink_attitude_message(
+                        int(t * 1000), math.radians(17.7), 0.0, math.atan2(ve, vn), 0, 0,
+                        0).pack(self.ap),
+                    mavlink.MAVLink_global_position_int_message(
+                        int(t * 1000), round(lat * 1e7), round(lon * 1e7),
+                        round((ALT0 + 100) * 1000), 100000, round(vn * 100), round(ve * 100), 0,
+                        0).pack(self.ap)]
+            else:
+                frames = [mavlink.MAVLink_target_relative_message(
+                    round((time.time()) * 1e6), 1, mavlink.TARGET_OBS_FRAME_LOCAL_OFFSET_NED,
+                    -n, -e, 100.0, [20.0, 2.0, 5.0], 0.0, [1, 0, 0, 0], [0, 0, 0, 0],
+                    mavlink.LANDING_TARGET_TYPE_VISION_OTHER).pack(self.cam)]
+            for f in frames[:-1]:
+                self._send(f)
+            sent = time.perf_counter()
+            self._send(frames[-1])
+            got = self._wait_command(sent + 0.02)
+            if t >= WARMUP_S:
+                if got is None:
+                    self.timeouts += 1
+                else:
+                    self.latency_s[kind].append(got - sent)
+            k += 1
+            # Drain what else came back, until the next event is due.
+            self._wait_until(t0 + (k * EVENT_PERIOD_S))
+
+    def _wait_until(self, t_wall: float) -> None:
+        while (left := t_wall - time.perf_counter()) > 0:
+            self.sock.settimeout(left)
+            try:
+                data, _ = self.sock.recvfrom(4096)
+            except TimeoutError:
+                return
+            for m in self.rx.parse_buffer(data) or ():
+                if m.get_type() == "SET_ATTITUDE_TARGET":
+                    self.commands += 1
+
+
+def _peer_main(port_q: Any, result_q: Any, stop: Any) -> None:
+    peer = Peer(stop)
+    port_q.put(peer.port)
+    peer.run()
+    peer.sock.close()
+    result_q.put({"latency_s": peer.latency_s, "timeouts": peer.timeouts,
+                  "commands": peer.commands})
+
+
+def codec_baseline_s() -> float:
+    """Best-of-5 time of one pack + parse of a SET_ATTITUDE_TARGET (pymavlink)."""
+    tx = mavlink.MAVLink(None, 1, 191)
+    rx = mavlink.MAVLink(None, 1, 1)
+    msg = mavlink.MAVLink_set_attitude_target_message(0, 1, 1, 198, [1, 0, 0, 0], 0, 0, 0, 0)
+    best = math.inf
+    for _ in range(5):
+        t = time.perf_counter()
+        for _ in range(2000):
+            rx.parse_buffer(msg.pack(tx))
+        best = min(best, (time.perf_counter() - t) / 2000)
+    return best
+
+
+async def _serve(port: int) -> dict[str, Any]:
+    settings = settings_from_dict({
+        "vehicle": {"connection": f"udpout://127.0.0.1:{port}"},
+        "tracking": {"rate_hz": 20.0, "tick_on_events": True}})
+    svc = TrackingService(settings, MonotonicClock())
+    stop = asyncio.Event()
+    task = asyncio.create_task(svc.run(stop=stop))
+    await asyncio.sleep(WARMUP_S)
+    cpu0, wall0, ticks0, sent0 = time.process_time(), time.perf_counter(), svc.stats.ticks, \
+        svc.stats.commands_sent
+    await asyncio.sleep(MEASURE_S)
+    cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
+    out = {"cpu_s_per_flight_s": cpu / wall, "ticks_per_s": (svc.stats.ticks - ticks0) / wall,
+           "commands_per_s": (svc.stats.commands_sent - sent0) / wall,
+           "detections_used": svc.stats.detections_used,
+           "supervisor_state": svc.supervisor.state.value}
+    stop.set()
+    await task
+    return out
+
+
+def _pct(xs: list[float]) -> dict[str, float]:
+    a = np.array(xs) * 1e3
+    return {"n": float(a.size), "p50_ms": float(np.percentile(a, 50)),
+            "p99_ms": float(np.percentile(a, 99)), "max_ms": float(a.max())}
+
+
+def main() -> int:
+    base = codec_baseline_s()
+    ctx = multiprocessing.get_context("spawn")
+    port_q, result_q, stop = ctx.Queue(), ctx.Queue(), ctx.Event()
+    proc = ctx.Process(target=_peer_main, args=(port_q, result_q, stop), daemon=True)
+    proc.start()
+    try:
+        service = asyncio.run(_serve(port_q.get(timeout=30.0)))
+        stop.set()
+        peer = result_q.get(timeout=30.0)
+    finally:
+        stop.set()
+        proc.join(timeout=5.0)
+    latency: dict[str, list[float]] = peer["latency_s"]
+    result: dict[str, Any] = {"codec_pack_parse_baseline_ms": base * 1e3, **service,
+                              "timeouts": peer["timeouts"]}
+    print(f"baseline: pymavlink pack+parse of SET_ATTITUDE_TARGET {base * 1e6:.1f} us")
+    ok = True
+    for kind, xs in latency.items():
+        if not xs:
+            print(f"{kind}-to-command: no samples")
+            ok = False
+            continue
+        p = _pct(xs)
+        result[f"{kind}_to_command"] = p
+        verdict = "meets" if p["p99_ms"] <= TARGET_P99_MS else "MISSES"
+        ok &= p["p99_ms"] <= TARGET_P99_MS
+        print(f"{kind}-to-command latency over UDP loopback: p50 {p['p50_ms']:.3f} ms, "
+              f"p99 {p['p99_ms']:.3f} ms, max {p['max_ms']:.3f} ms (n = {int(p['n'])}; "
+              f"p99 = {p['p99_ms'] / (base * 1e3):.1f}x the codec baseline) -> {verdict} "
+              f"the {TARGET_P99_MS:g} ms p99 target")
+    print(f"CPU: {service['cpu_s_per_flight_s']:.4f} s per flight second "
+          f"({service['ticks_per_s']:.1f} ticks/s, {service['commands_per_s']:.1f} commands/s, "
+          f"state {service['supervisor_state']}); {peer['timeouts']} events without a command "
+          f"within 20 ms")
+    out = Path("out/bench")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "service.json").write_text(json.dumps(result, indent=2))
+    if not ok:
+        print("bench_service: target missed (reported, not a failure of the bench)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
