@@ -162,12 +162,21 @@ class MeasurementStats:
     Pzz_inv: FloatArray
     Pxz: FloatArray
     nis: float
+    z_dev: FloatArray  # (m, 2) wrapped deviations of the predicted measurement points
 
 
-def measurement_stats(x: FloatArray, P: FloatArray,
-                      detection: Detection) -> MeasurementStats | None:
-    """Cubature measurement prediction (eqs. 36-38); None when Pzz is not PD."""
-    offs = cubature_offsets(P)
+def measurement_stats(x: FloatArray, P: FloatArray | None, detection: Detection,
+                      offsets: FloatArray | None = None) -> MeasurementStats | None:
+    """Cubature measurement prediction (eqs. 36-38); None when Pzz is not PD.
+
+    Points are ``x + offsets``; ``offsets`` default to the cubature offsets of ``P``
+    (a square-root filter passes its own, from its factor).
+    """
+    if offsets is None:
+        if P is None:
+            raise ValueError("need P or offsets")
+        offsets = cubature_offsets(P)
+    offs = offsets
     Z = range_bearing(x[:2] + offs[:, :2], detection.observer_north_m, detection.observer_east_m)
     z_hat, Dz = mean_and_deviations(Z, 1)
     m = offs.shape[0]
@@ -181,7 +190,7 @@ def measurement_stats(x: FloatArray, P: FloatArray,
     Pzz_inv = inv_2x2(Pzz)
     nu = np.array([detection.range_m - z_hat[0], detection.bearing_rad - z_hat[1]])
     nu[1] = wrap_pm_pi(nu[1:2])[0]
-    return MeasurementStats(nu, Pzz, Pzz_inv, offs.T @ Dz / m, float(nu @ Pzz_inv @ nu))
+    return MeasurementStats(nu, Pzz, Pzz_inv, offs.T @ Dz / m, float(nu @ Pzz_inv @ nu), Dz)
 
 
 def _rejected(state: CKFState, reason: RejectionReason, message: str,

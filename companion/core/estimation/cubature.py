@@ -6,9 +6,10 @@ kappa = 0 (ESTIMATION.md, "Cubature rule"). Means of angle components are
 circular, covariances are centred sums of wrapped deviations, and every
 covariance is symmetrised (ESTIMATION.md, "Pitfalls").
 
-These helpers sit on the hot path of every filter step: they use numpy on the
-small matrices directly (``np.linalg`` beats ``scipy.linalg`` call overhead at
-4x4 and 5x5) and allocate as little as they can.
+These helpers sit on the hot path of every filter step: at 4x4 and 5x5 the
+call overhead decides, so they use ``np.linalg`` (cheaper to call than
+``scipy.linalg``) and, for the square-root filter's QR, LAPACK's ``dgeqrf``
+directly; they allocate as little as they can.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.linalg import lapack
 
 from companion.core.geometry import FloatArray
 
@@ -32,6 +34,31 @@ def cubature_offsets(P: FloatArray) -> FloatArray:
     n = P.shape[0]
     Lt = math.sqrt(n) * np.linalg.cholesky(P).T
     return np.concatenate((Lt, -Lt))
+
+
+def cubature_offsets_from_factor(S: FloatArray) -> FloatArray:
+    """Rows ``+- sqrt(n) S e_i`` for a square-root factor ``S`` (``P = S S^T``)."""
+    St = math.sqrt(S.shape[0]) * S.T
+    return np.concatenate((St, -St))
+
+
+_UPPER_MASKS = {n: np.triu(np.ones((n, n))) for n in range(1, 9)}
+
+
+def tria(A: FloatArray) -> FloatArray:
+    """Square lower-triangular ``S`` with ``S S^T = A A^T`` (QR of ``A^T``; Arasaratnam &
+    Haykin's ``Tria``). ``A`` is ``n x k`` with ``k >= n``.
+
+    LAPACK's ``dgeqrf`` directly: ``numpy.linalg.qr`` costs about 25x more at
+    these sizes, in Python-level checks and its own ``triu``.
+    """
+    n = A.shape[0]
+    qr, _tau, _work, info = lapack.dgeqrf(A.T)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"dgeqrf failed (info {info})")
+    mask = _UPPER_MASKS.get(n)
+    R = qr[:n, :n] * mask if mask is not None else np.triu(qr[:n, :n])
+    return np.asarray(R.T, dtype=np.float64)
 
 
 def circular_mean_rows(angles: FloatArray) -> float:

@@ -23,9 +23,17 @@ Measurement update (points redrawn from N(xbar- + U b, Pbar-))::
     V = U - Kbar S
 
 Output ``x = xbar + V b``, ``Px = Pbar + Pb V V^T``, ``Pxb = V Pb``. The bias is
-scalar, so every bias "matrix" is a number. Form: covariance (not square-root)
-with every covariance symmetrised; the cubature draw's Cholesky factorisation
-fails loudly (SINGULAR rejection) rather than silently losing definiteness.
+scalar, so every bias "matrix" is a number.
+
+Form: square root (Arasaratnam & Haykin 2009, section V). The state carries the
+lower-triangular factor ``Sbar`` of ``Pbar``; points are drawn from it without a
+Cholesky factorisation, and every covariance update is a QR (``Tria``) of a
+factor, so ``Pbar`` stays symmetric positive semi-definite by construction:
+
+    Sbar-  = Tria([D / sqrt(2n), sqrt(Qbar)])        D: propagated deviations
+    sqrt(Qbar): the trailing block of Tria([sqrt(Pb) [1; Ubar], sqrt(Q_[b,x])]),
+                Qbar being the Schur complement of the bias in that joint matrix
+    Sbar   = Tria([Xc - Kbar Zc, Kbar sqrt(R)])     Xc, Zc: weighted deviations
 """
 
 from __future__ import annotations
@@ -48,17 +56,17 @@ from companion.core.estimation.base import (
 from companion.core.estimation.ckf import measurement_stats
 from companion.core.estimation.config import EstimatorConfig
 from companion.core.estimation.cubature import (
-    cubature_offsets,
+    cubature_offsets_from_factor,
     inv_2x2,
     mean_and_deviations,
     symmetrise,
+    tria,
 )
 from companion.core.estimation.models import (
     HEADING,
     SPEED,
     constant_turn,
     constant_turn_bias_jacobian,
-    reverse_speed,
     turn_rate_noise,
 )
 from companion.core.geometry import FloatArray, wrap_angle
@@ -67,14 +75,19 @@ from companion.core.types import Detection, TargetEstimate
 
 @dataclass(frozen=True, slots=True)
 class OTSCKFState:
-    """Two-stage state at ``t_s``: ``x = xbar + V b`` (never mutated)."""
+    """Two-stage state at ``t_s``: ``x = xbar + V b``, ``Pbar = Sbar Sbar^T`` (never mutated)."""
 
     t_s: float
     xbar: FloatArray
-    Pbar: FloatArray
+    Sbar: FloatArray
     b: float
     Pb: float
     V: FloatArray
+
+    @property
+    def bias_free_covariance(self) -> FloatArray:
+        """``Pbar = Sbar Sbar^T``."""
+        return np.asarray(self.Sbar @ self.Sbar.T, dtype=np.float64)
 
     @property
     def mean(self) -> FloatArray:
@@ -82,7 +95,8 @@ class OTSCKFState:
 
     @property
     def covariance(self) -> FloatArray:
-        return np.asarray(self.Pbar + self.Pb * np.outer(self.V, self.V), dtype=np.float64)
+        P = self.bias_free_covariance + self.Pb * np.outer(self.V, self.V)
+        return np.asarray(P, dtype=np.float64)
 
 
 def _wrapped_heading(xbar: FloatArray, V: FloatArray, b: float) -> FloatArray:
@@ -115,8 +129,8 @@ class OTSCKF:
         x, P = detection_prior(detection, speed_m_s=speed_m_s, heading_rad=heading_rad,
                                speed_sigma_m_s=speed_sigma_m_s,
                                heading_sigma_rad=heading_sigma_rad)
-        return OTSCKFState(detection.t_s, x, P, turn_rate_rad_s, turn_rate_sigma_rad_s**2,
-                           np.zeros(4))
+        return OTSCKFState(detection.t_s, x, np.asarray(np.linalg.cholesky(P)), turn_rate_rad_s,
+                           turn_rate_sigma_rad_s**2, np.zeros(4))
 
     def predict(self, state: OTSCKFState, t_s: float) -> OTSCKFState:
         dt = check_predict_time(state.t_s, t_s)
@@ -125,27 +139,36 @@ class OTSCKF:
         c = self.config
         b, Pb, V = state.b, state.Pb, state.V
         x = state.xbar + V * b
-        offs = cubature_offsets(state.Pbar)
+        offs = cubature_offsets_from_factor(state.Sbar)
         Y = constant_turn(x + offs, b, dt)
         m, D = mean_and_deviations(Y, HEADING)
         n_pts = offs.shape[0]
-        P_f = D.T @ D / n_pts
         C_xf = offs.T @ D / n_pts
-        A = np.linalg.solve(state.Pbar, C_xf).T  # statistical linearisation, C_xf^T Pbar^-1
+        # Statistical linearisation A = C_xf^T Pbar^-1, by two triangular solves' worth of
+        # one small dense solve (numpy beats scipy's triangular solver at 4x4).
+        A = np.linalg.solve(state.bias_free_covariance, C_xf).T
         Ubar = A @ V + constant_turn_bias_jacobian(x, b, dt)
         q_pp, q_pb, q_bb = turn_rate_noise(dt, c.turn_rate_noise_rad2_s3)
         Pb_pred = Pb + q_bb
         U = Ubar * (Pb / Pb_pred)
         U[HEADING] += q_pb / Pb_pred
-        Qbar = Pb * np.outer(Ubar, Ubar) - Pb_pred * np.outer(U, U)
-        q_pos = c.position_noise_m2_s * dt
-        Qbar[0, 0] += q_pos
-        Qbar[1, 1] += q_pos
-        Qbar[2, 2] += q_pp
-        Qbar[3, 3] += c.speed_noise_m2_s3 * dt
-        Pbar = symmetrise(P_f + Qbar)
+        # Joint factor over [b, x]: sqrt(Pb) [1; Ubar] and the process noise's factor
+        # (the (b, psi) block q_b [[T, T^2/2], [T^2/2, T^3/3]] in closed form).
+        G = np.zeros((5, 6))
+        G[0, 0] = math.sqrt(Pb)
+        G[1:, 0] = math.sqrt(Pb) * Ubar
+        l_bb = math.sqrt(q_bb)
+        G[0, 1] = l_bb
+        G[1 + HEADING, 1] = q_pb / l_bb
+        G[1 + HEADING, 2] = math.sqrt(max(q_pp - (q_pb / l_bb) ** 2, 0.0))
+        sq_pos = math.sqrt(c.position_noise_m2_s * dt)
+        G[1, 3] = sq_pos
+        G[2, 4] = sq_pos
+        G[1 + SPEED, 5] = math.sqrt(c.speed_noise_m2_s3 * dt)
+        sqrt_Qbar = tria(G)[1:, 1:]
+        Sbar = tria(np.hstack((D.T / math.sqrt(n_pts), sqrt_Qbar)))
         xbar = _wrapped_heading(m - U * b, U, b)
-        return OTSCKFState(t_s, xbar, Pbar, b, Pb_pred, U)
+        return OTSCKFState(t_s, xbar, Sbar, b, Pb_pred, U)
 
     def update(self, state: OTSCKFState, detection: Detection) -> UpdateResult[OTSCKFState]:
         c = self.config
@@ -154,16 +177,17 @@ class OTSCKF:
             return UpdateResult(state, False, rej, math.nan)
         try:
             prior = self.predict(state, detection.t_s)
-            ms = measurement_stats(prior.mean, prior.Pbar, detection)
+            offs = cubature_offsets_from_factor(prior.Sbar)
+            ms = measurement_stats(prior.mean, None, detection, offsets=offs)
+            H = None if ms is None else np.linalg.solve(prior.bias_free_covariance, ms.Pxz).T
         except np.linalg.LinAlgError:
-            ms = None
-        if ms is None:
+            ms = H = None
+        if ms is None or H is None or not np.all(np.isfinite(H)):
             return UpdateResult(state, False, Rejection(
                 RejectionReason.SINGULAR,
                 "predicted covariance or innovation covariance not positive definite"),
                 math.nan)
         U, b, Pb = prior.V, prior.b, prior.Pb
-        H = np.linalg.solve(prior.Pbar, ms.Pxz).T  # Pxz^T Pbar^-1
         S = H @ U
         # The innovation covariance of the full (augmented) state, for the gate and Kb.
         C = ms.Pzz + Pb * np.outer(S, S)
@@ -177,19 +201,27 @@ class OTSCKF:
                 f"NIS {nis:.1f} beyond the {c.gate_probability:.3%} gate {gate:.1f}"), nis)
         Kbar = ms.Pxz @ ms.Pzz_inv
         xbar = prior.xbar + Kbar @ (nu + S * b)
-        Pbar = symmetrise(prior.Pbar - Kbar @ ms.Pzz @ Kbar.T)
+        n_pts = offs.shape[0]
+        Xc = offs.T / math.sqrt(n_pts)
+        Zc = ms.z_dev.T / math.sqrt(n_pts)
+        sqrt_R = np.diag([detection.sigma_range_m, detection.sigma_bearing_rad])
+        Sbar = tria(np.hstack((Xc - Kbar @ Zc, Kbar @ sqrt_R)))
         Kb = Pb * (S @ C_inv)
         b_new = b + float(Kb @ nu)
         Pb_new = (1.0 - float(Kb @ S)) * Pb
         V = U - Kbar @ S
         if xbar[SPEED] + V[SPEED] * b_new < 0.0:
-            # Same reparametrisation as models.non_negative_speed, applied to the two
-            # stages: x = xbar + V b maps linearly, so xbar, V and Pbar map alike.
-            xbar, Pbar = reverse_speed(xbar, Pbar)
+            # The reparametrisation of models.non_negative_speed, on both stages:
+            # x = xbar + V b maps linearly, so xbar, V and Sbar's speed row map alike.
+            xbar = xbar.copy()
+            xbar[SPEED] = -xbar[SPEED]
+            xbar[HEADING] += math.pi
             V = V.copy()
             V[SPEED] = -V[SPEED]
+            Sbar = Sbar.copy()
+            Sbar[SPEED, :] *= -1.0
         xbar = _wrapped_heading(xbar, V, b_new)
-        return UpdateResult(OTSCKFState(detection.t_s, xbar, Pbar, b_new, Pb_new, V), True,
+        return UpdateResult(OTSCKFState(detection.t_s, xbar, Sbar, b_new, Pb_new, V), True,
                             None, nis)
 
     def estimate(self, state: OTSCKFState) -> TargetEstimate:

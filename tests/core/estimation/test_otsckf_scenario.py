@@ -7,12 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from companion.core.estimation import make_estimator
+from companion.core.estimation import EstimatorConfig, make_estimator
 from companion.core.estimation.models import (
     constant_turn,
     constant_turn_bias_jacobian,
     non_negative_speed,
 )
+from companion.core.estimation.otsckf import OTSCKF
+from tests.core.estimation._otsckf_covariance import CovarianceOTSCKF
 from tests.core.estimation._scenario import orbit_detections
 
 
@@ -89,3 +91,32 @@ def test_reversed_speed_is_the_same_motion_and_the_same_distribution() -> None:
     assert np.allclose(Py, J @ P @ J.T)
     same, same_P = non_negative_speed(y, Py)
     assert same is y and same_P is Py
+
+
+def test_square_root_otsckf_equals_the_covariance_form_recursion() -> None:
+    """The production filter propagates Sbar by QR; the oracle propagates Pbar itself."""
+    cov_form = CovarianceOTSCKF(EstimatorConfig(gate_probability=1.0 - 1e-15))
+    sqrt_form = OTSCKF(EstimatorConfig(gate_probability=1.0 - 1e-15))
+    data = orbit_detections(seed=5, duration_s=200.0, t_start_s=90.0)
+    truth0, det0 = data[0]
+    prior = {"speed_m_s": 7.5, "heading_rad": truth0.heading_rad + 0.1,
+             "speed_sigma_m_s": 2.0, "heading_sigma_rad": 0.2}
+    a = sqrt_form.initialise(det0, **prior)
+    b = cov_form.initialise(det0, **prior)
+    worst = 0.0
+    for _, det in data[1:]:
+        ra, rb = sqrt_form.update(a, det), cov_form.update(b, det)
+        assert ra.accepted and rb.accepted
+        a, b = ra.state, rb.state
+        ea, eb = sqrt_form.estimate(a), cov_form.estimate(b)
+        dx = ea.mean - eb.mean
+        dx[2] = math.remainder(dx[2], 2 * math.pi)
+        worst = max(worst, float(np.linalg.norm(dx) / np.linalg.norm(eb.mean)),
+                    float(np.linalg.norm(ea.covariance - eb.covariance)
+                          / np.linalg.norm(eb.covariance)),
+                    abs(ea.turn_rate_rad_s - eb.turn_rate_rad_s) / 0.35)
+    print(f"square-root vs covariance OTSCKF, worst relative difference: {worst:.2e}")
+    assert worst < 1e-9
+    # The factor is triangular and reproduces Pbar.
+    assert np.allclose(np.triu(a.Sbar, 1), 0.0)
+    assert np.allclose(a.Sbar @ a.Sbar.T, b.Pbar, rtol=1e-8, atol=1e-12)

@@ -1,0 +1,51 @@
+"""Cubature helpers: the rule's moments, Tria, circular means and wrapped deviations."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from companion.core.estimation.cubature import (
+    cubature_offsets,
+    cubature_offsets_from_factor,
+    mean_and_deviations,
+    tria,
+    wrap_pm_pi,
+)
+
+finite = st.floats(-10.0, 10.0, allow_nan=False)
+
+
+@settings(max_examples=60, deadline=None)
+@given(arrays(np.float64, (5, 11), elements=finite), st.integers(1, 5))
+def test_tria_is_a_lower_triangular_square_root(A: np.ndarray, n: int) -> None:
+    B = A[:n]
+    S = tria(B)
+    assert S.shape == (n, n)
+    assert np.allclose(np.triu(S, 1), 0.0)
+    assert np.allclose(S @ S.T, B @ B.T, atol=1e-9 * max(1.0, float(np.abs(B).max()) ** 2))
+
+
+@settings(max_examples=40, deadline=None)
+@given(arrays(np.float64, (5, 5), elements=finite))
+def test_cubature_points_reproduce_mean_and_covariance(M: np.ndarray) -> None:
+    P = M @ M.T + 0.5 * np.eye(5)
+    for offs in (cubature_offsets(P), cubature_offsets_from_factor(np.linalg.cholesky(P))):
+        assert offs.shape == (10, 5)
+        assert np.allclose(offs.mean(axis=0), 0.0, atol=1e-9)
+        assert np.allclose(offs.T @ offs / 10, P)
+
+
+def test_circular_mean_and_wrapped_deviations_across_pi() -> None:
+    Y = np.array([[0.0, math.pi - 0.1], [0.0, -math.pi + 0.1], [2.0, math.pi - 0.05],
+                  [2.0, -math.pi + 0.05]])
+    mean, D = mean_and_deviations(Y, 1)
+    assert abs(abs(mean[1]) - math.pi) < 1e-12
+    assert mean[0] == 1.0
+    assert np.allclose(np.sort(np.abs(D[:, 1])), [0.05, 0.05, 0.1, 0.1])
+    assert np.allclose(wrap_pm_pi(np.array([3 * math.pi, -3.5 * math.pi])),
+                       [-math.pi, 0.5 * math.pi])
