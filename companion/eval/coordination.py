@@ -314,6 +314,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="UAV I (0-based) is lost at time T s")
     parser.add_argument("--min-separation", type=float, default=50.0,
                         help="separation guard of the improved law, m (default 50)")
+    parser.add_argument("--k-phase", type=float, default=CoordinationGains().k_phase_1_s,
+                        help="paper law gain k2 = k3 of eq. 35, 1/s (the paper gives none)")
+    parser.add_argument("--k-speed", type=float, default=CoordinationGains().k_speed_1_s,
+                        help="improved law consensus gain, 1/s")
     parser.add_argument("--duration", type=float, default=300.0)
     parser.add_argument("--runs", type=int, default=1)
     parser.add_argument("--seed", type=int, default=1)
@@ -413,14 +417,17 @@ def main(args: argparse.Namespace) -> int:
     base = CoordinationConfig(
         uavs=args.uavs, duration_s=args.duration, estimator=args.estimator,
         delay_s=args.delay_s, loss=args.loss, drop=args.drop_uav,
-        gains=CoordinationGains(min_separation_m=args.min_separation))
+        gains=CoordinationGains(min_separation_m=args.min_separation, k_phase_1_s=args.k_phase,
+                                k_speed_1_s=args.k_speed))
     laws = COORD_LAWS if args.law == "all" else (args.law,)
     out, first = evaluate(base, laws, args.runs, args.seed)
     summary = {"scenario": args.scenario, "uavs": args.uavs, "estimator": args.estimator,
                "delay_s": args.delay_s, "loss": args.loss,
                "drop_uav": None if args.drop_uav is None else list(args.drop_uav),
                "runs": args.runs, "seed": args.seed, "radius_m": base.gains.radius_m,
-               "target_speed_m_s": base.target_speed_m_s, "laws": out}
+               "target_speed_m_s": base.target_speed_m_s, "k_phase_1_s": args.k_phase,
+               "k_speed_1_s": args.k_speed, "min_separation_m": args.min_separation,
+               "laws": out}
     text = report_markdown(summary)
     print(text)
     if args.json:
