@@ -11,6 +11,8 @@ service runs as in flight: wall monotonic clock, 20 Hz loop, ``tick_on_events``
 
 - telemetry-to-command and detection-to-command latency, p50 / p99 / max, as
   the peer sees them (send -> receive, so the two loopback hops are included);
+- the same two latencies inside the service (datagram read to the send call
+  of the command: the part the service's own code decides);
 - the service's CPU seconds per flight second (``process_time`` of the service's
   process over the measured wall time: the peer runs in another process);
 - the baseline, run side by side: one pymavlink pack + parse of a
@@ -186,14 +188,44 @@ async def _serve(port: int) -> dict[str, Any]:
     svc = TrackingService(settings, MonotonicClock())
     stop = asyncio.Event()
     task = asyncio.create_task(svc.run(stop=stop))
-    await asyncio.sleep(WARMUP_S)
+    await asyncio.sleep(0.5)
+    # In-process: from the datagram read to the command's send, per triggering message.
+    inproc: dict[str, list[float]] = {"telemetry": [], "detection": []}
+    link = svc.link
+    assert link is not None
+    send = link.send
+    last_type = [""]
+    on_message = link.on_message
+
+    def seen(msg: Any) -> None:
+        last_type[0] = msg.get_type()
+        on_message(msg)
+
+    def timed_send(msg: Any) -> bool:
+        # Up to the send call: the work the service's code does (the send syscall on a
+        # loaded machine may deschedule the sender as it wakes the receiver).
+        t_call = time.perf_counter()
+        ok = send(msg)
+        if msg.get_type() == "SET_ATTITUDE_TARGET" and measuring[0]:
+            kind = {"GLOBAL_POSITION_INT": "telemetry", "TARGET_RELATIVE": "detection"}.get(
+                last_type[0])
+            if kind is not None:
+                inproc[kind].append(t_call - link.last_rx_perf_s)
+            last_type[0] = ""
+        return ok
+
+    measuring = [False]
+    link.on_message = seen
+    svc._send_fn = timed_send
+    await asyncio.sleep(WARMUP_S - 0.5)
+    measuring[0] = True
     cpu0, wall0, ticks0, sent0 = time.process_time(), time.perf_counter(), svc.stats.ticks, \
         svc.stats.commands_sent
     await asyncio.sleep(MEASURE_S)
     cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
     out = {"cpu_s_per_flight_s": cpu / wall, "ticks_per_s": (svc.stats.ticks - ticks0) / wall,
            "commands_per_s": (svc.stats.commands_sent - sent0) / wall,
-           "detections_used": svc.stats.detections_used,
+           "detections_used": svc.stats.detections_used, "in_process_s": inproc,
            "supervisor_state": svc.supervisor.state.value}
     stop.set()
     await task
@@ -220,7 +252,7 @@ def main() -> int:
         stop.set()
         proc.join(timeout=5.0)
     latency: dict[str, list[float]] = peer["latency_s"]
-    result: dict[str, Any] = {"codec_pack_parse_baseline_ms": base * 1e3, **service,
+    result: dict[str, Any] = {"codec_pack_parse_baseline_ms": base * 1e3,
                               "timeouts": peer["timeouts"]}
     print(f"baseline: pymavlink pack+parse of SET_ATTITUDE_TARGET {base * 1e6:.1f} us")
     ok = True
@@ -237,12 +269,20 @@ def main() -> int:
               f"p99 {p['p99_ms']:.3f} ms, max {p['max_ms']:.3f} ms (n = {int(p['n'])}; "
               f"p99 = {p['p99_ms'] / (base * 1e3):.1f}x the codec baseline) -> {verdict} "
               f"the {TARGET_P99_MS:g} ms p99 target")
+    for kind, xs in service.pop("in_process_s").items():
+        if xs:
+            p = _pct(xs)
+            result[f"{kind}_to_command_in_process"] = p
+            print(f"{kind}-to-command in the service (datagram read -> send call): "
+                  f"p50 {p['p50_ms']:.3f} ms, p99 {p['p99_ms']:.3f} ms, max {p['max_ms']:.3f} ms "
+                  f"(n = {int(p['n'])})")
     print(f"CPU: {service['cpu_s_per_flight_s']:.4f} s per flight second "
           f"({service['ticks_per_s']:.1f} ticks/s, {service['commands_per_s']:.1f} commands/s, "
           f"state {service['supervisor_state']}); {peer['timeouts']} events without a command "
           f"within 20 ms")
     out = Path("out/bench")
     out.mkdir(parents=True, exist_ok=True)
+    result.update(service)
     (out / "service.json").write_text(json.dumps(result, indent=2))
     if not ok:
         print("bench_service: target missed (reported, not a failure of the bench)")

@@ -131,6 +131,7 @@ class TrackingService:
         self.law = guidance_law if guidance_law is not None else make_guidance_law(settings)
         self.filter_state: Any | None = None
         self.posterior: TargetEstimate | None = None  # estimate at the last update
+        self._limits_cache: gd.CommandLimits | None = None
         self._init_buffer: list[Detection] = []
         self.last_detection_t_s = -math.inf
         self.stats = ServiceStats()
@@ -301,6 +302,15 @@ class TrackingService:
         autopilot = self.tracker.roll_limit_rad()
         return min(own, autopilot) if autopilot is not None else own
 
+    def _limits(self) -> gd.CommandLimits:
+        """Command limits, rebuilt only when the autopilot's roll limit changes."""
+        bank = min(self.bank_limit_rad(), math.radians(80.0))
+        if self._limits_cache is None or self._limits_cache.bank_limit_rad != bank:
+            self._limits_cache = gd.CommandLimits(
+                bank_limit_rad=bank,
+                bank_rate_limit_rad_s=math.radians(self.settings.limits.bank_rate_limit_deg_s))
+        return self._limits_cache
+
     def _command(self, t_s: float, vs: VehicleState, est: TargetEstimate
                  ) -> tuple[GuidanceCommand | None, float]:
         try:
@@ -309,9 +319,7 @@ class TrackingService:
             return None, math.nan
         if not math.isfinite(accel):
             return None, accel
-        limits = gd.CommandLimits(
-            bank_limit_rad=min(self.bank_limit_rad(), math.radians(80.0)),
-            bank_rate_limit_rad_s=math.radians(self.settings.limits.bank_rate_limit_deg_s))
+        limits = self._limits()
         prev = self.prev_bank_rad if math.isfinite(self.prev_bank_rad) else vs.roll_rad
         dt = t_s - self.last_tick_t_s if math.isfinite(self.last_tick_t_s) else self.period_s
         airspeed = self.settings.command.airspeed_m_s or None

@@ -24,6 +24,7 @@ import os
 import re
 import socket
 import termios
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -148,6 +149,7 @@ class MavlinkLink:
         self._udp_peer: tuple[str, int] | None = None
         self._fd: int | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
+        self.last_rx_perf_s = 0.0  # perf_counter() when the last datagram was read (benches)
 
     @property
     def local_address(self) -> tuple[str, int] | None:
@@ -249,6 +251,7 @@ class MavlinkLink:
                 return
             except OSError:
                 return  # e.g. ICMP port unreachable reported on a connected socket
+            self.last_rx_perf_s = time.perf_counter()
             self.feed(data, (str(addr[0]), int(addr[1])), datagram=True)
             if self._udp is None:
                 return
