@@ -229,3 +229,12 @@ async def test_garbage_flood_on_the_link_the_service_keeps_control() -> None:
     during = [n for t, s, n in flight.ticks if t >= 35.0]
     assert during[-1] - during[0] >= 20 * 80  # commands kept flowing at >= 20 Hz
     assert flight.emu_stats.set_attitude_target[1] == svc.stats.commands_sent
+
+
+async def test_px4_body_rate_setpoints_fly_the_orbit(offline: tuple[float, float]) -> None:
+    flight = Flight("px4", speedup=30.0, command={"mode": "body_rate"})
+    svc, _ = await flight.fly(150.0)
+    rms, worst = flight.radial()
+    print(f"e2e px4 body rates: after capture RMS {rms:.2f} m, max {worst:.2f} m")
+    assert flight.emu_stats.set_attitude_target[1] == svc.stats.commands_sent
+    assert rms <= 1.5 * offline[0] + 1.0 and worst <= 1.5 * offline[1] + 5.0

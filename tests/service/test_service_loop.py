@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pymavlink import mavutil
 from sim_vehicle import PLANE_LOITER, PX4_HOLD, SimVehicle, SimWorld
 
@@ -226,3 +228,39 @@ def roll(msg: Any) -> float:
 def test_hold_mode_constant_is_px4_auto_loiter() -> None:
     from companion.adapters.mavlink.modes import mode_name
     assert mode_name("px4", PX4_HOLD) == "AUTO.LOITER"
+
+
+async def test_airspeed_is_requested_once_on_entry() -> None:
+    v = SimVehicle("ardupilot", seed=10, start_guided=False)
+    s = _settings(engage={"auto_engage": True}, command={"airspeed_m_s": 22.0})
+    await _fly(v, s, 20.0)
+    speed = [r.msg for r in v.received if r.msg.get_type() == "COMMAND_LONG"
+             and r.msg.command == 178]
+    assert len(speed) == 1 and speed[0].param2 == pytest.approx(22.0)
+    assert speed[0].param1 == 0.0  # airspeed, not groundspeed
+
+
+@given(north=st.floats(-3000, 3000), east=st.floats(-3000, 3000), course=st.floats(-4, 4),
+       speed=st.floats(0.0, 60.0), t_north=st.floats(-3000, 3000), t_east=st.floats(-3000, 3000),
+       t_speed=st.floats(-30.0, 30.0), t_heading=st.floats(-4, 4), turn=st.floats(-1, 1),
+       roll=st.floats(-1.5, 1.5))
+@settings(max_examples=300, deadline=None)
+def test_commands_are_finite_and_within_the_limits(
+        north: float, east: float, course: float, speed: float, t_north: float, t_east: float,
+        t_speed: float, t_heading: float, turn: float, roll: float) -> None:
+    from companion.core.types import TargetEstimate, VehicleState
+
+    world = SimWorld(SimVehicle("ardupilot"))
+    svc = TrackingService(_settings(), world)
+    svc.tracker.params["ROLL_LIMIT_DEG"] = 35.0
+    svc.tracker.personality = "ardupilot"
+    vs = VehicleState(0.0, north, east, 100.0, course, speed, 25.0, roll,
+                      vel_north_m_s=speed * math.cos(course),
+                      vel_east_m_s=speed * math.sin(course))
+    est = TargetEstimate(0.0, np.array([t_north, t_east, t_heading, t_speed]), np.eye(4), turn)
+    cmd, _ = svc._command(0.0, vs, est)
+    assert cmd is not None and cmd.is_finite()
+    assert abs(cmd.bank_rad) <= math.radians(35.0) + 1e-12
+    # Rate-limited from the current roll (clamped to the limit) over one period.
+    start = max(-math.radians(35.0), min(math.radians(35.0), roll))
+    assert abs(cmd.bank_rad - start) <= math.radians(45.0) * 0.05 + 1e-9
