@@ -13,6 +13,7 @@ import argparse
 import asyncio
 import contextlib
 import logging
+import math
 import signal
 import sys
 import time
@@ -37,6 +38,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="override record.directory (flight.tlog + ticks.jsonl)")
     parser.add_argument("--duration", type=float, default=None,
                         help="stop after this many seconds (default: run until signalled)")
+    parser.add_argument("--wait-for-link", action="store_true",
+                        help="keep retrying when the link cannot be opened at start "
+                             "(e.g. a TCP autopilot not up yet); a link lost later is "
+                             "always reopened")
     parser.add_argument("--check", action="store_true",
                         help="validate the settings, print them and exit")
 
@@ -54,7 +59,16 @@ def build_settings(args: argparse.Namespace) -> Settings:
     return settings
 
 
-async def run_service(settings: Settings, duration_s: float | None = None) -> int:
+RECONNECT_S = 2.0
+
+
+async def run_service(settings: Settings, duration_s: float | None = None,
+                      reconnect: bool = False) -> int:
+    """Run the service until signalled (or ``duration_s``); reopen a link that drops.
+
+    A link that cannot be opened at all is an error (exit 1) unless ``reconnect``
+    (``--wait-for-link``), which keeps retrying every ``RECONNECT_S``.
+    """
     from companion.service.loop import TrackingService
     from companion.service.recorder import FlightRecorder
 
@@ -70,13 +84,26 @@ async def run_service(settings: Settings, duration_s: float | None = None) -> in
         folder = Path(rec.directory) / time.strftime("%Y%m%d-%H%M%S")
         recorder = FlightRecorder(folder, clock.now_s(), tlog=rec.tlog, jsonl=rec.jsonl)
         log_event(LOG, "recording", directory=str(folder))
+    service = TrackingService(settings, clock, recorder=recorder)
+    end = clock.now_s() + duration_s if duration_s is not None else math.inf
+    opened = False
     try:
-        service = TrackingService(settings, clock, recorder=recorder)
-        await service.run(duration_s, stop)
-    except OSError as exc:
-        log_event(LOG, "link_failed", logging.ERROR, connection=settings.vehicle.connection,
-                  reason=str(exc))
-        return 1
+        # The outer loop owns the reconnect policy: a TCP autopilot that restarts or a
+        # serial adapter that is replugged is reopened; the track and the supervisor
+        # (which has stopped commanding on the heartbeat timeout) carry over.
+        while not stop.is_set() and clock.now_s() < end:
+            try:
+                await service.run(None if math.isinf(end) else end - clock.now_s(), stop)
+                opened = True
+            except OSError as exc:
+                log_event(LOG, "link_failed", logging.ERROR,
+                          connection=settings.vehicle.connection, reason=str(exc))
+                if not opened and not reconnect:
+                    return 1
+            if stop.is_set() or clock.now_s() >= end:
+                break
+            await asyncio.sleep(RECONNECT_S)
+            log_event(LOG, "reconnecting", connection=settings.vehicle.connection)
     finally:
         if recorder is not None:
             recorder.close()
@@ -96,4 +123,4 @@ def main(args: argparse.Namespace) -> int:
             for key, value in values.items():
                 print(f"{section}.{key} = {value!r}")
         return 0
-    return asyncio.run(run_service(settings, args.duration))
+    return asyncio.run(run_service(settings, args.duration, args.wait_for_link))

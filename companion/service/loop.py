@@ -515,6 +515,10 @@ class TrackingService:
             now = clock.now_s()
             if now >= end:
                 break
+            if self.link is not None and self.link.lost:
+                log_event(LOG, "link_lost", logging.WARNING,
+                          connection=self.settings.vehicle.connection)
+                break
             if now >= next_hb:
                 self.heartbeat()
                 next_hb = max(next_hb + hb_period, now)

@@ -55,3 +55,27 @@ async def test_daemon_flies_against_the_emulator_in_real_time(tmp_path: Path) ->
 def test_run_service_reports_a_link_that_cannot_open() -> None:
     settings = settings_from_dict({"vehicle": {"connection": "udpin://192.0.2.1:14550"}})
     assert asyncio.run(daemon.run_service(settings, duration_s=0.1)) == 1
+
+
+async def test_a_dropped_tcp_link_is_reopened(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(daemon, "RECONNECT_S", 0.2)
+    connections: list[int] = []
+
+    async def autopilot(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        from tracking_dialect import mavlink
+
+        connections.append(1)
+        writer.write(mavlink.MAVLink_heartbeat_message(
+            mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 12, 4,
+            3).pack(mavlink.MAVLink(None, 1, 1)))
+        await writer.drain()
+        await asyncio.sleep(0.3)
+        writer.close()  # the autopilot restarts
+
+    server = await asyncio.start_server(autopilot, "127.0.0.1", 0)
+    port = server.sockets[0].getsockname()[1]
+    settings = settings_from_dict({"vehicle": {"connection": f"tcp://127.0.0.1:{port}"}})
+    rc = await daemon.run_service(settings, duration_s=2.0)
+    server.close()
+    await server.wait_closed()
+    assert rc == 0 and len(connections) >= 3

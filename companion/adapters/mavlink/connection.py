@@ -150,6 +150,7 @@ class MavlinkLink:
         self._fd: int | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self.last_rx_perf_s = 0.0  # perf_counter() when the last datagram was read (benches)
+        self.lost = False  # a TCP peer closed or a serial device went away: reopen the link
 
     @property
     def local_address(self) -> tuple[str, int] | None:
@@ -263,6 +264,7 @@ class MavlinkLink:
         except (BlockingIOError, InterruptedError):
             return
         except OSError:
+            self.lost = True
             self.close()
             return
         if data:
@@ -338,6 +340,9 @@ class _Stream(asyncio.Protocol):
 
     def data_received(self, data: bytes) -> None:
         self.link.feed(data, "tcp")
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        self.link.lost = True
 
 
 def _open_serial(device: str, baud: int) -> int:
