@@ -181,6 +181,74 @@ class LogSettings:
                           "must be debug, info, warning or error", "log level")
 
 
+def _mqtt_id(v: str) -> bool:
+    return 0 < len(v) <= 64 and not any(c in v for c in "/+#\0")
+
+
+@dataclass(frozen=True, slots=True)
+class SwarmSettings:
+    """Coordination with other companions over MQTT (see companion.service.swarm)."""
+
+    enabled: bool = _setting(False, "", None, "", "join a swarm over MQTT")
+    uav_id: str = _setting("", "", lambda v: v == "" or _mqtt_id(v),
+                           "must be 1-64 chars without / + # NUL",
+                           "this companion's id in the swarm's topics (empty: uav<sysid>)")
+    swarm_id: str = _setting("swarm", "", _mqtt_id, "must be 1-64 chars without / + # NUL",
+                             "swarm name: topics companion/v1/<swarm_id>/<uav_id>/...")
+    host: str = _setting("127.0.0.1", "", lambda v: bool(v), "must not be empty",
+                         "MQTT broker host")
+    port: int = _setting(1883, "", _in(1, 65535, lo_open=False), "must be in 1..65535",
+                         "MQTT broker port (8883 is the usual TLS port)")
+    username: str = _setting("", "", None, "", "broker user name (empty: the uav_id, as the "
+                             "ACL expects)")
+    password: str = _setting("", "", None, "", "broker password (prefer password_file)")
+    password_file: str = _setting("", "", None, "",
+                                  "file whose first line is the broker password")
+    tls_ca_file: str = _setting("", "", None, "", "CA certificate: enables TLS (empty: plain)")
+    tls_cert_file: str = _setting("", "", None, "", "client certificate (with tls_key_file)")
+    tls_key_file: str = _setting("", "", None, "", "client key (with tls_cert_file)")
+    keepalive_s: int = _setting(5, "s", _in(1, 600, lo_open=False), "must be in 1..600 s",
+                                "MQTT keep-alive; the broker sends the last will after 1.5x")
+    reconnect_max_s: float = _setting(5.0, "s", _in(0.0, 300.0), "must be in (0, 300] s",
+                                      "longest wait between reconnection attempts")
+    law: str = _setting("improved", "", _one_of("improved", "paper", "none"),
+                        "must be 'improved', 'paper' or 'none'",
+                        "coordination law: ring consensus through airspeed, the paper's "
+                        "eqs. 35/37 through lateral acceleration, or none")
+    peer_timeout_s: float = _setting(3.0, "s", _in(0.0, 60.0), "must be in (0, 60] s",
+                                     "a peer silent for this long drops out of coordination")
+    publish_rate_hz: float = _setting(10.0, "Hz", _in(0.0, 50.0), "must be in (0, 50] Hz",
+                                      "rate of the own state published to the swarm")
+    fuse_estimates: bool = _setting(True, "", None, "",
+                                    "guide on the covariance intersection of the own and the "
+                                    "peers' target estimates")
+    mqtt_detections: bool = _setting(True, "", None, "",
+                                     "use detections a perception pipeline publishes on this "
+                                     "companion's detections topic")
+    min_separation_m: float = _setting(50.0, "m", _in(0.0, 1000.0, lo_open=False),
+                                       "must be in [0, 1000] m",
+                                       "separation guard distance between UAVs")
+    nominal_airspeed_m_s: float = _setting(25.0, "m/s", _in(5.0, 60.0),
+                                           "must be in (5, 60] m/s",
+                                           "coordination: nominal airspeed V0")
+    airspeed_min_m_s: float = _setting(16.0, "m/s", _in(5.0, 60.0), "must be in (5, 60] m/s",
+                                       "improved law: lowest airspeed commanded (within the "
+                                       "autopilot's minimum)")
+    airspeed_max_m_s: float = _setting(34.0, "m/s", _in(5.0, 60.0), "must be in (5, 60] m/s",
+                                       "improved law: highest airspeed commanded (within the "
+                                       "autopilot's maximum)")
+    k_speed_1_s: float = _setting(0.05, "1/s", _in(0.0, 10.0, lo_open=False),
+                                  "must be in [0, 10] 1/s", "improved law: gap gain")
+    k_phase_1_s: float = _setting(0.05, "1/s", _in(0.0, 10.0, lo_open=False),
+                                  "must be in [0, 10] 1/s", "paper law: k2 = k3 of eq. 35")
+    airspeed_lead_s: float = _setting(3.0, "s", _in(0.0, 30.0, lo_open=False),
+                                      "must be in [0, 30] s",
+                                      "improved law: lead for the autopilot's airspeed lag")
+    airspeed_command_rate_hz: float = _setting(2.0, "Hz", _in(0.0, 20.0),
+                                               "must be in (0, 20] Hz",
+                                               "most DO_CHANGE_SPEED commands per second")
+
+
 @dataclass(frozen=True, slots=True)
 class Settings:
     vehicle: VehicleSettings = field(default_factory=VehicleSettings)
@@ -192,6 +260,7 @@ class Settings:
     record: RecordSettings = field(default_factory=RecordSettings)
     status: StatusSettings = field(default_factory=StatusSettings)
     log: LogSettings = field(default_factory=LogSettings)
+    swarm: SwarmSettings = field(default_factory=SwarmSettings)
 
     def __post_init__(self) -> None:
         if self.tracking.lost_time_s <= self.tracking.coast_time_s:
@@ -212,6 +281,16 @@ class Settings:
                 f"{self.tracking.iclgl_eps * self.tracking.iclgl_k:g}: must be > 1 "
                 "(the stability proof of the paper, Lemma 1)")
         _check_estimator(self.tracking.estimator)
+        sw = self.swarm
+        if sw.password and sw.password_file:
+            raise SettingsError("swarm.password and swarm.password_file: set one, not both")
+        if bool(sw.tls_cert_file) != bool(sw.tls_key_file):
+            raise SettingsError("swarm.tls_cert_file and swarm.tls_key_file go together")
+        if not sw.airspeed_min_m_s <= sw.nominal_airspeed_m_s <= sw.airspeed_max_m_s:
+            raise SettingsError(
+                f"swarm.nominal_airspeed_m_s = {sw.nominal_airspeed_m_s:g}: must be within "
+                f"[swarm.airspeed_min_m_s, swarm.airspeed_max_m_s] = "
+                f"[{sw.airspeed_min_m_s:g}, {sw.airspeed_max_m_s:g}]")
 
 
 def _check_estimator(name: str) -> None:
@@ -229,6 +308,7 @@ SECTIONS: dict[str, type] = {
     "vehicle": VehicleSettings, "origin": OriginSettings, "tracking": TrackingSettings,
     "limits": LimitSettings, "command": CommandSettings, "engage": EngageSettings,
     "record": RecordSettings, "status": StatusSettings, "log": LogSettings,
+    "swarm": SwarmSettings,
 }
 
 
