@@ -42,7 +42,7 @@ from companion.core.coordination import (
     paper_phase_accel,
     phase_rad,
     ring_phase_errors_rad,
-    separation_accel,
+    separation_avoidance,
 )
 from companion.core.guidance import (
     CommandLimits,
@@ -160,6 +160,7 @@ def run(cfg: CoordinationConfig) -> CoordinationResult:
     errs: list[list[float]] = []
     sep = np.full(n, np.inf)
     wind = (0.0, 0.0)
+    sym_gains = replace(cfg.iclgl_gains, inside="symmetric")
     for k in range(n):
         t = t0 + k * cfg.dt_s
         if cfg.drop is not None and t >= cfg.drop[1] and team[cfg.drop[0]].alive:
@@ -189,15 +190,19 @@ def run(cfg: CoordinationConfig) -> CoordinationResult:
             own = OwnKinematics(ac.north_m, ac.east_m, ac.vel_north_m_s, ac.vel_east_m_s,
                                 ac.airspeed_m_s, ac.heading_rad, u.airspeed_rate_m_s2)
             ph = phase_rad(ac.north_m, ac.east_m, seen.north_m, seen.east_m)
-            a = iclgl(own, seen, wind, cfg.iclgl_gains).lateral_accel_m_s2
+            # The improved law flies the symmetric-inside ICLGL (this project's), the
+            # paper's law and "none" the paper's eq. 21.
+            gains_l = sym_gains if cfg.law == "improved" else cfg.iclgl_gains
+            a = iclgl(own, seen, wind, gains_l).lateral_accel_m_s2
             v_cmd = cfg.gains.nominal_airspeed_m_s
             if cfg.law == "paper":
                 a += paper_phase_accel(u.uav_id, ph, inbox[u.uav_id], t, cfg.gains) \
                     .lateral_accel_m_s2
             elif cfg.law == "improved":
-                a += separation_accel(ac.north_m, ac.east_m, ac.vel_north_m_s, ac.vel_east_m_s,
-                                      inbox[u.uav_id], t, cfg.gains,
-                                      cfg.limits.lateral_accel_limit_m_s2)
+                lim = cfg.limits.lateral_accel_limit_m_s2
+                avoid = separation_avoidance(ac.north_m, ac.east_m, ac.vel_north_m_s,
+                                             ac.vel_east_m_s, inbox[u.uav_id], t, cfg.gains, lim)
+                a = (1.0 - avoid.weight) * min(max(a, -lim), lim) + avoid.lateral_accel_m_s2
                 v_cmd = improved_airspeed(u.uav_id, ph, inbox[u.uav_id], t, cfg.gains,
                                           ac.north_m, ac.east_m,
                                           (seen.vel_north_m_s, seen.vel_east_m_s),

@@ -57,3 +57,11 @@ def test_eval_coordination_cli_writes_json(tmp_path: Path) -> None:
         assert key in law
     assert len(law["radial_error_rms_m"]) == 3
     assert (tmp_path / "c.png").stat().st_size > 10_000
+
+
+def test_three_uavs_keep_the_minimum_separation_through_the_capture() -> None:
+    # Deterministic (true target, no link loss). Holds for N = 3 and 4 from the
+    # paper's 100 m starting spacing; N >= 5 line-abreast starts come to ~35 m
+    # (reported by the evaluation, not met).
+    res = run(CoordinationConfig(law="improved", duration_s=60.0))
+    assert float(np.min(res.min_separation_m)) >= res.config.gains.min_separation_m

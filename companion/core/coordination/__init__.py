@@ -5,6 +5,7 @@ handling of stale peers.
 """
 
 from companion.core.coordination.phase import (
+    Avoidance,
     CoordinationGains,
     ImprovedPhaseOutput,
     PaperPhaseOutput,
@@ -16,10 +17,11 @@ from companion.core.coordination.phase import (
     phase_rad,
     ring_gaps,
     ring_phase_errors_rad,
-    separation_accel,
+    separation_avoidance,
 )
 
 __all__ = [
+    "Avoidance",
     "CoordinationGains",
     "ImprovedPhaseOutput",
     "PaperPhaseOutput",
@@ -31,5 +33,5 @@ __all__ = [
     "phase_rad",
     "ring_gaps",
     "ring_phase_errors_rad",
-    "separation_accel",
+    "separation_avoidance",
 ]

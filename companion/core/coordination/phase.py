@@ -26,9 +26,9 @@ Two laws, both pure functions of own phase, own id, the peers' last reports
   which converges to equal gaps (the ring Laplacian's null space) without
   touching the radius loop (ICLGL holds R at any speed). A separation guard
   sets the minimum airspeed while the nearest peer is closer than twice
-  ``min_separation_m`` and ahead in phase. It acts along the orbit only: paths
-  that converge laterally (the capture from a tight start) can still come
-  closer than the minimum; the evaluation reports the smallest separation.
+  ``min_separation_m`` and ahead in phase, and ``separation_avoidance`` turns
+  the UAV that has the nearest peer on its inner side outwards, taking over from
+  guidance in proportion to how close it is.
 
 Peers: a report older than ``peer_timeout_s`` is stale and drops out; a fresh
 one is extrapolated to now with its reported phase rate (message delay).
@@ -237,43 +237,57 @@ def improved_airspeed(own_id: int, own_phase_rad: float, peers: Sequence[PeerRep
     return ImprovedPhaseOutput(v, ahead, behind, len(alive) + 1, guard)
 
 
-def separation_accel(own_north_m: float, own_east_m: float, own_vel_north_m_s: float,
-                     own_vel_east_m_s: float, peers: Sequence[PeerReport], t_s: float,
-                     gains: CoordinationGains, accel_limit_m_s2: float) -> float:
-    """Lateral acceleration turning outwards, away from a peer on the orbit's inner side.
+@dataclass(frozen=True, slots=True)
+class Avoidance:
+    """Separation manoeuvre: a lateral acceleration and the weight it takes over with.
 
-    Acts on the nearest peer inside ``2 * min_separation_m``, rising linearly to
-    ``accel_limit_m_s2`` at ``min_separation_m`` and closer, and only when the
-    peer is on the inner side (right for a clockwise orbit): turning away is then
-    turning out of the circle, which ICLGL recovers from quickly (d > 0 has the
-    stiff 2k branch). A peer on the outer side is left to the airspeed guard:
-    pushing inwards was measured to park the UAV tens of metres inside the circle,
-    where ICLGL's d < 0 branch recovers with a time constant of about
-    eps k R / V (80 s with the paper's gains). Peer positions are the reported ones.
-    Finite and within +-limit for any input.
+    Fly ``(1 - weight) * clamp(guidance) + lateral_accel_m_s2``: at weight 1 the
+    avoidance turn replaces guidance (a saturated capture turn would otherwise
+    swallow any added term).
     """
+
+    lateral_accel_m_s2: float
+    weight: float
+    peer_id: int | None  # the nearest fresh peer, if any
+    distance_m: float  # to it
+
+
+def separation_avoidance(own_north_m: float, own_east_m: float, own_vel_north_m_s: float,
+                         own_vel_east_m_s: float, peers: Sequence[PeerReport], t_s: float,
+                         gains: CoordinationGains, accel_limit_m_s2: float) -> Avoidance:
+    """Turn outwards, away from the nearest peer when it is on the orbit's inner side.
+
+    Acts on the nearest fresh peer inside ``GUARD_FACTOR * min_separation_m``, with
+    a weight rising linearly to 1 at ``min_separation_m`` and closer, and only when
+    that peer is on the inner side (right for a clockwise orbit): only one of a
+    pair yields, so the two never swerve into each other, and turning out of the
+    circle is what ICLGL recovers from quickly. Measured alternatives that did
+    worse on paper-5.4: pushing both ways (a UAV parked tens of metres inside the
+    circle, where eq. 21 recovers with tau ~ eps k R / V), an added term without
+    the weight (a saturated capture turn swallows it), and a closest-point-of-
+    approach rule (conflicting turns at N >= 5). Peer positions are the reported
+    ones. Finite, |a| <= limit and weight in [0, 1] for any input.
+    """
+    none = Avoidance(0.0, 0.0, None, math.inf)
     d_min = gains.min_separation_m
-    if not (d_min > 0.0 and math.isfinite(accel_limit_m_s2)):
-        return 0.0
-    if not all(math.isfinite(v) for v in (own_north_m, own_east_m, own_vel_north_m_s,
-                                          own_vel_east_m_s)):
-        return 0.0
-    best, side = math.inf, 0.0
+    limit = abs(accel_limit_m_s2)
+    own = (own_north_m, own_east_m, own_vel_north_m_s, own_vel_east_m_s)
+    if not (d_min > 0.0 and math.isfinite(limit) and all(math.isfinite(v) for v in own)):
+        return none
+    best, side, who = math.inf, 0.0, None
     for p in fresh_peers(-1, peers, t_s, gains.peer_timeout_s):
         if not (math.isfinite(p.north_m) and math.isfinite(p.east_m)):
             continue
         dn, de = p.north_m - own_north_m, p.east_m - own_east_m
         dist = math.hypot(dn, de)
         if dist < best:
-            best = dist
+            best, who = dist, p.uav_id
             side = own_vel_north_m_s * de - own_vel_east_m_s * dn  # > 0: peer on the right
-    if best >= GUARD_FACTOR * d_min:
-        return 0.0
-    inner = side * gains.direction_sign > 0.0
-    if not inner:
-        return 0.0
-    strength = min(max((GUARD_FACTOR * d_min - best) / ((GUARD_FACTOR - 1.0) * d_min), 0.0), 1.0)
-    return -gains.direction_sign * abs(accel_limit_m_s2) * strength
+    buffer = GUARD_FACTOR * d_min
+    if not best < buffer or side * gains.direction_sign <= 0.0:
+        return Avoidance(0.0, 0.0, who, best)
+    weight = min(max((buffer - best) / (buffer - d_min), 0.0), 1.0)
+    return Avoidance(-gains.direction_sign * limit * weight, weight, who, best)
 
 
 def paper_phase_accel(own_id: int, own_phase_rad: float, peers: Sequence[PeerReport],

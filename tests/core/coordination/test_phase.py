@@ -125,27 +125,35 @@ def test_any_peer_input_gives_finite_bounded_commands(
 
 
 def test_separation_turn_is_outwards_and_only_for_a_peer_inside() -> None:
-    from companion.core.coordination import separation_accel
+    from companion.core.coordination import separation_avoidance
 
     # Flying east north of the target (cw orbit): inside is to the right (south).
     inner = [PeerReport(1, 0.0, 0.0, 0.0, 170.0, 0.0)]  # 30 m to the right
     outer = [PeerReport(1, 0.0, 0.0, 0.0, 230.0, 0.0)]  # 30 m to the left
     far = [PeerReport(1, 0.0, 0.0, 0.0, 0.0, 0.0)]
     limit = 9.8
-    assert separation_accel(200.0, 0.0, 0.0, 25.0, inner, 0.0, G, limit) == -limit
-    assert separation_accel(200.0, 0.0, 0.0, 25.0, outer, 0.0, G, limit) == 0.0
-    assert separation_accel(200.0, 0.0, 0.0, 25.0, far, 0.0, G, limit) == 0.0
+    hit = separation_avoidance(200.0, 0.0, 0.0, 25.0, inner, 0.0, G, limit)
+    assert (hit.lateral_accel_m_s2, hit.weight, hit.peer_id) == (-limit, 1.0, 1)
+    assert separation_avoidance(200.0, 0.0, 0.0, 25.0, outer, 0.0, G, limit).weight == 0.0
+    assert separation_avoidance(200.0, 0.0, 0.0, 25.0, far, 0.0, G, limit).weight == 0.0
     half = [PeerReport(1, 0.0, 0.0, 0.0, 125.0, 0.0)]  # 75 m: half way into the guard
-    assert separation_accel(200.0, 0.0, 0.0, 25.0, half, 0.0, G, limit) == pytest.approx(
-        -limit / 2)
+    mid = separation_avoidance(200.0, 0.0, 0.0, 25.0, half, 0.0, G, limit)
+    assert mid.weight == pytest.approx(0.5) and mid.lateral_accel_m_s2 == pytest.approx(-limit / 2)
+    # The mirror image for a ccw orbit: inside is to the left, the turn is to the right.
+    ccw = CoordinationGains(direction_sign=-1.0)
+    assert separation_avoidance(200.0, 0.0, 0.0, 25.0, outer, 0.0, ccw, limit) \
+        .lateral_accel_m_s2 == limit
 
 
 @given(anything, anything, anything, anything, st.lists(peer, max_size=6), anything,
-       st.sampled_from([1.0, -1.0]))
+       st.sampled_from([1.0, -1.0]), anything)
 def test_separation_turn_is_bounded_for_any_input(n: float, e: float, vn: float, ve: float,
                                                   peers: list[PeerReport], t: float,
-                                                  sign: float) -> None:
-    from companion.core.coordination import separation_accel
+                                                  sign: float, limit: float) -> None:
+    from companion.core.coordination import separation_avoidance
 
-    a = separation_accel(n, e, vn, ve, peers, t, CoordinationGains(direction_sign=sign), 9.8)
-    assert math.isfinite(a) and abs(a) <= 9.8
+    out = separation_avoidance(n, e, vn, ve, peers, t, CoordinationGains(direction_sign=sign),
+                               limit)
+    assert math.isfinite(out.lateral_accel_m_s2) and 0.0 <= out.weight <= 1.0
+    if math.isfinite(limit):
+        assert abs(out.lateral_accel_m_s2) <= abs(limit)
