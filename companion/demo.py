@@ -100,6 +100,7 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
                                est.east_m if est is not None else math.nan,
                                math.degrees(st.bank_rad)))
             stats = await task
+        await emu.clock.sleep(0.2)  # the emulator reads the last datagrams in flight
         emu_stats = emu.stats
         mode = emu.vehicles[1].mode_name
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0

@@ -43,6 +43,7 @@ async def test_daemon_flies_against_the_emulator_in_real_time(tmp_path: Path) ->
             "record": {"directory": str(tmp_path)}})
         rc = await daemon.run_service(settings, duration_s=4.0)
         assert rc == 0
+        await emu.clock.sleep(0.1)  # let the emulator read the last datagrams in flight
         assert emu.vehicles[1].mode_name == "GUIDED"
         sent = emu.stats.set_attitude_target[1]
     assert sent > 20  # about 20 Hz once engaged (track after 1 s, GUIDED at the next heartbeat)

@@ -28,7 +28,7 @@ from sim_bridge.endpoint import Emulator, EmulatorConfig
 from tracking_dialect import mavlink
 
 RADIUS_M = 200.0
-SPEEDUP = 20.0
+SPEEDUP = 30.0
 SEED = 1  # fixed before any run was looked at
 
 
@@ -81,6 +81,7 @@ class Flight:
             await task
             if actions is not None:
                 actions.cancel()
+            await emu.clock.sleep(0.2)  # the emulator reads the last datagrams in flight
             self.emu_stats = emu.stats
             self.events = list(emu.vehicles[1].events)
             self.final_mode = emu.vehicles[1].mode_name

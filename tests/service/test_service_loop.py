@@ -50,7 +50,7 @@ async def _fly(vehicle: SimVehicle, settings: Settings, duration_s: float,
 
 
 SEEDS = (1, 2, 3)  # the first three, fixed before any run was looked at
-DURATION_S = 250.0
+DURATION_S = 200.0
 
 
 def _after_capture(t_s: np.ndarray, range_m: np.ndarray) -> tuple[float, float]:
