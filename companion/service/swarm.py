@@ -1,0 +1,468 @@
+"""The service's side of the swarm bus: peers in, own state out (paper section 4.4).
+
+A :class:`SwarmLink` joins one tracking service to the swarm's MQTT broker
+(:class:`~companion.adapters.mqtt.bus.MqttBus`) and keeps a
+:class:`~companion.adapters.mqtt.peers.PeerTable`. It converts between the wire
+and the service's frame and clock:
+
+- peers' states become coordination :class:`PeerReport` values: id = the peer's
+  MAVLink sysid (the laws order by it), time = the peer's stamp mapped onto our
+  clock by the table's per-peer offset estimate (aircraft clocks need not share
+  an epoch), position = the peer's latitude/longitude in our local NED frame
+  (the service's :class:`GeodeticOrigin`);
+- peers' target estimates become :class:`TargetEstimate` values on our clock
+  and frame (the covariance is kept in the peer's tangent plane: over the few
+  kilometres of a swarm the axes differ by well under a milliradian), carried to
+  now along their own turn (:func:`predict_estimate`) and fused with ours by
+  covariance intersection (:func:`fuse_all`: consistent for the unknown
+  correlation between estimates that share a target's process noise);
+- detections that a perception pipeline on *this* companion publishes on our
+  ``detections`` topic (TARGET_RELATIVE's fields) become core
+  :class:`Detection` values for the estimator, as on the MAVLink path;
+- the own state (phase, range, position, own-only estimate) is published at
+  ``swarm.publish_rate_hz``.
+
+The coordination law (``swarm.law``): ``improved`` = ring consensus through
+airspeed (:func:`improved_airspeed`, flown with DO_CHANGE_SPEED, plus the
+outward separation turn), ``paper`` = eqs. 35/37's extra lateral acceleration
+added to ICLGL, ``none``. With no fresh peer (broker down, everyone silent
+past ``peer_timeout_s``) the laws return the lone-UAV command: nominal
+airspeed, no extra acceleration, so the companion keeps its own ICLGL orbit.
+
+Everything but :meth:`SwarmLink.run` is sans-io and takes time as an argument.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from companion.adapters.mqtt.bus import MqttBus, MqttSettings
+from companion.adapters.mqtt.payloads import DetectionPayload, PeerState, TargetEstimatePayload
+from companion.adapters.mqtt.peers import PeerTable, PeerView
+from companion.core import guidance as gd
+from companion.core.coordination import (
+    CoordinationGains,
+    PeerReport,
+    improved_airspeed,
+    paper_phase_accel,
+    phase_rad,
+    separation_avoidance,
+)
+from companion.core.fusion import fuse_all, predict_estimate
+from companion.core.geometry import GeodeticOrigin, wrap_angle
+from companion.core.timesync import StampMapper
+from companion.core.types import Detection, TargetEstimate, VehicleState
+from companion.service.settings import Settings, SettingsError
+
+OriginFn = Callable[[], "GeodeticOrigin | None"]
+ObserverAt = Callable[[float], "tuple[float, float] | None"]
+DetectionSink = Callable[[Detection, float], None]
+
+FUSE_PERIOD_S = 0.2  # covariance intersection at 5 Hz; the mean is carried along in between
+DETECTION_MAX_AGE_S = 1.0
+AIRSPEED_RESEND_S = 2.0  # repeat an unchanged airspeed this often (a lost COMMAND_LONG)
+AIRSPEED_STEP_M_S = 0.2  # smaller changes than this wait for the resend
+
+
+class OffsetClock:
+    """Another aircraft's clock: a base clock plus a constant offset (tests and demo).
+
+    Each companion of the multi-UAV demo runs on the emulator's simulated clock
+    shifted by its own offset, so the swarm's clock-offset handling is exercised
+    (every stamp on the wire is on the sender's clock).
+    """
+
+    def __init__(self, base: object, offset_s: float) -> None:
+        self._base = base
+        self.offset_s = offset_s
+
+    def now_s(self) -> float:
+        return float(self._base.now_s()) + self.offset_s  # type: ignore[attr-defined]
+
+    async def sleep(self, dt_s: float) -> None:
+        await self._base.sleep(dt_s)  # type: ignore[attr-defined]
+
+
+@dataclass(frozen=True, slots=True)
+class CoordinationOutput:
+    """What the tracking loop applies to the guidance law's lateral acceleration ``a``.
+
+    Fly ``(1 - avoid_weight) * clamp(a + extra_accel_m_s2) + avoid_accel_m_s2``
+    (the separation turn takes over with its weight, see
+    :func:`separation_avoidance`), and ``airspeed_m_s`` when it is not None.
+    """
+
+    extra_accel_m_s2: float
+    avoid_accel_m_s2: float
+    avoid_weight: float
+    airspeed_m_s: float | None  # None: leave the autopilot's airspeed alone
+    alive: int  # UAVs coordinating, own included
+    peers: tuple[int, ...]
+
+
+@dataclass(slots=True)
+class SwarmStats:
+    states_published: int = 0
+    detections_in: int = 0
+    detections_rejected: dict[str, int] = field(default_factory=dict)
+    fusions: int = 0
+    fusion_failures: int = 0
+    peer_estimates_used: int = 0
+    airspeed_commands: int = 0
+
+
+def read_password(settings: Settings) -> str | None:
+    """The broker password from ``swarm.password`` or the first line of ``password_file``."""
+    sw = settings.swarm
+    if sw.password_file:
+        try:
+            text = Path(sw.password_file).read_text()
+        except OSError as exc:
+            raise SettingsError(f"swarm.password_file = {sw.password_file!r}: cannot read "
+                                f"({exc.strerror})") from exc
+        lines = text.splitlines()
+        return lines[0].strip() if lines else ""
+    return sw.password or None
+
+
+def uav_id_of(settings: Settings) -> str:
+    return settings.swarm.uav_id or f"uav{settings.vehicle.sysid}"
+
+
+def mqtt_settings(settings: Settings) -> MqttSettings:
+    """The bus's connection settings from the service's ``[swarm]`` section."""
+    sw = settings.swarm
+    uav_id = uav_id_of(settings)
+    return MqttSettings(
+        uav_id=uav_id, swarm_id=sw.swarm_id, host=sw.host, port=sw.port,
+        username=sw.username or uav_id, password=read_password(settings),
+        tls_ca_file=sw.tls_ca_file or None, tls_cert_file=sw.tls_cert_file or None,
+        tls_key_file=sw.tls_key_file or None, keepalive_s=sw.keepalive_s,
+        reconnect_min_s=min(0.2, sw.reconnect_max_s), reconnect_max_s=sw.reconnect_max_s)
+
+
+def coordination_gains(settings: Settings) -> CoordinationGains:
+    sw, t = settings.swarm, settings.tracking
+    return CoordinationGains(
+        radius_m=t.standoff_radius_m, nominal_airspeed_m_s=sw.nominal_airspeed_m_s,
+        airspeed_min_m_s=sw.airspeed_min_m_s, airspeed_max_m_s=sw.airspeed_max_m_s,
+        k_speed_1_s=sw.k_speed_1_s, k_phase_1_s=sw.k_phase_1_s,
+        peer_timeout_s=sw.peer_timeout_s, min_separation_m=sw.min_separation_m,
+        airspeed_lead_s=sw.airspeed_lead_s,
+        direction_sign=-1.0 if t.direction == "ccw" else 1.0)
+
+
+def phase_rate_rad_s(vs: VehicleState, est: TargetEstimate) -> float:
+    """Rate of the bearing from the target to the UAV (relative motion, paper eq. 17)."""
+    dn, de = vs.north_m - est.north_m, vs.east_m - est.east_m
+    vn, ve = vs.vel_north_m_s, vs.vel_east_m_s
+    if not (math.isfinite(vn) and math.isfinite(ve)):
+        vn = vs.groundspeed_m_s * math.cos(vs.course_rad)
+        ve = vs.groundspeed_m_s * math.sin(vs.course_rad)
+    vrn, vre = vn - est.vel_north_m_s, ve - est.vel_east_m_s
+    return (dn * vre - de * vrn) / max(dn * dn + de * de, 1.0)
+
+
+def estimate_from_payload(p: TargetEstimatePayload, origin: GeodeticOrigin, offset_s: float,
+                          now_s: float) -> TargetEstimate:
+    """A peer's estimate on our clock (``offset_s`` = ours - theirs) and in our NED frame."""
+    n, e, _ = origin.to_ned(math.radians(p.lat_deg), math.radians(p.lon_deg), origin.alt_m)
+    t_s = min(p.t_s + offset_s, now_s)  # never later than now (offset estimate error)
+    cov = np.array(p.covariance, dtype=np.float64).reshape(4, 4)
+    return TargetEstimate(t_s, np.array([n, e, wrap_angle(p.heading_rad), p.speed_m_s]), cov,
+                          p.turn_rate_rad_s, p.turn_rate_var)
+
+
+def payload_from_estimate(est: TargetEstimate, origin: GeodeticOrigin) -> TargetEstimatePayload:
+    lat, lon, _ = origin.to_geodetic(est.north_m, est.east_m, 0.0)
+    cov = np.asarray(est.covariance, dtype=np.float64)
+    cov = 0.5 * (cov + cov.T)
+    return TargetEstimatePayload(
+        t_s=est.t_s, lat_deg=math.degrees(lat), lon_deg=math.degrees(lon),
+        heading_rad=wrap_angle(est.heading_rad), speed_m_s=min(max(est.speed_m_s, 0.0), 100.0),
+        covariance=tuple(float(v) for v in cov.ravel()),
+        turn_rate_rad_s=min(max(est.turn_rate_rad_s, -2.0), 2.0),
+        turn_rate_var=max(est.turn_rate_var, 0.0))
+
+
+class SwarmLink:
+    """One companion's membership of the swarm (see the module docstring)."""
+
+    def __init__(self, settings: Settings, now_s: Callable[[], float], origin: OriginFn,
+                 observer_at: ObserverAt | None = None,
+                 on_detection: DetectionSink | None = None) -> None:
+        sw = settings.swarm
+        self.settings = settings
+        self.uav_id = uav_id_of(settings)
+        self.sysid = settings.vehicle.sysid
+        self.law = sw.law
+        self.gains = coordination_gains(settings)
+        self._now = now_s
+        self._origin = origin
+        self._observer_at = observer_at
+        self._on_detection = on_detection
+        self.peers = PeerTable(self.uav_id, sw.peer_timeout_s)
+        self.bus = MqttBus(mqtt_settings(settings), clock=now_s, on_state=self._state,
+                           on_status=self.peers.on_status,
+                           on_detection=self._detection if sw.mqtt_detections else None)
+        self.stats = SwarmStats()
+        self.publish_period_s = 1.0 / sw.publish_rate_hz
+        self.airspeed_period_s = 1.0 / sw.airspeed_command_rate_hz
+        self._next_publish_t_s = -math.inf
+        self._seq = 0
+        self._det_mapper = StampMapper()
+        self._last_det_t_s = -math.inf
+        self._fused: TargetEstimate | None = None
+        self._fused_at_t_s = -math.inf
+        self._fused_own_t_s = math.nan
+        self.last_fused: TargetEstimate | None = None
+        self.last_output: CoordinationOutput | None = None
+        self._airspeed_sent: tuple[float, float] | None = None  # (t_s, m/s)
+
+    # -- the network task ----------------------------------------------------------
+    async def run(self) -> None:
+        """The bus's connect / serve / reconnect loop (cancel to stop)."""
+        await self.bus.run()
+
+    @property
+    def connected(self) -> bool:
+        return self.bus.connected
+
+    # -- peers in ------------------------------------------------------------------
+    def _state(self, state: PeerState, now_s: float) -> None:
+        self.peers.on_state(state, now_s)
+
+    def active_peers(self, t_s: float) -> list[PeerView]:
+        return self.peers.active(t_s)
+
+    def reports(self, t_s: float) -> list[PeerReport]:
+        """Fresh peers as coordination inputs (ids = sysids, our clock, our NED frame)."""
+        origin = self._origin()
+        out: list[PeerReport] = []
+        for view in self.peers.active(t_s):
+            s = view.state
+            if not s.tracking:
+                continue  # not orbiting the target: not part of the ring
+            n = e = math.nan
+            if origin is not None:
+                n, e, _ = origin.to_ned(math.radians(s.lat_deg), math.radians(s.lon_deg),
+                                        s.alt_m)
+            out.append(PeerReport(s.sysid, view.state_t_s, s.phase_rad, s.phase_rate_rad_s,
+                                  n, e))
+        return out
+
+    def peer_estimates(self, t_s: float) -> list[TargetEstimate]:
+        """Peers' target estimates, fresh ones only, on our clock and frame (not predicted)."""
+        origin = self._origin()
+        if origin is None:
+            return []
+        out: list[TargetEstimate] = []
+        for view in self.peers.active(t_s):
+            p = view.state.estimate
+            off = self.peers.offset_s(view.state.uav_id)
+            if p is None or off is None or not math.isfinite(off):
+                continue
+            est = estimate_from_payload(p, origin, off, t_s)
+            if t_s - est.t_s <= self.gains.peer_timeout_s:
+                out.append(est)
+        return out
+
+    # -- fusion --------------------------------------------------------------------
+    def guidance_estimate(self, t_s: float, own: TargetEstimate,
+                          own_posterior_t_s: float = math.nan) -> TargetEstimate:
+        """Own estimate fused with the peers' (covariance intersection), or own alone.
+
+        Fused at most every ``FUSE_PERIOD_S`` and when our posterior changed; in
+        between the last fused estimate is carried to ``t_s`` along its own turn.
+        """
+        if not self.settings.swarm.fuse_estimates or not own.is_finite():
+            return own
+        due = (t_s - self._fused_at_t_s >= FUSE_PERIOD_S
+               or own_posterior_t_s != self._fused_own_t_s)
+        if not due and self._fused is not None:
+            fused = _carry(self._fused, t_s)
+            self.last_fused = fused
+            return fused
+        peers = self.peer_estimates(t_s)
+        if not peers:
+            self._fused = None
+            self.last_fused = None
+            self._fused_at_t_s = t_s
+            return own
+        parts = [(np.asarray(own.mean, dtype=np.float64),
+                  np.asarray(own.covariance, dtype=np.float64))]
+        for est in peers:
+            try:
+                p = predict_estimate(est, t_s)
+            except ValueError:
+                continue
+            if p.is_finite():
+                parts.append((np.asarray(p.mean), np.asarray(p.covariance)))
+        try:
+            x, cov = fuse_all(parts)
+        except (ValueError, np.linalg.LinAlgError):
+            self.stats.fusion_failures += 1
+            return own
+        fused = TargetEstimate(t_s, x, cov, own.turn_rate_rad_s, own.turn_rate_var)
+        if not fused.is_finite():
+            self.stats.fusion_failures += 1
+            return own
+        self.stats.fusions += 1
+        self.stats.peer_estimates_used += len(parts) - 1
+        self._fused, self._fused_at_t_s, self._fused_own_t_s = fused, t_s, own_posterior_t_s
+        self.last_fused = fused
+        return fused
+
+    # -- coordination --------------------------------------------------------------
+    def coordinate(self, t_s: float, vs: VehicleState, est: TargetEstimate,
+                   accel_limit_m_s2: float) -> CoordinationOutput:
+        """The configured law's contribution for this tick (finite for any peer input)."""
+        peers = self.reports(t_s)
+        ph = phase_rad(vs.north_m, vs.east_m, est.north_m, est.east_m)
+        ids = tuple(sorted(p.uav_id for p in peers))
+        g = self.gains
+        extra, avoid, weight, airspeed, alive = 0.0, 0.0, 0.0, None, 1
+        if self.law == "paper":
+            out = paper_phase_accel(self.sysid, ph, peers, t_s, g)
+            extra, alive = out.lateral_accel_m_s2, out.alive
+        elif self.law == "improved":
+            vn, ve = vs.vel_north_m_s, vs.vel_east_m_s
+            if not (math.isfinite(vn) and math.isfinite(ve)):
+                vn = vs.groundspeed_m_s * math.cos(vs.course_rad)
+                ve = vs.groundspeed_m_s * math.sin(vs.course_rad)
+            av = separation_avoidance(vs.north_m, vs.east_m, vn, ve, peers, t_s, g,
+                                      accel_limit_m_s2)
+            avoid, weight = av.lateral_accel_m_s2, av.weight
+            imp = improved_airspeed(self.sysid, ph, peers, t_s, g, vs.north_m, vs.east_m,
+                                    (est.vel_north_m_s, est.vel_east_m_s), (0.0, 0.0))
+            airspeed, alive = imp.airspeed_m_s, imp.alive
+        if not (math.isfinite(extra) and math.isfinite(avoid) and 0.0 <= weight <= 1.0):
+            extra, avoid, weight = 0.0, 0.0, 0.0
+        if airspeed is not None and not math.isfinite(airspeed):
+            airspeed = g.nominal_airspeed_m_s
+        result = CoordinationOutput(extra, avoid, weight, airspeed, alive, ids)
+        self.last_output = result
+        return result
+
+    def airspeed_due(self, t_s: float, airspeed_m_s: float | None) -> bool:
+        """Whether to send DO_CHANGE_SPEED now (rate-limited; changes or a periodic resend)."""
+        if airspeed_m_s is None or not math.isfinite(airspeed_m_s):
+            return False
+        last = self._airspeed_sent
+        if last is not None:
+            age = t_s - last[0]
+            if age < self.airspeed_period_s:
+                return False
+            if abs(airspeed_m_s - last[1]) < AIRSPEED_STEP_M_S and age < AIRSPEED_RESEND_S:
+                return False
+        self._airspeed_sent = (t_s, airspeed_m_s)
+        self.stats.airspeed_commands += 1
+        return True
+
+    def forget_airspeed(self) -> None:
+        """Commands stopped: the next airspeed is sent at once when they resume."""
+        self._airspeed_sent = None
+
+    # -- own state out ---------------------------------------------------------------
+    def own_state(self, t_s: float, vs: VehicleState, est: TargetEstimate | None,
+                  posterior: TargetEstimate | None, tracking: bool) -> PeerState | None:
+        """The PeerState we publish (None without an origin or a finite own state)."""
+        origin = self._origin()
+        if origin is None or not vs.is_finite():
+            return None
+        lat, lon, alt = origin.to_geodetic(vs.north_m, vs.east_m, -vs.alt_m)
+        ph, rate, radius = 0.0, 0.0, self.gains.radius_m
+        if est is not None and est.is_finite():
+            ph = phase_rad(vs.north_m, vs.east_m, est.north_m, est.east_m)
+            rate = min(max(phase_rate_rad_s(vs, est), -10.0), 10.0)
+            radius = min(max(math.hypot(vs.north_m - est.north_m, vs.east_m - est.east_m),
+                             1.0), 100_000.0)
+        else:
+            tracking = False
+        shared = None
+        if posterior is not None and posterior.is_finite():
+            shared = payload_from_estimate(posterior, origin)
+        self._seq += 1
+        return PeerState(
+            uav_id=self.uav_id, sysid=self.sysid, seq=self._seq, stamp_s=t_s, phase_rad=ph,
+            phase_rate_rad_s=rate, radius_m=radius, lat_deg=math.degrees(lat),
+            lon_deg=math.degrees(lon), alt_m=alt,
+            groundspeed_m_s=min(max(vs.groundspeed_m_s, 0.0), 200.0),
+            airspeed_m_s=min(max(vs.airspeed_m_s, 0.0), 200.0),
+            orbit_ccw=self.gains.direction_sign < 0.0, tracking=tracking, estimate=shared)
+
+    def after_tick(self, t_s: float, vs: VehicleState | None, est: TargetEstimate | None,
+                   posterior: TargetEstimate | None, tracking: bool) -> bool:
+        """Publish the own state if it is due; True if one was handed to the bus."""
+        if vs is None or t_s < self._next_publish_t_s:
+            return False
+        state = self.own_state(t_s, vs, est, posterior, tracking)
+        if state is None:
+            return False
+        self._next_publish_t_s = max(self._next_publish_t_s + self.publish_period_s, t_s)
+        self.bus.publish_state(state)
+        self.stats.states_published += 1
+        return True
+
+    # -- detections from the perception pipeline --------------------------------------
+    def detection_from_payload(self, det: DetectionPayload, arrival_s: float
+                               ) -> Detection | str:
+        """TARGET_RELATIVE's maths (see adapters.mavlink.detections); a reason if refused."""
+        if det.uav_id != self.uav_id:
+            return "not_own"  # relative to another aircraft, whose position we do not fly
+        r = math.hypot(det.x_m, det.y_m)
+        if r < 1.0:
+            return "too_close"
+        t_s = self._det_mapper.map(det.stamp_s, arrival_s)
+        if arrival_s - t_s > DETECTION_MAX_AGE_S:
+            return "stale"
+        if t_s <= self._last_det_t_s:
+            return "out_of_order"
+        observer = self._observer_at(t_s) if self._observer_at is not None else None
+        if observer is None:
+            return "no_own_position"
+        self._last_det_t_s = t_s
+        return Detection(t_s=t_s, range_m=r, bearing_rad=math.atan2(det.y_m, det.x_m),
+                         sigma_range_m=det.pos_std_m[0], sigma_bearing_rad=det.pos_std_m[1] / r,
+                         observer_north_m=observer[0], observer_east_m=observer[1],
+                         sensor_id=det.target_id)
+
+    def _detection(self, det: DetectionPayload, arrival_s: float) -> None:
+        result = self.detection_from_payload(det, arrival_s)
+        if isinstance(result, str):
+            if result != "not_own":
+                r = self.stats.detections_rejected
+                r[result] = r.get(result, 0) + 1
+            return
+        self.stats.detections_in += 1
+        if self._on_detection is not None:
+            self._on_detection(result, arrival_s)
+
+
+def _carry(est: TargetEstimate, t_s: float) -> TargetEstimate:
+    """The mean moved to ``t_s`` on its constant turn (covariance kept, as the loop does)."""
+    dt = t_s - est.t_s
+    if dt <= 0.0:
+        return est
+    k = gd.extrapolate_target(gd.target_from_estimate(est), dt)
+    heading = k.course_rad if k.speed_m_s > 0.0 else est.heading_rad
+    return TargetEstimate(t_s, np.array([k.north_m, k.east_m, heading, k.speed_m_s]),
+                          est.covariance, est.turn_rate_rad_s, est.turn_rate_var)
+
+
+async def cancel_quietly(task: asyncio.Task[None]) -> None:
+    task.cancel()
+    with contextlib.suppress(asyncio.CancelledError):
+        await task
+
+
+__all__ = ["CoordinationOutput", "OffsetClock", "SwarmLink", "SwarmStats", "cancel_quietly",
+           "coordination_gains", "estimate_from_payload", "mqtt_settings",
+           "payload_from_estimate", "phase_rate_rad_s", "read_password", "uav_id_of"]
