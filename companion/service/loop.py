@@ -48,6 +48,7 @@ from companion.service.supervisor import (
     State,
     SupervisorConfig,
 )
+from companion.service.swarm import SwarmLink, cancel_quietly
 from companion.service.track_init import velocity_prior
 from tracking_dialect import mavlink
 
@@ -146,6 +147,12 @@ class TrackingService:
         self.link_stats: LinkStats | None = None
         self._non_finite_logged = 0
         self.on_tick: Callable[[float, dict[str, Any]], None] | None = None
+        # The swarm (settings [swarm]): peers' phases into the coordination law,
+        # peers' estimates fused for guidance, own state out, MQTT detections in.
+        self.swarm: SwarmLink | None = None
+        if settings.swarm.enabled:
+            self.swarm = SwarmLink(settings, clock.now_s, lambda: self.tracker.origin,
+                                   self.tracker.position_at, self.use_detection)
 
     # -- plumbing --------------------------------------------------------
     def time_boot_ms(self, t_s: float) -> int:
@@ -187,6 +194,11 @@ class TrackingService:
                 return
         new_fix = bool(self.tracker.fixes) and self.tracker.fixes[-1].t_s != was_fix_t
         if new_fix and self.settings.tracking.tick_on_events:
+            self.tick(t_s)
+
+    def use_detection(self, det: Detection, t_s: float) -> None:
+        """A detection from a second source (the swarm's perception topic), service clock."""
+        if self._use_detection(det) and self.settings.tracking.tick_on_events:
             self.tick(t_s)
 
     def _count_rejection(self, reason: str) -> None:
@@ -323,6 +335,13 @@ class TrackingService:
         prev = self.prev_bank_rad if math.isfinite(self.prev_bank_rad) else vs.roll_rad
         dt = t_s - self.last_tick_t_s if math.isfinite(self.last_tick_t_s) else self.period_s
         airspeed = self.settings.command.airspeed_m_s or None
+        if self.swarm is not None:
+            lim = limits.lateral_accel_limit_m_s2
+            co = self.swarm.coordinate(t_s, vs, est, lim)
+            accel = (1.0 - co.avoid_weight) * min(max(accel + co.extra_accel_m_s2, -lim), lim) \
+                + co.avoid_accel_m_s2
+            if co.airspeed_m_s is not None:
+                airspeed = co.airspeed_m_s
         cmd = gd.make_command(t_s, accel, vs.airspeed_m_s, limits, prev, dt, airspeed)
         return (cmd if cmd.is_finite() else None), accel
 
@@ -337,8 +356,12 @@ class TrackingService:
         est_finite = est is None or est.is_finite()
         cmd: GuidanceCommand | None = None
         accel = math.nan
-        if vs is not None and own_finite and own_fresh and est is not None and est_finite:
-            cmd, accel = self._command(t_s, vs, est)
+        guide = est  # the swarm's fused estimate when enabled; ``est`` stays own-only
+        if self.swarm is not None and est is not None and est_finite:
+            post_t = self.posterior.t_s if self.posterior is not None else math.nan
+            guide = self.swarm.guidance_estimate(t_s, est, post_t)
+        if vs is not None and own_finite and own_fresh and guide is not None and est_finite:
+            cmd, accel = self._command(t_s, vs, guide)
         computable = vs is not None and own_fresh and est is not None
         finite = own_finite and est_finite and (cmd is not None or not computable)
         age = t_s - self.last_detection_t_s
@@ -369,11 +392,26 @@ class TrackingService:
             self.prev_bank_rad = cmd.bank_rad
         else:
             self.prev_bank_rad = math.nan
+        if self.swarm is not None:
+            self._swarm_after_tick(t_s, vs, guide, cmd, sent)
         self.last_decision = decision
         self.last_tick_t_s = t_s
         self.next_tick_t_s = t_s + self.period_s
         self._record_tick(t_s, decision, vs, est, cmd, accel, sent)
         return decision
+
+    def _swarm_after_tick(self, t_s: float, vs: VehicleState | None,
+                          guide: TargetEstimate | None, cmd: GuidanceCommand | None,
+                          sent: bool) -> None:
+        swarm = self.swarm
+        assert swarm is not None
+        co = swarm.last_output
+        if sent and cmd is not None and co is not None and co.airspeed_m_s is not None:
+            if swarm.airspeed_due(t_s, cmd.airspeed_m_s):
+                self.send(self.sender.change_airspeed(co.airspeed_m_s))
+        elif not sent:
+            swarm.forget_airspeed()
+        swarm.after_tick(t_s, vs, guide, self.posterior, tracking=sent)
 
     def _actions(self, t_s: float, decision: Decision, vs: VehicleState | None,
                  est: TargetEstimate | None) -> None:
@@ -433,6 +471,10 @@ class TrackingService:
                 r = math.hypot(vs.north_m - est.north_m, vs.east_m - est.east_m)
                 rec["range_m"] = r
                 rec["radial_error_m"] = r - self.settings.tracking.standoff_radius_m
+        if self.swarm is not None and self.swarm.last_fused is not None:
+            f = self.swarm.last_fused
+            rec["fused_est"] = {"north_m": f.north_m, "east_m": f.east_m,
+                                "heading_rad": f.heading_rad, "speed_m_s": f.speed_m_s}
         rec["accel_m_s2"] = accel
         if cmd is not None:
             rec["bank_cmd_rad"] = cmd.bank_rad
@@ -493,7 +535,12 @@ class TrackingService:
             self.link = link
             self.link_stats = link.stats
             self._send_fn = link.send
-            await self.serve(duration_s, stop)
+            swarm_task = asyncio.create_task(self.swarm.run()) if self.swarm else None
+            try:
+                await self.serve(duration_s, stop)
+            finally:
+                if swarm_task is not None:
+                    await cancel_quietly(swarm_task)
         self.link = None
         return self.stats
 
