@@ -147,6 +147,8 @@ class TrackingService:
         self.link_stats: LinkStats | None = None
         self._non_finite_logged = 0
         self.on_tick: Callable[[float, dict[str, Any]], None] | None = None
+        self._in_batch = False
+        self._pending_event = False
         # The swarm (settings [swarm]): peers' phases into the coordination law,
         # peers' estimates fused for guidance, own state out, MQTT detections in.
         self.swarm: SwarmLink | None = None
@@ -180,7 +182,7 @@ class TrackingService:
                 self._record_detection(t_s, None, result.reason)
                 return
             if self._use_detection(result) and self.settings.tracking.tick_on_events:
-                self.tick(t_s)
+                self._event(t_s)
             return
         before = len(self.tracker.fixes)
         was_fix_t = self.tracker.fixes[-1].t_s if before else None
@@ -190,16 +192,37 @@ class TrackingService:
                       external_control=self.tracker.in_external_control)
             if not self.tracker.in_external_control:
                 # Stop at once, not at the next tick: the supervisor sees the mode now.
-                self.tick(t_s)
+                self._event(t_s)
                 return
         new_fix = bool(self.tracker.fixes) and self.tracker.fixes[-1].t_s != was_fix_t
         if new_fix and self.settings.tracking.tick_on_events:
+            self._event(t_s)
+
+    def _event(self, t_s: float) -> None:
+        """Something worth acting on at once: tick now, or after the batch being read.
+
+        The link hands over everything it has read in one go (a batch) before the
+        tick: a fix read just before a heartbeat showing LOITER must not produce a
+        command the heartbeat would have stopped.
+        """
+        if self._in_batch:
+            self._pending_event = True
+        else:
             self.tick(t_s)
+
+    def on_batch_start(self) -> None:
+        self._in_batch = True
+
+    def on_batch_end(self) -> None:
+        self._in_batch = False
+        if self._pending_event:
+            self._pending_event = False
+            self.tick(self.clock.now_s())
 
     def use_detection(self, det: Detection, t_s: float) -> None:
         """A detection from a second source (the swarm's perception topic), service clock."""
         if self._use_detection(det) and self.settings.tracking.tick_on_events:
-            self.tick(t_s)
+            self._event(t_s)
 
     def _count_rejection(self, reason: str) -> None:
         r = self.stats.detections_rejected
@@ -531,7 +554,8 @@ class TrackingService:
         """Own the link and run until ``stop`` is set or ``duration_s`` has passed."""
         v = self.settings.vehicle
         async with MavlinkLink(v.connection, v.sysid, v.compid, self.on_message,
-                               self.on_raw) as link:
+                               self.on_raw, on_batch_start=self.on_batch_start,
+                               on_batch_end=self.on_batch_end) as link:
             self.link = link
             self.link_stats = link.stats
             self._send_fn = link.send
@@ -575,6 +599,9 @@ class TrackingService:
             if status_rate > 0.0 and now >= next_status:
                 self.status(now)
                 next_status = max(next_status + 1.0 / status_rate, now)
+            if now >= self.next_tick_t_s and self.link is not None:
+                # Read what has arrived before deciding (a heartbeat may stop us).
+                self.link.poll()
             if now >= self.next_tick_t_s:
                 self.tick(now)
             wake = min(self.next_tick_t_s, next_hb, next_house, end,

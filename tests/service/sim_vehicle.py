@@ -176,12 +176,15 @@ class SimWorld:
         self.vehicle = vehicle
         self.t_s = 0.0
         self.link: MavlinkLink | None = None  # the service's parser (set by attach)
+        self.service: Any = None
         self.tx = mavlink.MAVLink(None, 1, 191)
         self.events: list[tuple[float, Any]] = []  # (t, callable) one-off test actions
 
     def attach(self, service: Any) -> None:
+        self.service = service
         self.link = MavlinkLink("udpin://127.0.0.1:0", 1, 191, service.on_message,
-                                service.on_raw)
+                                service.on_raw, on_batch_start=service.on_batch_start,
+                                on_batch_end=service.on_batch_end)
 
         def send(msg: Any) -> bool:
             frame = bytes(msg.pack(self.tx))
@@ -206,8 +209,10 @@ class SimWorld:
                 self.events.pop(0)[1]()
             frames = v.advance()
             self.t_s = v.t_s
-            assert self.link is not None
+            assert self.link is not None and self.service is not None
+            self.service.on_batch_start()  # as the link does around each read
             for frame in frames:
                 self.link.feed(frame, ("127.0.0.1", 14550), datagram=True)
+            self.service.on_batch_end()
         self.t_s = max(self.t_s, end)
         await asyncio.sleep(0)

@@ -135,12 +135,17 @@ class MavlinkLink:
     """
 
     def __init__(self, spec: ConnectionSpec | str, sysid: int, compid: int,
-                 on_message: MessageHandler, on_raw: RawHandler | None = None) -> None:
+                 on_message: MessageHandler, on_raw: RawHandler | None = None,
+                 on_batch_start: Callable[[], None] | None = None,
+                 on_batch_end: Callable[[], None] | None = None) -> None:
         self.spec = parse_connection_string(spec) if isinstance(spec, str) else spec
         self.sysid = sysid
         self.compid = compid
         self.on_message = on_message
         self.on_raw = on_raw
+        # Around each read of everything available (a batch of datagrams or bytes).
+        self.on_batch_start = on_batch_start
+        self.on_batch_end = on_batch_end
         self.stats = LinkStats()
         self._tx = new_codec(sysid, compid)
         self._parsers: dict[object, Any] = {}
@@ -239,7 +244,26 @@ class MavlinkLink:
                 self.on_raw(bytes(msg.get_msgbuf()))
             self.on_message(msg)
 
+    def poll(self) -> None:
+        """Read whatever is waiting now, without waiting (UDP and serial)."""
+        if self._udp is not None:
+            self._read_udp()
+        elif self._fd is not None:
+            self._read_serial()
+
+    def _batch(self, read: Callable[[], None]) -> None:
+        if self.on_batch_start is not None:
+            self.on_batch_start()
+        try:
+            read()
+        finally:
+            if self.on_batch_end is not None:
+                self.on_batch_end()
+
     def _read_udp(self) -> None:
+        self._batch(self._drain_udp)
+
+    def _drain_udp(self) -> None:
         """Drain the socket (up to a batch per wake-up): one loop pass per datagram would
         let a flood of garbage starve the good frames behind it in the kernel buffer."""
         sock = self._udp
@@ -258,7 +282,11 @@ class MavlinkLink:
                 return
 
     def _read_serial(self) -> None:
-        assert self._fd is not None
+        self._batch(self._drain_serial)
+
+    def _drain_serial(self) -> None:
+        if self._fd is None:
+            return
         try:
             data = os.read(self._fd, 4096)
         except (BlockingIOError, InterruptedError):
@@ -339,7 +367,7 @@ class _Stream(asyncio.Protocol):
         self.link = link
 
     def data_received(self, data: bytes) -> None:
-        self.link.feed(data, "tcp")
+        self.link._batch(lambda: self.link.feed(data, "tcp"))
 
     def connection_lost(self, exc: Exception | None) -> None:
         self.link.lost = True
