@@ -7,6 +7,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from companion.core.guidance import IclglGains, L1LoiterGains, LvfgGains
 from companion.eval.closed_loop import (
@@ -133,3 +135,34 @@ def test_weaving_target_with_estimator() -> None:
     assert float(np.sqrt(np.mean(est_err**2))) < 10.0
     assert m["capture_time_s"] is not None and m["capture_time_s"] < 60.0
     assert m["radial_error_max_after_capture_m"] < 60.0  # type: ignore[operator]
+
+
+_angle = st.floats(-math.pi, math.pi)
+
+
+@settings(max_examples=12)
+@given(st.floats(250.0, 1500.0), _angle, _angle, st.sampled_from(["cw", "ccw"]),
+       st.sampled_from(["iclgl", "iclgl_sym"]))
+def test_property_converges_from_any_start_outside_either_direction(
+        r0: float, bearing: float, heading: float, direction: str, law: str) -> None:
+    """Theorem 1 in closed loop, with the bank lag and limits the proof leaves out."""
+    cfg = ClosedLoopConfig(law=law, target=static_target(0.0, 0.0),  # type: ignore[arg-type]
+                           duration_s=200.0, own_north_m=r0 * math.cos(bearing),
+                           own_east_m=r0 * math.sin(bearing), own_heading_rad=heading,
+                           iclgl_gains=IclglGains(direction=direction))  # type: ignore[arg-type]
+    res = run(cfg)
+    assert metrics(res)["converged"]
+    rel = res.own_ne_m[-500:] - res.target_ne_m[-500:]
+    lam = np.unwrap(np.arctan2(rel[:, 1], rel[:, 0]))
+    assert (lam[-1] - lam[0]) * (1.0 if direction == "cw" else -1.0) > 0.0
+
+
+@settings(max_examples=8)
+@given(st.floats(10.0, 180.0), _angle, _angle, st.sampled_from(["cw", "ccw"]))
+def test_property_symmetric_branch_converges_from_inside(r0: float, bearing: float,
+                                                         heading: float, direction: str) -> None:
+    cfg = ClosedLoopConfig(law="iclgl_sym", target=static_target(0.0, 0.0), duration_s=100.0,
+                           own_north_m=r0 * math.cos(bearing), own_east_m=r0 * math.sin(bearing),
+                           own_heading_rad=heading,
+                           iclgl_gains=IclglGains(direction=direction))  # type: ignore[arg-type]
+    assert metrics(run(cfg))["converged"]
