@@ -1,10 +1,12 @@
 """The tracking loop: telemetry and detections in, limited bank commands out.
 
 Per tick (``tracking.rate_hz``, default 20 Hz, and, with ``tick_on_events``, at
-once on each new detection or position fix so the latency from information to
-command is the processing time only): predict the target estimate to now (the
-filter state is kept at its last update, so a prediction is never committed),
-run the guidance law (ICLGL by default, paper eq. 21 on the relative motion,
+once after each read that brought a new detection or position fix, so the
+latency from information to command is the processing time only; everything
+read in one go is handled before that tick, so a heartbeat showing another mode
+stops it): move the last posterior to now along the filter's constant-turn
+model (the filter state stays at its last update, so no prediction is ever
+committed), run the guidance law (ICLGL by default, paper eq. 21 on the relative motion,
 eqs. 17-18), limit the bank (min(own limit, the autopilot's roll limit) and a
 rate limit), ask the safety supervisor, and send SET_ATTITUDE_TARGET in the
 personality's dialect. Detections update the estimate when they arrive
