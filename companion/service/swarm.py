@@ -69,6 +69,7 @@ FUSE_PERIOD_S = 0.2  # covariance intersection at 5 Hz; the mean is carried alon
 DETECTION_MAX_AGE_S = 1.0
 AIRSPEED_RESEND_S = 2.0  # repeat an unchanged airspeed this often (a lost COMMAND_LONG)
 AIRSPEED_STEP_M_S = 0.2  # smaller changes than this wait for the resend
+MAX_AIRSPEED_RATE_M_S2 = 3.0  # bound of the modelled airspeed rate handed to ICLGL
 
 
 class OffsetClock:
@@ -366,6 +367,20 @@ class SwarmLink:
         self.stats.airspeed_commands += 1
         return True
 
+    def airspeed_rate_m_s2(self, vs: VehicleState) -> float:
+        """The own airspeed's rate of change that ICLGL takes out (paper eq. 21 assumes none).
+
+        Modelled, not differentiated (VFR_HUD comes at a few Hz): the autopilot's
+        airspeed loop as a first-order lag of ``airspeed_lead_s`` towards the last
+        airspeed sent, the same lag the improved law leads.
+        """
+        last = self._airspeed_sent
+        if last is None or not math.isfinite(vs.airspeed_m_s):
+            return 0.0
+        tau = max(self.gains.airspeed_lead_s, 0.5)
+        rate = (last[1] - vs.airspeed_m_s) / tau
+        return min(max(rate, -MAX_AIRSPEED_RATE_M_S2), MAX_AIRSPEED_RATE_M_S2)
+
     def forget_airspeed(self) -> None:
         """Commands stopped: the next airspeed is sent at once when they resume."""
         self._airspeed_sent = None
@@ -406,7 +421,8 @@ class SwarmLink:
         state = self.own_state(t_s, vs, est, posterior, tracking)
         if state is None:
             return False
-        self._next_publish_t_s = max(self._next_publish_t_s + self.publish_period_s, t_s)
+        nxt = self._next_publish_t_s + self.publish_period_s
+        self._next_publish_t_s = nxt if t_s < nxt else t_s + self.publish_period_s
         self.bus.publish_state(state)
         self.stats.states_published += 1
         return True
