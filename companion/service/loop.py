@@ -23,8 +23,8 @@ import asyncio
 import logging
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass, field, replace
+from typing import Any, Literal
 
 import numpy as np
 
@@ -69,8 +69,14 @@ def make_guidance_law(settings: Settings) -> GuidanceLaw:
     direction: gd.OrbitDirection = "ccw" if t.direction == "ccw" else "cw"
     wind = (0.0, 0.0)  # the laws run on ground velocity; no wind estimate is needed
     if t.guidance == "iclgl":
+        # The swarm's speed law flies the symmetric-inside ICLGL, as `companion eval
+        # coordination` does: a UAV slowed or pushed inside recovers as fast as outside.
+        sw = settings.swarm
+        inside: Literal["paper", "symmetric"] = ("symmetric" if sw.enabled and sw.law == "improved"
+                                   else "paper")
         ig = gd.IclglGains(radius_m=t.standoff_radius_m, eps=t.iclgl_eps, k=t.iclgl_k,
-                           direction=direction, turn_feedforward=t.turn_feedforward)
+                           direction=direction, turn_feedforward=t.turn_feedforward,
+                           inside=inside)
         return lambda own, tgt: gd.iclgl(own, tgt, wind, ig).lateral_accel_m_s2
     if t.guidance == "lvfg":
         lg = gd.LvfgGains(radius_m=t.standoff_radius_m, direction=direction)
@@ -351,7 +357,10 @@ class TrackingService:
     def _command(self, t_s: float, vs: VehicleState, est: TargetEstimate
                  ) -> tuple[GuidanceCommand | None, float]:
         try:
-            accel = self.law(gd.own_from_vehicle_state(vs), gd.target_from_estimate(est))
+            own = gd.own_from_vehicle_state(vs)
+            if self.swarm is not None:  # a coordination law flies speed: ICLGL takes it out
+                own = replace(own, airspeed_rate_m_s2=self.swarm.airspeed_rate_m_s2(vs))
+            accel = self.law(own, gd.target_from_estimate(est))
         except (ValueError, ZeroDivisionError, OverflowError):
             return None, math.nan
         if not math.isfinite(accel):
