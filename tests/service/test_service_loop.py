@@ -201,6 +201,10 @@ async def test_roll_limit_of_the_autopilot_clamps_the_bank(tmp_path: Path) -> No
     v = SimVehicle("ardupilot", seed=9, roll_limit_deg=20.0)
     with FlightRecorder(tmp_path, 0.0, epoch_s=1.7e9) as rec:
         await _fly(v, _settings(), 60.0, recorder=rec)
+    # It asked for its telemetry at 10 Hz (SET_MESSAGE_INTERVAL, microseconds).
+    intervals = {(int(r.msg.param1), r.msg.param2) for r in v.received
+                 if r.msg.get_type() == "COMMAND_LONG" and r.msg.command == 511}
+    assert {(33, 100000.0), (30, 100000.0)} <= intervals
     banks = [roll(r.msg) for r in v.attitude_targets() if r.t_s > 5.0]
     assert max(abs(b) for b in banks) <= math.radians(20.0) + 1e-6
     assert max(abs(b) for b in banks) == pytest.approx(math.radians(20.0), abs=1e-3)
