@@ -166,3 +166,12 @@ def test_property_symmetric_branch_converges_from_inside(r0: float, bearing: flo
                            own_heading_rad=heading,
                            iclgl_gains=IclglGains(direction=direction))  # type: ignore[arg-type]
     assert metrics(run(cfg))["converged"]
+
+
+def test_weaving_target_in_gusts_1_5_m_s() -> None:
+    # 3 m/s mean wind the laws know, 1.5 m/s (1 sigma) gusts they do not.
+    res = run(ClosedLoopConfig(law="iclgl_sym", target=WeavingTarget(), duration_s=400.0,
+                               wind=WindModel(3.0, -2.0, 1.5, 5.0), seed=2))
+    m = metrics(res)
+    assert m["capture_time_s"] is not None
+    assert m["radial_error_rms_after_capture_m"] < 5.0  # type: ignore[operator]
