@@ -7,6 +7,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from companion.cli import main
 from companion.eval.coordination import CoordinationConfig, metrics, run, start_east_m
@@ -65,3 +66,13 @@ def test_three_uavs_keep_the_minimum_separation_through_the_capture() -> None:
     # (reported by the evaluation, not met).
     res = run(CoordinationConfig(law="improved", duration_s=60.0))
     assert float(np.min(res.min_separation_m)) >= res.config.gains.min_separation_m
+
+
+@pytest.mark.parametrize("uavs", [5, 8])
+def test_improved_law_spaces_up_to_eight_uavs(uavs: int) -> None:
+    res = run(CoordinationConfig(law="improved", uavs=uavs, duration_s=200.0))
+    m = metrics(res)
+    assert m["settled"]
+    assert m["phase_error_rms_deg"] <= 5.0
+    assert max(m["radial_error_rms_m"]) < 5.0
+    assert m["airspeed_min_m_s"] >= 16.0 - 1e-9 and m["airspeed_max_m_s"] <= 34.0 + 1e-9
