@@ -39,14 +39,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=300.0,
                         help="simulated seconds to fly (default 300)")
     parser.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
-    parser.add_argument("--speedup", type=float, default=20.0,
-                        help="simulated seconds per wall second (default 20)")
+    parser.add_argument("--speedup", type=float, default=None,
+                        help="simulated seconds per wall second (default 20; 10 with --uavs, "
+                             "where one process runs every vehicle and companion)")
     parser.add_argument("--out", type=Path, default=Path("out/demo"),
                         help="folder for the table, JSON, plot and records (default out/demo)")
     parser.add_argument("--json", type=Path, default=None,
                         help="also write the JSON summary here (default OUT/demo.json)")
     parser.add_argument("--no-offline", action="store_true",
                         help="skip the offline evaluation shown for comparison")
+    parser.add_argument("--uavs", type=int, default=1,
+                        help="2 or more: the swarm demo (paper-5.4, that many companions "
+                             "coordinating over a private Mosquitto; companion.demo_swarm)")
+    from companion import demo_swarm
+
+    demo_swarm.add_arguments(parser)
 
 
 def _after(t_s: np.ndarray, range_m: np.ndarray, start_s: float | None
@@ -207,6 +214,12 @@ def plot(series: np.ndarray, path: Path, title: str) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    if args.uavs > 1:
+        from companion import demo_swarm
+
+        return demo_swarm.main(args)
+    if args.speedup is None:
+        args.speedup = 20.0
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     result = asyncio.run(fly(args.personality, args.duration, args.seed, args.speedup, out))
