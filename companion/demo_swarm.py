@@ -1,0 +1,466 @@
+"""``companion demo --uavs N``: N companions tracking one target together over MQTT.
+
+The emulator (``sim_bridge``) flies ``paper-5.4`` (three UAVs at (0, 0),
+(0, 100), (0, -100) m, the target on a straight line from (200, 200) m at 8 m/s
+heading east; more UAVs at +-200, +-300 m ... east); one
+:class:`~companion.service.loop.TrackingService` per vehicle talks MAVLink to
+it over UDP loopback, and each joins the swarm through its own MQTT client on a
+private Mosquitto (:class:`~companion.adapters.mqtt.broker.MosquittoBroker`:
+password file and ACL, each UAV writes only under its own topic), all in one
+process on the emulator's accelerated simulated clock. Each companion's clock
+is that clock shifted by its own offset (:class:`OffsetClock`), so every stamp
+on the wire is on its sender's clock and the receivers must map it.
+
+Scripted faults (``--kill-broker T1:T2``, ``--drop-uav I@T``) exercise what
+real networks do. Metrics are taken on the emulator's truth, as ``companion
+eval coordination`` defines them: ring phase error (gap between phase-adjacent
+UAVs minus 2 pi / N_alive, true phases around the true target), settled from
+when the largest stays within 10 deg, radial error RMS per UAV over the same
+window; the fused estimate's and the own-only estimate's position RMSE (the
+fused one guided, the own-only one is kept beside it on the same run).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from companion.core.coordination import phase_rad, ring_phase_errors_rad
+
+RADIUS_M = 200.0
+SETTLE_BAND_DEG = 10.0
+SAMPLE_PERIOD_S = 0.5
+# Deliberately different clocks per aircraft (s): a shared epoch is not assumed.
+CLOCK_OFFSETS_S = (0.0, 1_000.25, -37.5, 512.0, -2_048.75, 77.7, -9.9, 3_600.0)
+
+
+@dataclass(frozen=True)
+class SwarmRunConfig:
+    """One multi-companion flight."""
+
+    uavs: int = 3
+    duration_s: float = 240.0
+    seed: int = 1
+    speedup: float = 10.0
+    personality: str = "ardupilot"
+    law: str = "improved"
+    fuse_estimates: bool = True
+    publish_rate_hz: float = 5.0
+    peer_timeout_s: float = 3.0
+    kill_broker: tuple[float, float] | None = None  # (kill at, restart at), simulated s
+    drop_uav: tuple[int, float] | None = None  # (sysid, at), simulated s: its companion stops
+    clock_offsets_s: tuple[float, ...] = CLOCK_OFFSETS_S
+
+    def __post_init__(self) -> None:
+        if not 2 <= self.uavs <= len(CLOCK_OFFSETS_S):
+            raise ValueError(f"uavs must be in 2..{len(CLOCK_OFFSETS_S)}")
+        if self.drop_uav is not None and not 1 <= self.drop_uav[0] <= self.uavs:
+            raise ValueError(f"drop-uav sysid {self.drop_uav[0]} not in 1..{self.uavs}")
+        if self.kill_broker is not None and not self.kill_broker[0] < self.kill_broker[1]:
+            raise ValueError("kill-broker: need T1 < T2")
+
+
+@dataclass
+class SwarmRun:
+    """What a flight returns: samples on the simulated clock and the services' counters."""
+
+    config: SwarmRunConfig
+    t_s: np.ndarray  # (k,)
+    own_ne_m: np.ndarray  # (k, n, 2) truth
+    target_ne_m: np.ndarray  # (k, 2) truth
+    alive: np.ndarray  # (k, n) bool: companion running
+    tracking: np.ndarray  # (k, n) bool: commands flowing (supervisor sends)
+    own_est_ne_m: np.ndarray  # (k, n, 2) own-only estimate, NaN without one
+    fused_est_ne_m: np.ndarray  # (k, n, 2) fused estimate, NaN when none
+    airspeed_m_s: np.ndarray  # (k, n) truth
+    connected: np.ndarray  # (k, n) bool: MQTT connected
+    peers_seen: np.ndarray  # (k, n) peers in the coordination law
+    services: list[Any]
+    events: list[tuple[float, str]] = field(default_factory=list)
+    wall_s: float = 0.0
+    cpu_s: float = 0.0
+
+
+def _settings(cfg: SwarmRunConfig, sysid: int, host: str, port: int, broker: Any
+              ) -> Any:
+    from companion.service.settings import settings_from_dict
+
+    uav = f"uav{sysid}"
+    return settings_from_dict({
+        "vehicle": {"connection": f"udpout://{host}:{port}", "sysid": sysid,
+                    "personality": cfg.personality},
+        "engage": {"auto_engage": True},
+        "status": {"rate_hz": 0.0},
+        "swarm": {"enabled": True, "uav_id": uav, "swarm_id": "demo", "host": broker.host,
+                  "port": broker.port, "password": broker.users[uav], "law": cfg.law,
+                  "fuse_estimates": cfg.fuse_estimates,
+                  "publish_rate_hz": cfg.publish_rate_hz,
+                  "peer_timeout_s": cfg.peer_timeout_s,
+                  # Wall seconds: at xSPEEDUP they are SPEEDUP times longer in flight time.
+                  "keepalive_s": 1, "reconnect_max_s": 0.5},
+    })
+
+
+def broker_users(uavs: int) -> dict[str, str]:
+    return {f"uav{i}": f"demo-pw-{i}" for i in range(1, uavs + 1)}
+
+
+async def fly_swarm(cfg: SwarmRunConfig, broker: Any) -> SwarmRun:
+    """Fly the team against ``broker`` (a started MosquittoBroker with broker_users)."""
+    from companion.service.loop import TrackingService
+    from companion.service.swarm import OffsetClock
+    from sim_bridge.endpoint import Emulator, EmulatorConfig
+
+    emu_cfg = EmulatorConfig(scenario="paper-5.4", personality=cfg.personality,  # type: ignore[arg-type]
+                             vehicles=cfg.uavs, speedup=cfg.speedup, seed=cfg.seed)
+    n = cfg.uavs
+    rows: dict[str, list[Any]] = {k: [] for k in (
+        "t", "own", "tgt", "alive", "tracking", "own_est", "fused", "va", "conn", "peers")}
+    events: list[tuple[float, str]] = []
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    async with Emulator(emu_cfg) as emu:
+        services: list[TrackingService] = []
+        tasks: list[asyncio.Task[Any]] = []
+        for sysid in range(1, n + 1):
+            host, port = emu.address(sysid)
+            clock = OffsetClock(emu.clock, cfg.clock_offsets_s[sysid - 1])
+            svc = TrackingService(_settings(cfg, sysid, host, port, broker), clock)
+            services.append(svc)
+            tasks.append(asyncio.create_task(svc.run(cfg.duration_s)))
+        t0 = emu.clock.now_s()
+        end = t0 + cfg.duration_s
+        broker_down = False
+        while emu.clock.now_s() < end and not all(t.done() for t in tasks):
+            await emu.clock.sleep(SAMPLE_PERIOD_S)
+            now = emu.clock.now_s()
+            rel = now - t0
+            if cfg.kill_broker is not None:
+                if not broker_down and cfg.kill_broker[0] <= rel < cfg.kill_broker[1]:
+                    broker.kill()
+                    broker_down = True
+                    events.append((rel, "broker killed"))
+                elif broker_down and rel >= cfg.kill_broker[1]:
+                    broker.start()
+                    broker_down = False
+                    events.append((rel, "broker restarted"))
+            if cfg.drop_uav is not None and rel >= cfg.drop_uav[1]:
+                task = tasks[cfg.drop_uav[0] - 1]
+                if not task.done():
+                    task.cancel()
+                    events.append((rel, f"companion uav{cfg.drop_uav[0]} stopped"))
+            tg = emu.target_truth
+            rows["t"].append(rel)
+            rows["tgt"].append((tg.north_m, tg.east_m))
+            own, alive, trk, oe, fe, va, conn, peers = [], [], [], [], [], [], [], []
+            for i, svc in enumerate(services):
+                st = emu.vehicles[i + 1].state
+                own.append((st.north_m, st.east_m))
+                va.append(st.airspeed_m_s)
+                up = not tasks[i].done()
+                alive.append(up)
+                dec = svc.last_decision
+                trk.append(up and dec is not None and dec.send)
+                e = svc.last_estimate
+                oe.append((e.north_m, e.east_m) if e is not None else (math.nan, math.nan))
+                sw = svc.swarm
+                f = sw.last_fused if sw is not None else None
+                fe.append((f.north_m, f.east_m) if f is not None else (math.nan, math.nan))
+                conn.append(sw is not None and sw.connected)
+                co = sw.last_output if sw is not None else None
+                peers.append(len(co.peers) if co is not None and up else 0)
+            for key, val in (("own", own), ("alive", alive), ("tracking", trk),
+                             ("own_est", oe), ("fused", fe), ("va", va), ("conn", conn),
+                             ("peers", peers)):
+                rows[key].append(val)
+        for task in tasks:
+            if not task.done():
+                task.cancel()
+        for task in tasks:
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
+        if broker_down:
+            broker.start()
+    return SwarmRun(cfg, np.array(rows["t"]), np.array(rows["own"]), np.array(rows["tgt"]),
+                    np.array(rows["alive"], dtype=bool), np.array(rows["tracking"], dtype=bool),
+                    np.array(rows["own_est"], dtype=float), np.array(rows["fused"], dtype=float),
+                    np.array(rows["va"]), np.array(rows["conn"], dtype=bool),
+                    np.array(rows["peers"]), services, events,
+                    time.perf_counter() - wall0, time.process_time() - cpu0)
+
+
+def ring_errors(run: SwarmRun) -> tuple[np.ndarray, list[list[float]]]:
+    """Largest |ring phase error| (rad) of the UAVs alive and tracking, per sample."""
+    worst = np.full(len(run.t_s), np.nan)
+    all_errs: list[list[float]] = []
+    for k in range(len(run.t_s)):
+        tn, te = run.target_ne_m[k]
+        members = [j for j in range(run.config.uavs) if run.alive[k, j]]
+        phases = [phase_rad(run.own_ne_m[k, j, 0], run.own_ne_m[k, j, 1], tn, te)
+                  for j in members]
+        e = ring_phase_errors_rad(phases)
+        all_errs.append(e)
+        worst[k] = max((abs(x) for x in e), default=0.0)
+    return worst, all_errs
+
+
+def settle_index(err: np.ndarray, start: int, stop: int, band_rad: float) -> int | None:
+    """Index from which err[start:stop] stays within the band; None if it ends outside."""
+    seg = err[start:stop]
+    outside = np.flatnonzero(seg > band_rad)
+    if outside.size == 0:
+        return start
+    last = int(outside[-1]) + start
+    return None if last >= stop - 1 else last + 1
+
+
+def _rms(x: np.ndarray) -> float | None:
+    x = x[np.isfinite(x)]
+    return float(np.sqrt(np.mean(x**2))) if x.size else None
+
+
+def metrics(run: SwarmRun) -> dict[str, Any]:
+    """Phase, radial and estimation figures (see the module docstring)."""
+    cfg, t = run.config, run.t_s
+    n_s = len(t)
+    band = math.radians(SETTLE_BAND_DEG)
+    worst, errs = ring_errors(run)
+    first_event = min([e[0] for e in run.events], default=math.inf)
+    stop = int(np.searchsorted(t, first_event)) if math.isfinite(first_event) else n_s
+    settle = settle_index(worst, 0, stop, band)
+    window = np.zeros(n_s, dtype=bool)
+    if settle is not None:
+        window[settle:stop] = True
+    recover = None
+    if run.events:
+        # After the faults: the time to be back within the band (re-spacing, reconnection).
+        after = settle_index(worst, int(np.searchsorted(t, run.events[-1][0])), n_s, band)
+        if after is not None:
+            window[after:] = True
+            recover = after
+    ring = [x for k in np.flatnonzero(window) for x in errs[k]]
+    rng = np.hypot(run.own_ne_m[:, :, 0] - run.target_ne_m[:, None, 0],
+                   run.own_ne_m[:, :, 1] - run.target_ne_m[:, None, 1])
+    radial: list[float | None] = []
+    for j in range(cfg.uavs):
+        sel = window & run.alive[:, j]
+        radial.append(_rms(rng[sel, j] - RADIUS_M))
+    own_err = np.hypot(run.own_est_ne_m[..., 0] - run.target_ne_m[:, None, 0],
+                       run.own_est_ne_m[..., 1] - run.target_ne_m[:, None, 1])
+    fused_err = np.hypot(run.fused_est_ne_m[..., 0] - run.target_ne_m[:, None, 0],
+                         run.fused_est_ne_m[..., 1] - run.target_ne_m[:, None, 1])
+    # Same samples for both: where a fused estimate existed (peers heard) after 30 s.
+    both = np.isfinite(own_err) & np.isfinite(fused_err) & (t[:, None] >= 30.0) & run.alive
+    svc_stats = []
+    for svc in run.services:
+        sw = svc.swarm
+        bus = sw.bus.stats if sw is not None else None
+        svc_stats.append({
+            "uav_id": sw.uav_id if sw is not None else None,
+            "commands_sent": svc.stats.commands_sent, "non_finite": svc.stats.non_finite,
+            "detections_used": svc.stats.detections_used,
+            "mqtt_connects": bus.connects if bus else 0,
+            "mqtt_connection_failures": bus.connection_failures if bus else 0,
+            "mqtt_rejected": dict(bus.rejected) if bus else {},
+            "states_published": sw.stats.states_published if sw is not None else 0,
+            "fusions": sw.stats.fusions if sw is not None else 0,
+            "airspeed_commands": sw.stats.airspeed_commands if sw is not None else 0,
+            "clock_offset_estimates_s": {
+                f"uav{i}": sw.peers.offset_s(f"uav{i}") for i in range(1, cfg.uavs + 1)
+                if sw is not None and f"uav{i}" != sw.uav_id},
+        })
+    sep = math.inf
+    for k in range(n_s):
+        idx = [j for j in range(cfg.uavs) if run.alive[k, j] and run.tracking[k, j]]
+        for a in idx:
+            for b in idx:
+                if a < b:
+                    sep = min(sep, float(np.hypot(*(run.own_ne_m[k, a] - run.own_ne_m[k, b]))))
+    outage: dict[str, Any] | None = None
+    if cfg.kill_broker is not None:
+        # While the broker is down: each companion on its own ICLGL orbit.
+        sel = (t >= cfg.kill_broker[0]) & (t < cfg.kill_broker[1])
+        outage = {
+            "radial_error_rms_m": [_rms(rng[sel, j] - RADIUS_M) for j in range(cfg.uavs)],
+            "radial_error_max_m": [float(np.max(np.abs(rng[sel, j] - RADIUS_M)))
+                                   if sel.any() else None for j in range(cfg.uavs)],
+            "tracking_fraction": [float(np.mean(run.tracking[sel, j])) if sel.any() else None
+                                  for j in range(cfg.uavs)],
+            "connected_fraction": float(np.mean(run.connected[sel])) if sel.any() else None,
+            "phase_error_max_deg": float(np.degrees(np.max(worst[sel]))) if sel.any()
+            else None,
+        }
+    return {
+        "scenario": "paper-5.4", "uavs": cfg.uavs, "law": cfg.law, "seed": cfg.seed,
+        "duration_s": cfg.duration_s, "speedup": cfg.speedup, "personality": cfg.personality,
+        "radius_m": RADIUS_M, "events": run.events,
+        "settled": settle is not None,
+        "settle_time_s": float(t[settle]) if settle is not None else None,
+        "recover_time_s": (float(t[recover]) - run.events[-1][0]
+                           if recover is not None else None),
+        "phase_error_rms_deg": float(np.degrees(np.sqrt(np.mean(np.square(ring)))))
+        if ring else None,
+        "phase_error_max_deg": float(np.degrees(np.max(worst[window]))) if window.any()
+        else None,
+        "radial_error_rms_m": radial,
+        "min_separation_m": sep if math.isfinite(sep) else None,
+        "airspeed_min_m_s": float(np.min(run.airspeed_m_s)),
+        "airspeed_max_m_s": float(np.max(run.airspeed_m_s)),
+        "estimate_rmse_own_m": [_rms(own_err[both[:, j], j]) for j in range(cfg.uavs)],
+        "estimate_rmse_fused_m": [_rms(fused_err[both[:, j], j]) for j in range(cfg.uavs)],
+        "broker_outage": outage,
+        "companions": svc_stats,
+        "wall_s": run.wall_s, "cpu_s": run.cpu_s,
+    }
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.2f}"
+    return str(v)
+
+
+def phase_table(run: SwarmRun, m: dict[str, Any]) -> str:
+    """Per-UAV final phase and gap, radial and estimate figures; then the team's."""
+    k = len(run.t_s) - 1
+    tn, te = run.target_ne_m[k]
+    lines = [f"## companion demo --uavs {m['uavs']}: paper-5.4, law {m['law']}, seed "
+             f"{m['seed']}, {m['duration_s']:g} s at x{m['speedup']:g}, MQTT (Mosquitto)", "",
+             "| UAV | alive | phase at end (deg) | gap ahead (deg) | radial RMS (m) | "
+             "own est RMSE (m) | fused est RMSE (m) | MQTT connects | rejected |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    alive = [j for j in range(run.config.uavs) if run.alive[k, j]]
+    ph = {j: math.degrees(phase_rad(run.own_ne_m[k, j, 0], run.own_ne_m[k, j, 1], tn, te))
+          % 360.0 for j in alive}
+    for j in range(run.config.uavs):
+        gap = None
+        if j in ph and len(ph) > 1:
+            gap = min((p - ph[j]) % 360.0 for i, p in ph.items() if i != j)
+        c = m["companions"][j]
+        lines.append(
+            f"| uav{j + 1} | {'yes' if j in ph else 'no'} | {_fmt(ph.get(j))} | {_fmt(gap)} | "
+            f"{_fmt(m['radial_error_rms_m'][j])} | {_fmt(m['estimate_rmse_own_m'][j])} | "
+            f"{_fmt(m['estimate_rmse_fused_m'][j])} | {c['mqtt_connects']} | "
+            f"{sum(c['mqtt_rejected'].values())} |")
+    lines += ["", "| team | value |", "|---|---|"]
+    for label, key in (("settle time, ring error within 10 deg (s)", "settle_time_s"),
+                       ("phase error RMS after settling (deg)", "phase_error_rms_deg"),
+                       ("phase error max after settling (deg)", "phase_error_max_deg"),
+                       ("recovery after the last fault (s)", "recover_time_s"),
+                       ("min separation while tracking (m)", "min_separation_m"),
+                       ("airspeed range flown (m/s)", "airspeed_min_m_s"),
+                       ("wall / CPU seconds", "wall_s")):
+        v = _fmt(m.get(key))
+        if key == "airspeed_min_m_s":
+            v += f" - {m['airspeed_max_m_s']:.1f}"
+        elif key == "wall_s":
+            v += f" / {m['cpu_s']:.1f}"
+        lines.append(f"| {label} | {v} |")
+    for t, what in run.events:
+        lines.append(f"| event at {t:.1f} s | {what} |")
+    out = m.get("broker_outage")
+    if out is not None:
+        lines.append("| broker down: radial RMS per UAV (m) | "
+                     + ", ".join(_fmt(v) for v in out["radial_error_rms_m"]) + " |")
+        lines.append("| broker down: fraction of ticks commanding | "
+                     + ", ".join(_fmt(v) for v in out["tracking_fraction"]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(run: SwarmRun, path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = run.t_s
+    worst, _ = ring_errors(run)
+    fig, (ax0, ax1, ax2) = plt.subplots(1, 3, figsize=(17, 5))
+    for j in range(run.config.uavs):
+        sel = run.alive[:, j]
+        ax0.plot(run.own_ne_m[sel, j, 1], run.own_ne_m[sel, j, 0], lw=0.7, label=f"uav{j + 1}")
+        rng = np.hypot(run.own_ne_m[:, j, 0] - run.target_ne_m[:, 0],
+                       run.own_ne_m[:, j, 1] - run.target_ne_m[:, 1])
+        ax1.plot(t[sel], rng[sel], lw=0.7, label=f"uav{j + 1}")
+    ax0.plot(run.target_ne_m[:, 1], run.target_ne_m[:, 0], "k", lw=1.2, label="target")
+    ax0.set_xlabel("east (m)")
+    ax0.set_ylabel("north (m)")
+    ax0.set_aspect("equal", adjustable="datalim")
+    ax0.legend(fontsize=8)
+    ax0.set_title(title)
+    ax1.axhline(RADIUS_M, color="k", ls="--", lw=0.8)
+    ax1.set_xlabel("t (s)")
+    ax1.set_ylabel("range to target (m)")
+    ax1.legend(fontsize=8)
+    ax2.plot(t, np.degrees(worst), lw=0.8, label="largest ring phase error")
+    ax2.axhline(SETTLE_BAND_DEG, color="g", ls="--", lw=0.8, label="10 deg")
+    for te, what in run.events:
+        ax2.axvline(te, color="r", lw=0.8, ls=":")
+        ax2.text(te, ax2.get_ylim()[1] * 0.9, what, rotation=90, fontsize=7, va="top")
+    ax2.set_xlabel("t (s)")
+    ax2.set_ylabel("deg")
+    ax2.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _span(text: str) -> tuple[float, float]:
+    a, _, b = text.partition(":")
+    return float(a), float(b)
+
+
+def _drop(text: str) -> tuple[int, float]:
+    i, _, t = text.partition("@")
+    return int(i), float(t)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The swarm variant's options (``companion demo --uavs N`` with N >= 2)."""
+    parser.add_argument("--law", choices=("improved", "paper", "none"), default="improved",
+                        help="swarm: coordination law (default improved)")
+    parser.add_argument("--no-fusion", action="store_true",
+                        help="swarm: guide on the own estimate only")
+    parser.add_argument("--kill-broker", type=_span, default=None, metavar="T1:T2",
+                        help="swarm: kill the broker at T1 and restart it at T2 (simulated s)")
+    parser.add_argument("--drop-uav", type=_drop, default=None, metavar="SYSID@T",
+                        help="swarm: stop that companion at T (simulated s)")
+
+
+def main(args: argparse.Namespace) -> int:
+    from companion.adapters.mqtt.broker import BrokerUnavailableError, MosquittoBroker
+
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    cfg = SwarmRunConfig(uavs=args.uavs, duration_s=args.duration, seed=args.seed,
+                         speedup=args.speedup or 10.0, personality=args.personality, law=args.law,
+                         fuse_estimates=not args.no_fusion, kill_broker=args.kill_broker,
+                         drop_uav=args.drop_uav)
+    try:
+        with MosquittoBroker(broker_users(cfg.uavs)) as broker:
+            run = asyncio.run(fly_swarm(cfg, broker))
+    except BrokerUnavailableError as exc:
+        print(f"companion demo --uavs {cfg.uavs}: {exc}")
+        return 1
+    m = metrics(run)
+    text = phase_table(run, m)
+    print(text)
+    (out / "summary.md").write_text(text)
+    plot(run, out / "demo.png", f"paper-5.4, {cfg.uavs} companions over MQTT ({cfg.law})")
+    blob = json.dumps(m, indent=2, default=str)
+    (out / "demo.json").write_text(blob)
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(blob)
+    print(f"wrote {out / 'summary.md'}, {out / 'demo.json'}, {out / 'demo.png'}")
+    return 0
