@@ -29,7 +29,11 @@ from typing import Any, Literal
 import numpy as np
 
 from companion.adapters.mavlink.commands import CommandSender
-from companion.adapters.mavlink.connection import LinkStats, MavlinkLink
+from companion.adapters.mavlink.connection import (
+    LinkStats,
+    MavlinkLink,
+    signing_key_from_passphrase,
+)
 from companion.adapters.mavlink.detections import DetectionDecoder, Rejected
 from companion.adapters.mavlink.modes import Personality
 from companion.adapters.mavlink.tracker import VehicleTracker
@@ -566,7 +570,10 @@ class TrackingService:
         v = self.settings.vehicle
         async with MavlinkLink(v.connection, v.sysid, v.compid, self.on_message,
                                self.on_raw, on_batch_start=self.on_batch_start,
-                               on_batch_end=self.on_batch_end) as link:
+                               on_batch_end=self.on_batch_end,
+                               signing_key=signing_key_from_passphrase(v.signing_passphrase)
+                               if v.signing_passphrase else None,
+                               signing_link_id=v.signing_link_id) as link:
             self.link = link
             self.link_stats = link.stats
             self._send_fn = link.send

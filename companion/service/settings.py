@@ -71,6 +71,11 @@ class VehicleSettings:
                                         "rate of the companion's own heartbeat")
     telemetry_rate_hz: float = _setting(10.0, "Hz", _in(1.0, 50.0), "must be in (1, 50] Hz",
                                         "rate requested for GLOBAL_POSITION_INT and ATTITUDE")
+    signing_passphrase: str = _setting("", "", None, "",
+                                       "MAVLink 2 signing: the passphrase the autopilot's key "
+                                       "was set up with (SHA-256, as MAVProxy/QGC); empty: off")
+    signing_link_id: int = _setting(0, "", _in(0, 255, lo_open=False), "must be in 0..255",
+                                    "MAVLink 2 signing link id of this companion's link")
 
 
 @dataclass(frozen=True, slots=True)

@@ -176,3 +176,41 @@ async def test_serial_link_over_a_pty() -> None:
     os.close(slave)
     assert [m.get_type() for m in got] == ["HEARTBEAT"]
     assert mavlink.MAVLink(None, 1, 1).parse_buffer(data)[0].get_srcComponent() == 191
+
+
+async def test_signed_link_signs_and_refuses_unsigned_frames() -> None:
+    from companion.adapters.mavlink.connection import signing_key_from_passphrase
+
+    key = signing_key_from_passphrase("correct horse")
+    got: list[Any] = []
+    link = MavlinkLink("udpin://127.0.0.1:0", 1, 191, got.append, signing_key=key)
+    await link.open()
+    port = link.local_address[1] if link.local_address else 0
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    signed = mavlink.MAVLink(None, 1, 1)
+    signed.signing.secret_key = key
+    signed.signing.sign_outgoing = True
+    signed.signing.timestamp = 10**12
+    unsigned = mavlink.MAVLink(None, 1, 1)
+    forged = mavlink.MAVLink(None, 1, 1)
+    forged.signing.secret_key = signing_key_from_passphrase("wrong")
+    forged.signing.sign_outgoing = True
+    forged.signing.timestamp = 10**12 + 5
+    for mav in (unsigned, forged, signed):
+        sock.sendto(_heartbeat().pack(mav), ("127.0.0.1", port))
+    for _ in range(100):
+        if got:
+            break
+        await asyncio.sleep(0.01)
+    await asyncio.sleep(0.02)
+    assert len(got) == 1 and link.stats.rx_errors == 2  # only the signed one
+    assert link.send(_heartbeat())
+    sock.settimeout(2.0)
+    data = sock.recv(1024)
+    rx = mavlink.MAVLink(None, 1, 1)
+    rx.signing.secret_key = key
+    (msg,) = rx.parse_buffer(data) or ()
+    assert msg.get_signed() and msg.get_srcComponent() == 191
+    sock.close()
+    link.close()

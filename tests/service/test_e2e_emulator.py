@@ -270,3 +270,19 @@ async def test_px4_body_rate_setpoints_fly_the_orbit(offline: tuple[float, float
     # One 150 s flight (measured 7-19 m RMS over runs: accelerated time is not
     # deterministic): the claim is that the rate path flies the orbit at all.
     assert rms <= 2.0 * offline[0] + 1.0 and worst <= 2.0 * offline[1] + 5.0
+
+
+async def test_signed_link_with_the_emulator() -> None:
+    from companion.adapters.mavlink.connection import signing_key_from_passphrase
+
+    flight = Flight("ardupilot", speedup=30.0, vehicle={"signing_passphrase": "tracking"})
+    flight.cfg = replace(flight.cfg, signing_key=signing_key_from_passphrase("tracking"))
+    svc, _ = await flight.fly(20.0)
+    assert flight.final_mode == "GUIDED" and svc.stats.commands_sent > 200
+    assert flight.emu_stats.set_attitude_target_used[1] == svc.stats.commands_sent
+    # Without the key the autopilot refuses everything: no mode change, nothing flown.
+    unsigned = Flight("ardupilot", speedup=30.0)
+    unsigned.cfg = replace(unsigned.cfg, signing_key=signing_key_from_passphrase("tracking"))
+    await unsigned.fly(20.0)
+    assert unsigned.final_mode == "LOITER"
+    assert unsigned.emu_stats.set_attitude_target_used[1] == 0

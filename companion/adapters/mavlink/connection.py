@@ -13,13 +13,16 @@ Connection strings follow MAVSDK's spelling:
 Only pymavlink's codec is used (its ``mavutil`` connections block): one
 ``MAVLink`` object for what this node sends (its sysid/compid and sequence
 numbers) and one parser per remote peer, with ``robust_parsing`` so garbage is
-counted and skipped instead of raising.
+counted and skipped instead of raising. With a signing key (MAVLink 2 signing,
+as ArduPilot and PX4 do it) everything sent is signed and unsigned or wrongly
+signed frames are refused (RADIO_STATUS excepted) and counted as errors.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import hashlib
 import os
 import re
 import socket
@@ -126,6 +129,40 @@ def new_codec(sysid: int, compid: int) -> Any:
     return mav
 
 
+SIGNING_EPOCH_S = 1_420_070_400.0  # 2015-01-01T00:00:00Z, MAVLink 2 signing's time origin
+UNSIGNED_ALLOWED = frozenset({mavlink.MAVLINK_MSG_ID_RADIO_STATUS})  # as the firmwares allow
+
+
+def signing_key_from_passphrase(passphrase: str) -> bytes:
+    """The 32-byte key MAVProxy's ``signing setup`` and QGC derive: SHA-256 of the text."""
+    return hashlib.sha256(passphrase.encode("utf-8")).digest()
+
+
+def _sign(mav: Any, key: bytes, link_id: int, outgoing: bool) -> None:
+    """MAVLink 2 signing on one codec: sign what it packs, or verify what it parses
+    (unsigned frames refused except RADIO_STATUS)."""
+    mav.signing.secret_key = key
+    mav.signing.link_id = link_id
+    if outgoing:
+        mav.signing.sign_outgoing = True
+        # 10 us units since 2015 from the wall clock: later than any earlier session's.
+        mav.signing.timestamp = int((time.time() - SIGNING_EPOCH_S) * 1e5)
+    else:
+        mav.signing.allow_unsigned_callback = lambda _mav, msg_id: msg_id in UNSIGNED_ALLOWED
+        check = mav.check_signature
+
+        def signature_first(msgbuf: bytearray, src_system: int, src_component: int) -> bool:
+            # pymavlink 2.4.50 records a stream's timestamp before it compares the
+            # signature, so one forged frame with a late timestamp would make every
+            # genuine frame after it "old": compare the signature first.
+            digest = hashlib.sha256(key + bytes(msgbuf[:-6])).digest()[:6]
+            if digest != bytes(msgbuf[-6:]):
+                return False
+            return bool(check(msgbuf, src_system, src_component))
+
+        mav.check_signature = signature_first
+
+
 class MavlinkLink:
     """One MAVLink link over UDP, TCP or serial, as an async context manager.
 
@@ -137,7 +174,8 @@ class MavlinkLink:
     def __init__(self, spec: ConnectionSpec | str, sysid: int, compid: int,
                  on_message: MessageHandler, on_raw: RawHandler | None = None,
                  on_batch_start: Callable[[], None] | None = None,
-                 on_batch_end: Callable[[], None] | None = None) -> None:
+                 on_batch_end: Callable[[], None] | None = None,
+                 signing_key: bytes | None = None, signing_link_id: int = 0) -> None:
         self.spec = parse_connection_string(spec) if isinstance(spec, str) else spec
         self.sysid = sysid
         self.compid = compid
@@ -147,7 +185,13 @@ class MavlinkLink:
         self.on_batch_start = on_batch_start
         self.on_batch_end = on_batch_end
         self.stats = LinkStats()
+        if signing_key is not None and len(signing_key) != 32:
+            raise ValueError("the MAVLink signing key must be 32 bytes")
+        self.signing_key = signing_key
+        self.signing_link_id = signing_link_id
         self._tx = new_codec(sysid, compid)
+        if signing_key is not None:
+            _sign(self._tx, signing_key, signing_link_id, outgoing=True)
         self._parsers: dict[object, Any] = {}
         self._udp: socket.socket | None = None
         self._stream: asyncio.Transport | None = None
@@ -217,6 +261,8 @@ class MavlinkLink:
         parser = self._parsers.get(peer)
         if parser is None:
             parser = self._parsers[peer] = new_codec(self.sysid, self.compid)
+            if self.signing_key is not None:
+                _sign(parser, self.signing_key, self.signing_link_id, outgoing=False)
             self.stats.peers.add(peer)  # type: ignore[arg-type]
         self.stats.rx_bytes += len(data)
         errors_before = parser.total_receive_errors
@@ -225,7 +271,9 @@ class MavlinkLink:
         except Exception:  # a codec bug must not take the link down
             self.stats.rx_errors += 1
             return
-        self.stats.rx_errors += parser.total_receive_errors - errors_before
+        # A bad frame shows up as a BAD_DATA message, a receive-error count, or both.
+        bad = sum(1 for m in msgs if m.get_type() == "BAD_DATA")
+        self.stats.rx_errors += max(bad, parser.total_receive_errors - errors_before)
         if datagram and parser.buf_len() > 0:
             self.stats.rx_errors += 1
             parser.buf = bytearray()
@@ -233,7 +281,6 @@ class MavlinkLink:
             parser.expected_length = mavlink.HEADER_LEN_V1 + 2
         for msg in msgs:
             if msg.get_type() == "BAD_DATA":
-                self.stats.rx_errors += 1
                 continue
             if (self.spec.scheme == "udpin" and msg.get_srcSystem() == self.sysid
                     and isinstance(peer, tuple)):
