@@ -77,7 +77,7 @@ class Estimator(Protocol[S]):
 
     def initialise(self, detection: Detection, *, speed_m_s: float = 0.0,
                    heading_rad: float = 0.0, speed_sigma_m_s: float = 10.0,
-                   heading_sigma_rad: float = math.pi / 2,
+                   heading_sigma_rad: float = 1.0,
                    turn_rate_rad_s: float = 0.0,
                    turn_rate_sigma_rad_s: float = 0.05) -> S: ...
 
@@ -135,6 +135,15 @@ def detection_prior(detection: Detection, *, speed_m_s: float, heading_rad: floa
     Position: the detection converted from polar, covariance ``J R J^T`` with
     ``J = d(n, e)/d(r, phi)`` (first-order; the detection must not be at
     overflight). Heading and speed: the given prior, independent of position.
+
+    The defaults of ``initialise`` (speed 0 +- 10 m/s, heading 0 +- 1 rad) say
+    "velocity unknown" as well as a polar state can. Keep ``heading_sigma_rad``
+    well below pi / 2: the cubature points sit at +- sqrt(n) sigma, so at pi / 2
+    a 4-state filter's two heading points coincide at +-pi and it loses the
+    heading axis (it then settles on the reversed track). Even at 1 rad, a
+    zero-speed prior whose heading is about 90 deg off the true course can
+    settle on a wrong track. A velocity prior from a window of detections is
+    the robust start; the defaults are the fallback.
     """
     r, phi = detection.range_m, detection.bearing_rad
     c, s = math.cos(phi), math.sin(phi)

@@ -208,7 +208,7 @@ class CubatureKalmanFilter:
 
     def initialise(self, detection: Detection, *, speed_m_s: float = 0.0,
                    heading_rad: float = 0.0, speed_sigma_m_s: float = 10.0,
-                   heading_sigma_rad: float = math.pi / 2, turn_rate_rad_s: float = 0.0,
+                   heading_sigma_rad: float = 1.0, turn_rate_rad_s: float = 0.0,
                    turn_rate_sigma_rad_s: float = 0.05) -> CKFState:
         """State from a first detection (:func:`detection_prior`); turn-rate prior if modelled."""
         check_initial(detection, self.config.min_range_m, speed_m_s=speed_m_s,

@@ -95,7 +95,7 @@ class IMM:
 
     def initialise(self, detection: Detection, *, speed_m_s: float = 0.0,
                    heading_rad: float = 0.0, speed_sigma_m_s: float = 10.0,
-                   heading_sigma_rad: float = math.pi / 2, turn_rate_rad_s: float = 0.0,
+                   heading_sigma_rad: float = 1.0, turn_rate_rad_s: float = 0.0,
                    turn_rate_sigma_rad_s: float = 0.05) -> IMMState:
         """Both modes from :func:`detection_prior`; mode probabilities at the chain's
         stationary distribution; CV mode's turn rate pinned at zero."""

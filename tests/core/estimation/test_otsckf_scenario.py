@@ -120,3 +120,21 @@ def test_square_root_otsckf_equals_the_covariance_form_recursion() -> None:
     # The factor is triangular and reproduces Pbar.
     assert np.allclose(np.triu(a.Sbar, 1), 0.0)
     assert np.allclose(a.Sbar @ a.Sbar.T, b.Pbar, rtol=1e-8, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["otsckf", "ckf_aug", "ckf_cv", "imm"])
+def test_default_prior_acquires_a_target_45_deg_off_its_heading(name: str) -> None:
+    """No velocity information at all (speed 0 +- 10 m/s, heading 0 +- 1 rad) against
+    the paper's target at 45 deg: every filter acquires it within 30 s."""
+    est = make_estimator(name)
+    data = orbit_detections(seed=8, duration_s=60.0)
+    state = est.initialise(data[0][1])
+    sq = []
+    for truth, det in data[1:]:
+        res = est.update(state, det)
+        state = res.state if res.accepted else est.predict(state, det.t_s)
+        e = est.estimate(state)
+        if truth.t_s >= 30.0:
+            sq.append((e.north_m - truth.north_m) ** 2 + (e.east_m - truth.east_m) ** 2)
+            assert abs(math.remainder(e.heading_rad - truth.heading_rad, 2 * math.pi)) < 0.5
+    assert math.sqrt(float(np.mean(sq))) < 6.0
