@@ -22,11 +22,14 @@ Inside the circle (d < 0) eq. 21 has no distance stiffness on the tangent
 constant of about ``eps k R / V`` (80 s at R = 200 m, V = 25 m/s, eps k = 10),
 against the stiff ``(2k + 1) (V/R)^2`` outside. Measured consequences: slow
 recovery from inside, and an inward bias when the target estimate is noisy
-(the kink at d = 0 rectifies the noise). ``inside="symmetric"`` mirrors the
-outside term, ``+2 k (V/R)^2 d (1 - sin chi)`` (zero when flying straight out,
-as the outside one is zero flying straight in; continuous at d = 0). It is this
-project's variant, not the paper's, and the paper's Lyapunov proof does not
-cover it: it is an option, measured, with the paper's law the default.
+(the kink at d = 0 rectifies the noise). ``inside="symmetric"`` adds the
+mirror of the outside term over the forward half,
+``+2 k (V/R)^2 d (1 - sin chi) max(cos chi, 0)`` (zero flying straight out, as
+the outside one is zero flying straight in; zero for |chi| >= pi/2, where the
+paper's law turns the UAV round; continuous in d and chi), which gives the
+inside the outside's stiffness (2k + 1)(V/R)^2. It is this project's variant,
+not the paper's, and the paper's Lyapunov proof does not cover it: an option,
+measured, with the paper's law the default.
 
 Guards (all documented limits of the geometry, not tuning):
 - r -> 0: the bearing from the target is undefined and R/r diverges; r is
@@ -116,9 +119,9 @@ def iclgl_accel_cw(speed_m_s: float, chi_rad: float, range_m: float, radius_m: f
                    eps: float, k: float, inside: InsideBranch = "paper") -> float:
     """Eq. 21 for a clockwise orbit: lateral acceleration (m/s^2) from (V, chi, r).
 
-    ``inside="symmetric"`` replaces the d < 0 distance term ``-k (V/R)^2 d sin chi``
-    by the mirror of the d >= 0 one, ``2 k (V/R)^2 d (1 - sin chi)`` (not the
-    paper's; see the module docstring).
+    ``inside="symmetric"`` adds to the d < 0 branch the mirror of the d >= 0
+    distance term over the forward half, ``2 k (V/R)^2 d (1 - sin chi) max(cos chi, 0)``
+    (not the paper's; see the module docstring).
     """
     d = range_m - radius_m
     v_over_r = speed_m_s / radius_m
@@ -127,10 +130,15 @@ def iclgl_accel_cw(speed_m_s: float, chi_rad: float, range_m: float, radius_m: f
     s = math.sin(chi_rad)
     if d >= 0.0:
         return speed_m_s * v_over_r * (1.0 + eps * k * s) + 2.0 * k * v_over_r_sq * d * (1.0 + s)
-    centre = speed_m_s * v_over_r * (1.0 + eps * k * (radius_m / range_m) * s)
+    paper = speed_m_s * v_over_r * (1.0 + eps * k * (radius_m / range_m) * s) \
+        - k * v_over_r_sq * d * s
     if inside == "symmetric":
-        return centre + 2.0 * k * v_over_r_sq * d * (1.0 - s)
-    return centre - k * v_over_r_sq * d * s
+        # Only over the forward half (|chi| < pi/2, going the right way round):
+        # flying the wrong way the paper's law is left alone, so its escape from
+        # |chi| > pi/2 (Lemma 1) is untouched; a mirrored term acting there too
+        # was measured to lock a UAV into a tight wrong-way circle near the target.
+        return paper + 2.0 * k * v_over_r_sq * d * (1.0 - s) * max(math.cos(chi_rad), 0.0)
+    return paper
 
 
 def iclgl(own: OwnKinematics, target: TargetKinematics, wind_ne_m_s: tuple[float, float],
