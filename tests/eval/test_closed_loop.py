@@ -7,7 +7,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from companion.core.guidance import IclglGains, L1LoiterGains, LvfgGains
@@ -157,10 +157,12 @@ def test_property_converges_from_any_start_outside_either_direction(
     assert (lam[-1] - lam[0]) * (1.0 if direction == "cw" else -1.0) > 0.0
 
 
-@settings(max_examples=8)
-@given(st.floats(10.0, 180.0), _angle, _angle, st.sampled_from(["cw", "ccw"]))
+@settings(max_examples=25)
+@given(st.floats(1.0, 199.0), _angle, _angle, st.sampled_from(["cw", "ccw"]))
+@example(54.0, -2.625, 1.875, "cw")
 def test_property_symmetric_branch_converges_from_inside(r0: float, bearing: float,
                                                          heading: float, direction: str) -> None:
+    # The @example is the wrong-way lock-up an earlier (ungated) variant had.
     cfg = ClosedLoopConfig(law="iclgl_sym", target=static_target(0.0, 0.0), duration_s=100.0,
                            own_north_m=r0 * math.cos(bearing), own_east_m=r0 * math.sin(bearing),
                            own_heading_rad=heading,
