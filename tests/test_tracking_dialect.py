@@ -9,7 +9,8 @@ def test_target_relative_round_trips_through_the_codec() -> None:
     rx.robust_parsing = True
     msg = mavlink.MAVLink_target_relative_message(
         123_456_789, 1, mavlink.TARGET_OBS_FRAME_LOCAL_OFFSET_NED, 300.0, -400.0, 1000.0,
-        [20.0, 0.01, 0.0], 0.0, [1, 0, 0, 0], [0, 0, 0, 0], mavlink.LANDING_TARGET_TYPE_VISION_OTHER,
+        [20.0, 0.01, 0.0], 0.0, [1, 0, 0, 0], [0, 0, 0, 0],
+        mavlink.LANDING_TARGET_TYPE_VISION_OTHER,
     )
     frame = msg.pack(tx)
     assert frame[0] == 0xFD  # MAVLink 2
