@@ -13,8 +13,11 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
 	touch $(STAMP)
 
-demo: $(STAMP)
+# The single-UAV demo, then the swarm demo (three companions over a Mosquitto that
+# the demo starts itself on a free loopback port; system-deps installs mosquitto).
+demo: $(STAMP) system-deps
 	$(BIN)/companion demo --out out/demo
+	$(BIN)/companion demo --uavs 3 --out out/demo-swarm
 
 test: $(STAMP) system-deps
 	$(BIN)/python -m pytest -q
