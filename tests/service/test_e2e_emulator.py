@@ -128,18 +128,21 @@ async def test_paper_5_3_over_udp_close_to_the_offline_evaluation(
 
 
 async def test_pilot_switches_to_loiter_mid_run() -> None:
-    # The emulator's side, in one order of events: every heartbeat it sends and every
-    # SET_ATTITUDE_TARGET it handles (instrumented here, the emulator is not changed).
+    # One order of events in this single-threaded process: every heartbeat the
+    # autopilot sends, every SET_ATTITUDE_TARGET the service sends and every one the
+    # autopilot handles (instrumented here; neither side's code is changed).
     order: list[tuple[str, int]] = []
 
     async def pilot(emu: Any, svc: TrackingService) -> None:
+        await emu.clock.sleep(1.0)  # the service has opened its link (commands from ~4 s)
         vehicle = emu.vehicles[1]
         handle, link = vehicle.sim.handle, vehicle.links[0]
         broadcast = link.broadcast
+        send = svc._send_fn
 
         def seen_by_autopilot(msg: Any, t_s: float) -> Any:
             if msg.get_type() == "SET_ATTITUDE_TARGET":
-                order.append(("command", 0))
+                order.append(("handled", 0))
             return handle(msg, t_s)
 
         def sent_by_autopilot(outgoing: Any) -> None:
@@ -149,28 +152,37 @@ async def test_pilot_switches_to_loiter_mid_run() -> None:
                     order.append(("heartbeat", int(msg.custom_mode)))
             broadcast(outgoing)
 
+        def sent_by_service(msg: Any) -> bool:
+            if msg.get_type() == "SET_ATTITUDE_TARGET":
+                order.append(("sent", 0))
+            assert send is not None
+            return send(msg)
+
         vehicle.sim.handle = seen_by_autopilot
         link.broadcast = sent_by_autopilot
-        await emu.clock.sleep(60.0)
+        svc._send_fn = sent_by_service
+        await emu.clock.sleep(59.0)
         vehicle.set_mode("LOITER")
 
     flight = Flight("ardupilot", speedup=30.0)
     svc, _ = await flight.fly(90.0, pilot)
-    # The vehicle starts in LOITER: the one that counts follows the GUIDED ones.
-    first_loiter = order.index(("heartbeat", 12), order.index(("heartbeat", 15)))
-    after = sum(1 for kind, _ in order[first_loiter:] if kind == "command")
-    before = sum(1 for kind, _ in order[:first_loiter] if kind == "command")
-    print(f"LOITER: {before} commands handled by the autopilot before its first LOITER "
-          f"heartbeat, {after} after")
-    assert before > 1000 and after == 0
-    # The tick the LOITER heartbeat triggered: what had been sent up to then.
-    t_seen, _, sent_then = next(x for x in flight.ticks if x[1] == "override")
-    assert 60.0 <= t_seen <= 61.1  # heartbeats are 1 Hz
-    assert sent_then > 1000
-    # Counted at the emulator: nothing arrived that was sent after that heartbeat.
-    assert flight.emu_stats.set_attitude_target[1] == sent_then == svc.stats.commands_sent
+    # The vehicle starts in LOITER: the heartbeat that counts follows the GUIDED ones.
+    first = order.index(("heartbeat", 12), order.index(("heartbeat", 15)))
+    sent_before = sum(1 for k, _ in order[:first] if k == "sent")
+    sent_after = sum(1 for k, _ in order[first:] if k == "sent")
+    handled_before = sum(1 for k, _ in order[:first] if k == "handled")
+    handled_after = sum(1 for k, _ in order[first:] if k == "handled")
+    print(f"LOITER: the service sent {sent_before} commands before the autopilot's first LOITER "
+          f"heartbeat and {sent_after} after; the autopilot handled {handled_after} after it "
+          f"(sent before it, in flight)")
+    assert sent_before > 1000 and sent_after == 0
+    # What the autopilot handled after its heartbeat had been sent before it (in flight).
+    assert handled_after == sent_before - handled_before <= 1
+    assert flight.emu_stats.set_attitude_target[1] == svc.stats.commands_sent == sent_before
     assert flight.final_mode == "LOITER"  # and the service never switched it back
     assert svc.stats.mode_requests == 1  # the single auto-engage at start
+    t_seen = next(t for t, st, _ in flight.ticks if st == "override")
+    assert 60.0 <= t_seen <= 61.1  # heartbeats are 1 Hz
 
 
 async def test_detections_stop_coast_then_reposition() -> None:
