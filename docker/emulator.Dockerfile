@@ -1,0 +1,21 @@
+# The MAVLink emulator (sim_bridge): vehicles, ground target, target sensor.
+# Build from the repository root:  docker build -f docker/emulator.Dockerfile -t sim-bridge .
+FROM python:3.11-slim
+
+ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1 \
+    PIP_DISABLE_PIP_VERSION_CHECK=1
+
+WORKDIR /opt/sim-bridge
+COPY pyproject.toml README.md ./
+COPY companion ./companion
+COPY sim_bridge ./sim_bridge
+COPY tracking_dialect ./tracking_dialect
+RUN pip install . && sim-bridge --help >/dev/null
+
+RUN useradd --system --uid 10002 simbridge
+USER simbridge
+
+# Vehicle i (MAVLink system i) listens on UDP 14550 + i - 1.
+EXPOSE 14550-14557/udp
+ENTRYPOINT ["sim-bridge"]
+CMD ["--scenario", "paper-5.4", "--vehicles", "3", "--listen", "udpin://0.0.0.0:14550"]
