@@ -30,6 +30,7 @@ from tracking_dialect import mavlink
 RADIUS_M = 200.0
 SPEEDUP = 30.0
 SEED = 1  # fixed before any run was looked at
+FLIGHT_S = 200.0  # simulated seconds of the paper-5.3 flights
 
 
 def _after_capture(t_s: np.ndarray, range_m: np.ndarray) -> tuple[float, float]:
@@ -102,7 +103,7 @@ def _free_udp_port() -> int:
 def offline() -> tuple[float, float]:
     """The offline evaluation of the same scenario and seed (no MAVLink, the same core)."""
     case = scenario_cases("paper-5.3", Options(estimator="otsckf"))[0].config
-    r = run(replace(case, seed=SEED, duration_s=250.0))
+    r = run(replace(case, seed=SEED, duration_s=FLIGHT_S))
     return _after_capture(r.t_s, r.range_m)
 
 
@@ -110,7 +111,7 @@ def offline() -> tuple[float, float]:
 async def test_paper_5_3_over_udp_close_to_the_offline_evaluation(
         personality: str, offline: tuple[float, float]) -> None:
     flight = Flight(personality)
-    svc, _ = await flight.fly(250.0)
+    svc, _ = await flight.fly(FLIGHT_S)
     rms, worst = flight.radial()
     print(f"e2e {personality}: after capture RMS {rms:.2f} m, max {worst:.2f} m; offline "
           f"RMS {offline[0]:.2f} m, max {offline[1]:.2f} m; commands {svc.stats.commands_sent}, "
