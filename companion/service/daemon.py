@@ -113,6 +113,10 @@ async def run_service(settings: Settings, duration_s: float | None = None,
 def main(args: argparse.Namespace) -> int:
     try:
         settings = build_settings(args)
+        if settings.swarm.enabled:
+            from companion.service.swarm import read_password
+
+            read_password(settings)  # an unreadable password file stops us here
     except SettingsError as exc:
         print(f"companion run: {exc}", file=sys.stderr)
         return 2
@@ -121,6 +125,8 @@ def main(args: argparse.Namespace) -> int:
         from dataclasses import asdict
         for section, values in asdict(settings).items():
             for key, value in values.items():
+                if (section, key) == ("swarm", "password") and value:
+                    value = "***"  # never echo a secret
                 print(f"{section}.{key} = {value!r}")
         return 0
     return asyncio.run(run_service(settings, args.duration, args.wait_for_link))
