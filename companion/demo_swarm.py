@@ -11,13 +11,14 @@ process on the emulator's accelerated simulated clock. Each companion's clock
 is that clock shifted by its own offset (:class:`OffsetClock`), so every stamp
 on the wire is on its sender's clock and the receivers must map it.
 
-Scripted faults (``--kill-broker T1:T2``, ``--drop-uav I@T``) exercise what
+Scripted faults (``--kill-broker T1:T2``, ``--drop-uav SYSID@T``) exercise what
 real networks do. Metrics are taken on the emulator's truth, as ``companion
 eval coordination`` defines them: ring phase error (gap between phase-adjacent
 UAVs minus 2 pi / N_alive, true phases around the true target), settled from
-when the largest stays within 10 deg, radial error RMS per UAV over the same
-window; the fused estimate's and the own-only estimate's position RMSE (the
-fused one guided, the own-only one is kept beside it on the same run).
+when the largest stays within 10 deg (the second half of the run before any
+fault when it never does), radial error RMS per UAV over the same window; the
+fused estimate's and the own-only estimate's position RMSE (the fused one
+guided, the own-only one is kept beside it on the same run).
 """
 
 from __future__ import annotations
@@ -239,6 +240,8 @@ def metrics(run: SwarmRun) -> dict[str, Any]:
     window = np.zeros(n_s, dtype=bool)
     if settle is not None:
         window[settle:stop] = True
+    else:  # never settled: the second half before any fault, as `companion eval` does
+        window[min(n_s // 2, stop):stop] = True
     recover = None
     if run.events:
         # After the faults: the time to be back within the band (re-spacing, reconnection).

@@ -234,3 +234,18 @@ def test_mqtt_detections_become_estimator_detections() -> None:
     link._detection(det(501.0, 100.0, 0.0, uav="uav2"), 11.0)  # another aircraft's sensor
     assert len(dets) == 2
     assert link.stats.detections_rejected == {"out_of_order": 1, "stale": 1, "too_close": 1}
+
+
+def test_daemon_refuses_an_unreadable_password_file_and_masks_the_password(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from companion.cli import main
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text(f'[swarm]\nenabled = true\npassword_file = "{tmp_path / "missing"}"\n')
+    assert main(["run", "--config", str(bad)]) == 2
+    assert "swarm.password_file" in capsys.readouterr().err
+    ok = tmp_path / "ok.toml"
+    ok.write_text('[swarm]\nenabled = true\npassword = "hunter2"\n')
+    assert main(["run", "--config", str(ok), "--check"]) == 0
+    out = capsys.readouterr().out
+    assert "swarm.password = '***'" in out and "hunter2" not in out
