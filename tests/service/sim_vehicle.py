@@ -52,6 +52,7 @@ class SimVehicle:
     detections: bool = True
     t_s: float = 0.0
     telemetry_every: int = 5  # physics steps between GLOBAL_POSITION_INT/ATTITUDE (10 Hz)
+    nan_roll: bool = False  # a broken AHRS: ATTITUDE.roll = NaN
 
     def __post_init__(self) -> None:
         ap = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA if self.personality == "ardupilot" \
@@ -134,8 +135,9 @@ class SimVehicle:
                 round(alt * 1000), round(self.ac.alt_m * 1000),
                 round(self.ac.vel_north_m_s * 100), round(self.ac.vel_east_m_s * 100), 0,
                 round(math.degrees(self.ac.course_rad) % 360 * 100)).pack(self.tx_ap))
+            roll = math.nan if self.nan_roll else self.ac.bank_rad
             out.append(mavlink.MAVLink_attitude_message(
-                tb, self.ac.bank_rad, 0.0, self.ac.heading_rad, 0, 0, 0).pack(self.tx_ap))
+                tb, roll, 0.0, self.ac.heading_rad, 0, 0, 0).pack(self.tx_ap))
         if n % 25 == 0:
             out.append(mavlink.MAVLink_vfr_hud_message(
                 self.ac.airspeed_m_s, self.ac.groundspeed_m_s,

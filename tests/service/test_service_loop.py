@@ -193,6 +193,24 @@ async def test_non_finite_guidance_output_sends_nothing() -> None:
     assert service.stats.commands_sent == service.stats.ticks - 200 - _no_estimate_ticks(service)
 
 
+async def test_non_finite_telemetry_sends_nothing_until_it_is_finite_again() -> None:
+    v = SimVehicle("ardupilot", seed=8)
+
+    def events(veh: SimVehicle, svc: TrackingService) -> list[tuple[float, Any]]:
+        def bad() -> None:
+            veh.nan_roll = True
+
+        def good() -> None:
+            veh.nan_roll = False
+        return [(30.0, bad), (33.0, good)]
+
+    service, _ = await _fly(v, _settings(), 40.0, world_events=events)
+    att_t = np.array([r.t_s for r in v.attitude_targets()])
+    assert not np.any((att_t > 30.1) & (att_t < 32.9))  # nothing while roll was NaN
+    assert np.any(att_t > 33.2)  # and again once it was finite
+    assert service.stats.non_finite >= 20 * 2.5
+
+
 def _no_estimate_ticks(service: TrackingService) -> int:
     return service.stats.ticks - service.stats.commands_sent - service.stats.non_finite
 

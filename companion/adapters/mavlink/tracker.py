@@ -78,6 +78,7 @@ class VehicleTracker:
         self.yaw_rad = math.nan
         self.attitude_t_s = math.nan
         self.airspeed_m_s = math.nan
+        self.vfr_seen = False
         self.home: tuple[float, float, float] | None = None  # lat_rad, lon_rad, alt_m
         self.params: dict[str, float] = {}
         self.acks: dict[int, tuple[int, float]] = {}  # command -> (result, t_s)
@@ -101,6 +102,7 @@ class VehicleTracker:
             self.attitude_t_s = t_s
         elif mtype == "VFR_HUD":
             self.airspeed_m_s = float(msg.airspeed)
+            self.vfr_seen = True
         elif mtype == "HOME_POSITION":
             self._home(msg)
         elif mtype == "PARAM_VALUE":
@@ -243,11 +245,14 @@ class VehicleTracker:
         yaw = self.yaw_rad
         if math.isfinite(yaw):
             yaw = math.remainder(yaw + omega * (t_s - self.attitude_t_s), 2.0 * math.pi)
-        airspeed = self.airspeed_m_s if math.isfinite(self.airspeed_m_s) else gs
+        # Before the first ATTITUDE / VFR_HUD: level and groundspeed; after, what they
+        # said, NaN included, so that a non-finite input reaches the supervisor.
+        airspeed = self.airspeed_m_s if self.vfr_seen else gs
+        roll = 0.0 if math.isnan(self.attitude_t_s) else self.roll_rad
         return VehicleState(
             t_s=t_s, north_m=north, east_m=east,
             alt_m=-(f.down_m + f.vel_down_m_s * dt), course_rad=course, groundspeed_m_s=gs,
-            airspeed_m_s=airspeed, roll_rad=self.roll_rad if math.isfinite(self.roll_rad) else 0.0,
+            airspeed_m_s=airspeed, roll_rad=roll,
             heading_rad=yaw, vel_north_m_s=vn, vel_east_m_s=ve, mode=self.mode,
             armed=self.armed,
         )
