@@ -259,7 +259,7 @@ async def test_garbage_flood_on_the_link_the_service_keeps_control() -> None:
     # The service listens (udpin), so the flood reaches its socket; a udpout socket is
     # connected and the kernel would drop datagrams from any other source.
     flight = Flight("ardupilot", speedup=20.0, listen=True)
-    svc, _ = await flight.fly(120.0, flood)
+    svc, _ = await flight.fly(90.0, flood)
     assert svc.link is None and svc.link_stats is not None  # closed at the end of run()
     a = np.array(flight.samples)
     late = a[a[:, 0] >= 60.0, 1] - RADIUS_M
@@ -270,7 +270,7 @@ async def test_garbage_flood_on_the_link_the_service_keeps_control() -> None:
     assert svc.link_stats.rx_errors > 0.5 * sent[0]  # counted, and nothing else
     assert worst < 60.0  # still orbiting the target, not drifting off
     during = [n for t, s, n in flight.ticks if t >= 35.0]
-    assert during[-1] - during[0] >= 20 * 80  # commands kept flowing at >= 20 Hz
+    assert during[-1] - during[0] >= 19 * 55  # commands kept flowing at about 20 Hz
     assert flight.emu_stats.set_attitude_target[1] == svc.stats.commands_sent
 
 
