@@ -299,3 +299,18 @@ async def test_signed_link_with_the_emulator() -> None:
     await unsigned.fly(20.0)
     assert unsigned.final_mode == "LOITER"
     assert unsigned.emu_stats.set_attitude_target_used[1] == 0
+
+
+async def test_tcp_link_as_to_sitl_port_5760() -> None:
+    cfg = EmulatorConfig(scenario="paper-5.3", speedup=30.0, seed=SEED,
+                         listen="tcpin://127.0.0.1:0")
+    async with Emulator(cfg) as emu:
+        host, port = emu.address(1)
+        svc = TrackingService(settings_from_dict({
+            "vehicle": {"connection": f"tcp://{host}:{port}"},
+            "engage": {"auto_engage": True}}), emu.clock)
+        await svc.run(20.0)
+        await emu.clock.sleep(0.2)
+        assert emu.vehicles[1].mode_name == "GUIDED"
+        assert svc.stats.commands_sent > 200
+        assert emu.stats.set_attitude_target_used[1] == svc.stats.commands_sent
