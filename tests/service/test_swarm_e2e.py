@@ -56,12 +56,12 @@ def _print(name: str, m: dict[str, object]) -> None:
 
 def test_three_companions_space_evenly_and_survivors_re_space_when_one_is_killed(
         broker: MosquittoBroker) -> None:
-    cfg = SwarmRunConfig(duration_s=220.0, seed=SEED, drop_uav=(2, 140.0))
+    cfg = SwarmRunConfig(duration_s=190.0, seed=SEED, drop_uav=(2, 120.0))
     run = asyncio.run(fly_swarm(cfg, broker))
     m = metrics(run)
     _print("drop", m)
     _common(m, run.services)
-    assert m["settled"] and m["settle_time_s"] is not None and m["settle_time_s"] < 140.0
+    assert m["settled"] and m["settle_time_s"] is not None and m["settle_time_s"] < 120.0
     assert m["phase_error_rms_deg"] is not None and m["phase_error_rms_deg"] <= 10.0
     for j, r in enumerate(m["radial_error_rms_m"]):
         assert r is not None and r <= 10.0, (j, r)
@@ -76,7 +76,7 @@ def test_three_companions_space_evenly_and_survivors_re_space_when_one_is_killed
 
 def test_broker_killed_mid_run_companions_fly_alone_reconnect_and_recover(
         broker: MosquittoBroker) -> None:
-    cfg = SwarmRunConfig(duration_s=200.0, seed=SEED, kill_broker=(90.0, 120.0))
+    cfg = SwarmRunConfig(duration_s=175.0, seed=SEED, kill_broker=(85.0, 110.0))
     run = asyncio.run(fly_swarm(cfg, broker))
     m = metrics(run)
     _print("broker", m)
