@@ -17,7 +17,7 @@ from companion.cli import main
 def test_swarm_demo_prints_the_phase_table_and_writes_json_and_plot(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "swarm"
-    rc = main(["demo", "--uavs", "3", "--out", str(out), "--duration", "90", "--seed", "2",
+    rc = main(["demo", "--uavs", "3", "--out", str(out), "--duration", "40", "--seed", "2",
                "--json", str(tmp_path / "s.json")])
     assert rc == 0
     text = capsys.readouterr().out
@@ -29,8 +29,10 @@ def test_swarm_demo_prints_the_phase_table_and_writes_json_and_plot(
                 "estimate_rmse_own_m", "estimate_rmse_fused_m"):
         assert key in m
     assert len(m["radial_error_rms_m"]) == 3
-    # 90 s is long enough to settle (about 60 s on paper-5.4); the figures are finite.
-    assert m["settled"] and math.isfinite(m["phase_error_rms_deg"])
+    # 40 s is too short to settle (about 60 s on paper-5.4: the end-to-end tests measure
+    # that); unsettled, the figures are taken over the second half, and are finite.
+    assert not m["settled"] and math.isfinite(m["phase_error_rms_deg"])
+    assert all(math.isfinite(r) for r in m["radial_error_rms_m"])
     assert all(c["non_finite"] == 0 and c["mqtt_connects"] >= 1 for c in m["companions"])
     assert (out / "demo.png").stat().st_size > 10_000
     assert (out / "summary.md").read_text() == text.split("wrote ")[0].rstrip("\n") + "\n"
