@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -59,7 +60,10 @@ from companion.core.fusion import fuse_all, predict_estimate
 from companion.core.geometry import GeodeticOrigin, wrap_angle
 from companion.core.timesync import StampMapper
 from companion.core.types import Detection, TargetEstimate, VehicleState
+from companion.service.logs import log_event
 from companion.service.settings import Settings, SettingsError
+
+LOG = logging.getLogger("companion.swarm")
 
 OriginFn = Callable[[], "GeodeticOrigin | None"]
 ObserverAt = Callable[[float], "tuple[float, float] | None"]
@@ -226,6 +230,7 @@ class SwarmLink:
         self.last_fused: TargetEstimate | None = None
         self.last_output: CoordinationOutput | None = None
         self._airspeed_sent: tuple[float, float] | None = None  # (t_s, m/s)
+        self._members: tuple[int, ...] | None = None
 
     # -- the network task ----------------------------------------------------------
     async def run(self) -> None:
@@ -349,6 +354,12 @@ class SwarmLink:
         if airspeed is not None and not math.isfinite(airspeed):
             airspeed = g.nominal_airspeed_m_s
         result = CoordinationOutput(extra, avoid, weight, airspeed, alive, ids)
+        if ids != self._members:
+            # Who we coordinate with: what an operator needs to see when the ring re-spaces.
+            log_event(LOG, "swarm_members", t_s=round(t_s, 3), uav=self.uav_id, law=self.law,
+                      peers=",".join(str(i) for i in ids) or "none",
+                      connected=self.bus.connected)
+            self._members = ids
         self.last_output = result
         return result
 
