@@ -287,6 +287,11 @@ class Settings:
                 "(the stability proof of the paper, Lemma 1)")
         _check_estimator(self.tracking.estimator)
         sw = self.swarm
+        if sw.enabled and sw.law == "improved" and self.vehicle.personality == "px4":
+            raise SettingsError(
+                "swarm.law = 'improved': refused for personality 'px4' because the law flies "
+                "airspeed (DO_CHANGE_SPEED) and PX4 in OFFBOARD attitude control takes thrust "
+                "from the set-point, not an airspeed; use 'paper' or 'none'")
         if sw.password and sw.password_file:
             raise SettingsError("swarm.password and swarm.password_file: set one, not both")
         if bool(sw.tls_cert_file) != bool(sw.tls_key_file):
