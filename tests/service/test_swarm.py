@@ -249,3 +249,13 @@ def test_daemon_refuses_an_unreadable_password_file_and_masks_the_password(
     assert main(["run", "--config", str(ok), "--check"]) == 0
     out = capsys.readouterr().out
     assert "swarm.password = '***'" in out and "hunter2" not in out
+
+
+def test_speed_law_refused_on_px4_offboard_attitude() -> None:
+    """PX4 OFFBOARD attitude set-points carry thrust: no airspeed channel for the speed law."""
+    with pytest.raises(SettingsError, match=r"swarm\.law = 'improved': refused for personality"):
+        settings_from_dict({"vehicle": {"personality": "px4"},
+                            "swarm": {"enabled": True, "law": "improved"}})
+    s = settings_from_dict({"vehicle": {"personality": "px4"},
+                            "swarm": {"enabled": True, "law": "paper"}})
+    assert s.swarm.law == "paper"
