@@ -9,9 +9,14 @@ sensor) plus a coordination law: ``paper`` (eqs. 35/37 on N, lateral),
 ``improved`` (ring consensus of the relative phase rate through airspeed) or
 ``none`` (ICLGL alone, for reference).
 
-Peer link: each UAV broadcasts its phase, phase rate and position at 10 Hz;
-each message to each peer is lost with probability ``--loss`` and delivered
-``--delay-s`` later (seeded). ``--drop-uav I@T``: UAV I stops flying and
+The improved law also flies ``predictive_avoidance`` on its guidance command
+(look-ahead on the peers' reported velocities; ``--no-peer-velocity`` leaves the
+velocities out of the reports, as a link without them would, and the reactive
+``separation_avoidance`` takes over).
+
+Peer link: each UAV broadcasts its phase, phase rate, position and ground
+velocity at 10 Hz; each message to each peer is lost with probability ``--loss``
+and delivered ``--delay-s`` later (seeded). ``--drop-uav I@T``: UAV I stops flying and
 talking at T; the others notice by the peer timeout.
 
 Metrics (true phases, i.e. bearings from the true target): ring phase error =
@@ -41,9 +46,10 @@ from companion.core.coordination import (
     improved_airspeed,
     paper_phase_accel,
     phase_rad,
+    predictive_avoidance,
     ring_phase_errors_rad,
-    separation_avoidance,
 )
+from companion.core.geometry import GRAVITY_M_S2
 from companion.core.guidance import (
     CommandLimits,
     IclglGains,
@@ -80,6 +86,7 @@ class CoordinationConfig:
     airframe: AirframeParams = field(default_factory=AirframeParams)
     target_speed_m_s: float = 8.0
     seed: int = 0
+    report_velocity: bool = True  # peers' reports carry their ground velocity
 
     def __post_init__(self) -> None:
         if self.law not in COORD_LAWS:
@@ -200,8 +207,10 @@ def run(cfg: CoordinationConfig) -> CoordinationResult:
                     .lateral_accel_m_s2
             elif cfg.law == "improved":
                 lim = cfg.limits.lateral_accel_limit_m_s2
-                avoid = separation_avoidance(ac.north_m, ac.east_m, ac.vel_north_m_s,
-                                             ac.vel_east_m_s, inbox[u.uav_id], t, cfg.gains, lim)
+                avoid = predictive_avoidance(u.uav_id, ac.north_m, ac.east_m,
+                                             ac.vel_north_m_s, ac.vel_east_m_s, a,
+                                             inbox[u.uav_id], t, cfg.gains, lim,
+                                             GRAVITY_M_S2 * math.tan(ac.bank_rad))
                 a = (1.0 - avoid.weight) * min(max(a, -lim), lim) + avoid.lateral_accel_m_s2
                 v_cmd = improved_airspeed(u.uav_id, ph, inbox[u.uav_id], t, cfg.gains,
                                           ac.north_m, ac.east_m,
@@ -214,7 +223,9 @@ def run(cfg: CoordinationConfig) -> CoordinationResult:
                 vrn = ac.vel_north_m_s - seen.vel_north_m_s
                 vre = ac.vel_east_m_s - seen.vel_east_m_s
                 rate = (dn * vre - de * vrn) / max(dn * dn + de * de, 1.0)
-                rep = PeerReport(u.uav_id, t, ph, rate, ac.north_m, ac.east_m)
+                vel = (ac.vel_north_m_s, ac.vel_east_m_s) if cfg.report_velocity \
+                    else (math.nan, math.nan)
+                rep = PeerReport(u.uav_id, t, ph, rate, ac.north_m, ac.east_m, *vel)
                 for rx in range(cfg.uavs):
                     if rx != u.uav_id and link_rng.random() >= cfg.loss:
                         in_flight.append((t + cfg.delay_s, rx, rep))
@@ -319,6 +330,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="UAV I (0-based) is lost at time T s")
     parser.add_argument("--min-separation", type=float, default=50.0,
                         help="separation guard of the improved law, m (default 50)")
+    parser.add_argument("--no-peer-velocity", action="store_true",
+                        help="peer reports without ground velocity (reactive avoidance only)")
     parser.add_argument("--k-phase", type=float, default=CoordinationGains().k_phase_1_s,
                         help="paper law gain k2 = k3 of eq. 35, 1/s (the paper gives none)")
     parser.add_argument("--k-speed", type=float, default=CoordinationGains().k_speed_1_s,
@@ -422,6 +435,7 @@ def main(args: argparse.Namespace) -> int:
     base = CoordinationConfig(
         uavs=args.uavs, duration_s=args.duration, estimator=args.estimator,
         delay_s=args.delay_s, loss=args.loss, drop=args.drop_uav,
+        report_velocity=not args.no_peer_velocity,
         gains=CoordinationGains(min_separation_m=args.min_separation, k_phase_1_s=args.k_phase,
                                 k_speed_1_s=args.k_speed))
     laws = COORD_LAWS if args.law == "all" else (args.law,)
@@ -432,6 +446,7 @@ def main(args: argparse.Namespace) -> int:
                "runs": args.runs, "seed": args.seed, "radius_m": base.gains.radius_m,
                "target_speed_m_s": base.target_speed_m_s, "k_phase_1_s": args.k_phase,
                "k_speed_1_s": args.k_speed, "min_separation_m": args.min_separation,
+               "peer_velocity": not args.no_peer_velocity,
                "laws": out}
     text = report_markdown(summary)
     print(text)

@@ -28,6 +28,7 @@ def test_improved_law_with_half_second_delay_and_20_percent_loss() -> None:
                                        loss=0.2, seed=3)))
     assert m["settled"]
     assert m["phase_error_rms_deg"] <= 10.0
+    assert m["min_separation_m"] >= 50.0
 
 
 def test_survivors_re_space_after_a_uav_is_lost() -> None:
@@ -61,10 +62,17 @@ def test_eval_coordination_cli_writes_json(tmp_path: Path) -> None:
 
 
 def test_three_uavs_keep_the_minimum_separation_through_the_capture() -> None:
-    # Deterministic (true target, no link loss). Holds for N = 3 and 4 from the
-    # paper's 100 m starting spacing; N >= 5 line-abreast starts come to ~35 m
-    # (reported by the evaluation, not met).
+    # Deterministic (true target, no link loss); the closest approach comes in the
+    # first ~10 s, while the UAVs turn from the line-abreast start onto the circle.
     res = run(CoordinationConfig(law="improved", duration_s=60.0))
+    assert float(np.min(res.min_separation_m)) >= res.config.gains.min_separation_m
+
+
+def test_eight_uavs_keep_the_minimum_separation_with_delay_and_loss() -> None:
+    # Line abreast at 100 m steps, 0.5 s delay, 20 % loss (seeded): the reactive
+    # rule alone came to 35-39 m here; the look-ahead keeps 50 m.
+    res = run(CoordinationConfig(law="improved", uavs=8, duration_s=60.0, delay_s=0.5,
+                                 loss=0.2, seed=3))
     assert float(np.min(res.min_separation_m)) >= res.config.gains.min_separation_m
 
 
@@ -75,4 +83,5 @@ def test_improved_law_spaces_up_to_eight_uavs(uavs: int) -> None:
     assert m["settled"]
     assert m["phase_error_rms_deg"] <= 5.0
     assert max(m["radial_error_rms_m"]) < 5.0
+    assert m["min_separation_m"] >= res.config.gains.min_separation_m
     assert m["airspeed_min_m_s"] >= 16.0 - 1e-9 and m["airspeed_max_m_s"] <= 34.0 + 1e-9

@@ -26,9 +26,13 @@ Two laws, both pure functions of own phase, own id, the peers' last reports
   which converges to equal gaps (the ring Laplacian's null space) without
   touching the radius loop (ICLGL holds R at any speed). A separation guard
   sets the minimum airspeed while the nearest peer is closer than twice
-  ``min_separation_m`` and ahead in phase, and ``separation_avoidance`` turns
-  the UAV that has the nearest peer on its inner side outwards, taking over from
-  guidance in proportion to how close it is.
+  ``min_separation_m`` and ahead in phase. Lateral separation:
+  ``predictive_avoidance`` (the one the evaluation flies) looks ``avoid_horizon_s``
+  ahead along the peers' reported velocities and, when guidance's predicted path
+  comes within the buffer, flies the constant turn that keeps the most distance;
+  ``separation_avoidance`` (reactive, no velocities needed; the fallback for
+  peers that report none) turns the UAV that has the nearest peer on its inner
+  side outwards. Both take over from guidance in proportion to how close it is.
 
 Peers: a report older than ``peer_timeout_s`` is stale and drops out; a fresh
 one is extrapolated to now with its reported phase rate (message delay).
@@ -41,16 +45,33 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from companion.core.geometry import TWO_PI, wrap_angle, wrap_two_pi
 
 # The separation guards act from this multiple of the minimum separation, so
 # that the airspeed loop's lag and the turn have time to work before the minimum.
 GUARD_FACTOR = 2.0
+# predictive_avoidance: prediction step, number of constant-turn candidates from
+# -limit to +limit, roll-in time constant (the autopilot's bank lag plus the
+# command's bank-rate limit, ~0.5 s + 45 deg / 60 deg/s / 2), and the price in
+# metres of predicted distance of a full-limit departure from guidance.
+AVOID_STEP_S = 0.25
+AVOID_CANDIDATES = 9
+ROLL_IN_TAU_S = 0.7
+DEVIATION_PENALTY_M = 5.0
+# Peer velocities above this are absurd and treated as unknown, m/s.
+MAX_PEER_SPEED_M_S = 150.0
 
 
 @dataclass(frozen=True, slots=True)
 class PeerReport:
-    """A peer's last broadcast: id, time stamp, phase (bearing from the target), rate."""
+    """A peer's last broadcast: id, time stamp, phase (bearing from the target), rate.
+
+    Position and ground velocity (local NED) are optional: the separation
+    functions use what is there (``predictive_avoidance`` needs the velocity to
+    look ahead; without it a peer is handled by ``separation_avoidance``).
+    """
 
     uav_id: int
     t_s: float
@@ -58,6 +79,8 @@ class PeerReport:
     phase_rate_rad_s: float = 0.0
     north_m: float = math.nan
     east_m: float = math.nan
+    vel_north_m_s: float = math.nan  # ground velocity; NaN when the link does not carry it
+    vel_east_m_s: float = math.nan
 
     def is_finite(self) -> bool:
         return all(math.isfinite(v) for v in (self.t_s, self.phase_rad, self.phase_rate_rad_s))
@@ -77,6 +100,11 @@ class CoordinationGains:
     airspeed_lead_s: improved law, the airspeed is computed for the phase this far
         ahead (the autopilot's airspeed-loop time constant), s, >= 0.
     direction_sign: +1 clockwise orbit, -1 counter-clockwise.
+    avoid_horizon_s: look-ahead of ``predictive_avoidance``, s, in [0.5, 30].
+    avoid_buffer_factor: ``predictive_avoidance`` acts on a predicted distance
+        under this multiple of ``min_separation_m``, >= 1. Measured on paper-5.4:
+        2.0 kept a UAV of eight out of the ring for good (the ring's neighbours
+        sit ~77 m from a UAV entering its gap), 1.4 came to 52.9 m.
     """
 
     radius_m: float = 200.0
@@ -89,6 +117,8 @@ class CoordinationGains:
     min_separation_m: float = 50.0
     airspeed_lead_s: float = 3.0
     direction_sign: float = 1.0
+    avoid_horizon_s: float = 6.0
+    avoid_buffer_factor: float = 1.5
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.radius_m) and self.radius_m > 0.0):
@@ -105,6 +135,10 @@ class CoordinationGains:
             raise ValueError("peer_timeout_s must be finite and > 0")
         if self.direction_sign not in (1.0, -1.0):
             raise ValueError("direction_sign must be +1 or -1")
+        if not 0.5 <= self.avoid_horizon_s <= 30.0:
+            raise ValueError("avoid_horizon_s must be in [0.5, 30]")
+        if not (math.isfinite(self.avoid_buffer_factor) and self.avoid_buffer_factor >= 1.0):
+            raise ValueError("avoid_buffer_factor must be finite and >= 1")
 
 
 @dataclass(frozen=True, slots=True)
@@ -325,3 +359,107 @@ def ring_phase_errors_rad(orbit_phases_rad: Sequence[float]) -> list[float]:
     gaps = [ordered[(i + 1) % n] - ordered[i] for i in range(n)]
     gaps[-1] += TWO_PI
     return [g - TWO_PI / n for g in gaps]
+
+
+
+def _candidate_paths(speed_m_s: float, course_rad: float, accels_m_s2: np.ndarray,
+                     accel_now_m_s2: float, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Own displacement (candidates x times) at constant speed under each lateral accel.
+
+    The acceleration reaches its candidate value through a first-order lag
+    (``ROLL_IN_TAU_S``) from ``accel_now_m_s2``: the heading is integrated in
+    closed form, ``psi(t) = psi0 + (a t + (a_now - a) tau (1 - exp(-t / tau))) / V``,
+    the position with midpoint steps.
+    """
+    dt = float(times_s[1] - times_s[0]) if times_s.size > 1 else float(times_s[0])
+    tm = times_s - 0.5 * dt
+    lag = ROLL_IN_TAU_S * (1.0 - np.exp(-tm / ROLL_IN_TAU_S))
+    a = accels_m_s2[:, None]
+    psi = course_rad + (a * tm[None, :] + (accel_now_m_s2 - a) * lag[None, :]) / speed_m_s
+    return (np.cumsum(speed_m_s * np.cos(psi) * dt, axis=1),
+            np.cumsum(speed_m_s * np.sin(psi) * dt, axis=1))
+
+
+def predictive_avoidance(own_id: int, own_north_m: float, own_east_m: float,
+                         own_vel_north_m_s: float, own_vel_east_m_s: float,
+                         guidance_accel_m_s2: float, peers: Sequence[PeerReport], t_s: float,
+                         gains: CoordinationGains, accel_limit_m_s2: float,
+                         own_accel_m_s2: float = math.nan) -> Avoidance:
+    """Look-ahead separation: keep guidance unless its predicted path comes too close.
+
+    Each fresh peer with a reported velocity is extrapolated at that velocity
+    from its report (over the message delay) across ``avoid_horizon_s``. Own
+    path is predicted for the guidance acceleration held constant and for
+    ``AVOID_CANDIDATES`` constant turns from -limit to +limit, each rolled into
+    from the current acceleration. If guidance's predicted closest approach d_g
+    is under the buffer ``B = avoid_buffer_factor * min_separation_m``, the
+    candidate with the largest ``min(d, B) - DEVIATION_PENALTY_M |a - a_g| /
+    limit`` is flown with the weight ``(B - d_g) / (B - d_min)`` clamped to
+    [0, 1] (fly ``(1 - w) clamp(guidance) + lateral_accel_m_s2``, as for
+    :class:`Avoidance`). Every UAV does this for every peer (reciprocal, a
+    sampled velocity-obstacle test in the spirit of collision-cone avoidance):
+    predicting the others as going straight while they turn too is
+    conservative-wrong in detail but each one's own look-ahead corrects it at
+    the next tick. Peers without a (plausible) velocity go to the reactive
+    :func:`separation_avoidance`; the stronger of the two wins.
+
+    Finite, ``|a| <= limit`` and weight in [0, 1] for any input; absurd peers
+    (far, non-finite, from the future, stale) drop out. Measured on paper-5.4
+    (README "Coordination"): 50 m held for N = 3..8 with and without 0.5 s delay
+    and 20 % loss, where the reactive rule alone came to 35 m for N >= 5.
+    """
+    none = Avoidance(0.0, 0.0, None, math.inf)
+    d_min = gains.min_separation_m
+    limit = abs(accel_limit_m_s2)
+    own = (own_north_m, own_east_m, own_vel_north_m_s, own_vel_east_m_s)
+    if not (d_min > 0.0 and math.isfinite(limit) and all(math.isfinite(v) for v in own)):
+        return none
+    speed = math.hypot(own_vel_north_m_s, own_vel_east_m_s)
+    if not 1.0 <= speed <= MAX_PEER_SPEED_M_S:
+        return none  # not flying, or a velocity no aircraft has: nothing to predict with
+    a_g = guidance_accel_m_s2 if math.isfinite(guidance_accel_m_s2) else 0.0
+    a_g = min(max(a_g, -limit), limit)
+    a_now = own_accel_m_s2 if math.isfinite(own_accel_m_s2) else a_g
+    a_now = min(max(a_now, -limit), limit)
+    horizon = gains.avoid_horizon_s
+    times = np.arange(1, math.ceil(horizon / AVOID_STEP_S) + 1) * AVOID_STEP_S
+    buffer = gains.avoid_buffer_factor * d_min
+    # Beyond this no two aircraft can close to the buffer within the horizon.
+    screen_m = buffer + 2.0 * MAX_PEER_SPEED_M_S * (horizon + gains.peer_timeout_s)
+    rel_n: list[np.ndarray] = []
+    rel_e: list[np.ndarray] = []
+    ids: list[int] = []
+    no_velocity: list[PeerReport] = []
+    for p in fresh_peers(own_id, peers, t_s, gains.peer_timeout_s):
+        dn, de = p.north_m - own_north_m, p.east_m - own_east_m
+        if not (math.isfinite(dn) and math.isfinite(de) and math.hypot(dn, de) < screen_m):
+            continue
+        vn, ve = p.vel_north_m_s, p.vel_east_m_s
+        if not (math.isfinite(vn) and math.isfinite(ve)
+                and math.hypot(vn, ve) <= MAX_PEER_SPEED_M_S):
+            no_velocity.append(p)
+            continue
+        age = t_s - p.t_s
+        rel_n.append(dn + vn * (age + times))
+        rel_e.append(de + ve * (age + times))
+        ids.append(p.uav_id)
+    reactive = (separation_avoidance(own_north_m, own_east_m, own_vel_north_m_s,
+                                     own_vel_east_m_s, no_velocity, t_s, gains, limit)
+                if no_velocity else none)
+    if not ids:
+        return reactive
+    pn, pe = np.array(rel_n), np.array(rel_e)
+    accels = np.concatenate(([a_g], np.linspace(-limit, limit, AVOID_CANDIDATES)))
+    on, oe = _candidate_paths(speed, math.atan2(own_vel_east_m_s, own_vel_north_m_s),
+                              accels, a_now, times)
+    dist = np.hypot(on[:, None, :] - pn[None, :, :], oe[:, None, :] - pe[None, :, :])
+    closest = dist.min(axis=(1, 2))
+    d_g = float(closest[0])
+    who = ids[int(np.argmin(dist[0].min(axis=1)))]
+    weight = min(max((buffer - d_g) / (buffer - d_min), 0.0), 1.0) if buffer > d_min \
+        else float(d_g < buffer)
+    if weight <= reactive.weight:
+        return reactive if reactive.weight > 0.0 else Avoidance(0.0, 0.0, who, d_g)
+    score = np.minimum(closest, buffer) - DEVIATION_PENALTY_M * np.abs(accels - a_g) / limit
+    best = float(accels[int(np.argmax(score))])
+    return Avoidance(best * weight, weight, who, d_g)

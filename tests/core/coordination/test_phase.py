@@ -157,3 +157,115 @@ def test_separation_turn_is_bounded_for_any_input(n: float, e: float, vn: float,
     assert math.isfinite(out.lateral_accel_m_s2) and 0.0 <= out.weight <= 1.0
     if math.isfinite(limit):
         assert abs(out.lateral_accel_m_s2) <= abs(limit)
+
+
+def _pair_min_distance(own_start: tuple[float, float, float],
+                       peer_start: tuple[float, float, float], duration_s: float) -> float:
+    """Two aircraft (north, east, heading) both flying straight plus predictive_avoidance."""
+    from companion.core.coordination import predictive_avoidance
+    from companion.core.geometry import GRAVITY_M_S2
+    from sim_bridge.dynamics.fixed_wing import AircraftState, AirframeParams, Controls, step
+
+    params, dt, limit = AirframeParams(), 0.02, GRAVITY_M_S2
+    acs = [AircraftState(0.0, n, e, 1000.0, h, 25.0) for n, e, h in (own_start, peer_start)]
+    closest = math.inf
+    for k in range(round(duration_s / dt)):
+        t = k * dt
+        reports = [PeerReport(i, t, 0.0, 0.0, a.north_m, a.east_m, a.vel_north_m_s,
+                              a.vel_east_m_s) for i, a in enumerate(acs)]
+        nxt = []
+        for i, a in enumerate(acs):
+            av = predictive_avoidance(i, a.north_m, a.east_m, a.vel_north_m_s, a.vel_east_m_s,
+                                      0.0, reports, t, G, limit,
+                                      GRAVITY_M_S2 * math.tan(a.bank_rad))
+            bank = math.atan(av.lateral_accel_m_s2 / GRAVITY_M_S2)
+            nxt.append(step(a, Controls(bank, 25.0, 1000.0), (0.0, 0.0), dt, params))
+        acs = nxt
+        closest = min(closest, math.hypot(acs[0].north_m - acs[1].north_m,
+                                          acs[0].east_m - acs[1].east_m))
+    return closest
+
+
+@pytest.mark.parametrize(("name", "peer"), [
+    ("head_on", (400.0, 0.0, math.pi)),
+    ("crossing_90_deg", (200.0, -200.0, math.pi / 2)),
+    ("head_on_offset_20_m", (400.0, 20.0, math.pi)),
+])
+def test_predictive_avoidance_keeps_a_pair_apart(name: str, peer: tuple[float, float, float]
+                                                 ) -> None:
+    # Straight flight would collide (or pass 20 m apart); with the look-ahead both
+    # turn and the pair keep the minimum separation (fixed-wing model, 0.5 s bank lag).
+    assert _pair_min_distance((0.0, 0.0, 0.0), peer, 25.0) >= G.min_separation_m
+
+
+def test_predictive_avoidance_leaves_guidance_alone_without_a_conflict() -> None:
+    from companion.core.coordination import predictive_avoidance
+
+    # Flying abreast 100 m apart, same velocity: the predicted distance stays 100 m.
+    abreast = [PeerReport(1, 0.0, 0.0, 0.0, 0.0, 100.0, 25.0, 0.0)]
+    out = predictive_avoidance(0, 0.0, 0.0, 25.0, 0.0, 0.0, abreast, 0.0, G, 9.8)
+    assert (out.weight, out.lateral_accel_m_s2, out.peer_id) == (0.0, 0.0, 1)
+    assert out.distance_m == pytest.approx(100.0, abs=0.5)
+    # The same peer, but we would turn right into it under guidance: avoidance acts,
+    # and the turn it picks is not towards the peer.
+    into = predictive_avoidance(0, 0.0, 0.0, 25.0, 0.0, 9.8, abreast, 0.0, G, 9.8)
+    assert into.weight > 0.0 and into.lateral_accel_m_s2 < 9.8 * into.weight
+    # A stale report of a peer on a collision course is ignored.
+    stale = [PeerReport(1, -10.0, 0.0, 0.0, 200.0, 0.0, -25.0, 0.0)]
+    assert predictive_avoidance(0, 0.0, 0.0, 25.0, 0.0, 0.0, stale, 0.0, G, 9.8).weight == 0.0
+
+
+def test_predictive_avoidance_extrapolates_over_the_message_delay() -> None:
+    from companion.core.coordination import predictive_avoidance
+
+    # A report 2 s old of a peer 150 m ahead closing at 25 m/s is now 100 m away
+    # head-on: a conflict. The same report read as current would be one too,
+    # but a peer that was 150 m ahead moving away is none.
+    closing = [PeerReport(1, -2.0, 0.0, 0.0, 150.0, 0.0, -25.0, 0.0)]
+    leaving = [PeerReport(1, -2.0, 0.0, 0.0, 150.0, 0.0, 25.0, 0.0)]
+    hit = predictive_avoidance(0, 0.0, 0.0, 25.0, 0.0, 0.0, closing, 0.0, G, 9.8)
+    assert hit.weight == 1.0 and hit.distance_m < 10.0
+    assert predictive_avoidance(0, 0.0, 0.0, 25.0, 0.0, 0.0, leaving, 0.0, G, 9.8).weight == 0.0
+
+
+def test_peer_without_velocity_falls_back_to_the_reactive_rule() -> None:
+    from companion.core.coordination import predictive_avoidance, separation_avoidance
+
+    inner = [PeerReport(1, 0.0, 0.0, 0.0, 170.0, 0.0)]  # 30 m to the right, no velocity
+    got = predictive_avoidance(0, 200.0, 0.0, 0.0, 25.0, 0.0, inner, 0.0, G, 9.8)
+    assert got == separation_avoidance(200.0, 0.0, 0.0, 25.0, inner, 0.0, G, 9.8)
+    assert got.weight == 1.0
+
+
+peer_with_velocity = st.builds(PeerReport, st.integers(-3, 12), anything, anything, anything,
+                               anything, anything, anything, anything)
+
+
+@given(st.integers(0, 8), anything, anything, anything, anything, anything,
+       st.lists(st.one_of(peer_with_velocity, peer), max_size=6), anything,
+       st.sampled_from([1.0, -1.0]), anything, anything)
+def test_predictive_avoidance_is_bounded_for_any_input(
+        own_id: int, n: float, e: float, vn: float, ve: float, a_g: float,
+        peers: list[PeerReport], t: float, sign: float, limit: float, a_now: float) -> None:
+    from companion.core.coordination import predictive_avoidance
+
+    out = predictive_avoidance(own_id, n, e, vn, ve, a_g, peers, t,
+                               CoordinationGains(direction_sign=sign), limit, a_now)
+    assert math.isfinite(out.lateral_accel_m_s2) and 0.0 <= out.weight <= 1.0
+    if math.isfinite(limit):
+        assert abs(out.lateral_accel_m_s2) <= abs(limit) + 1e-12
+
+
+@given(st.floats(-500.0, 500.0), st.floats(-500.0, 500.0), st.floats(-30.0, 30.0),
+       st.floats(-30.0, 30.0), st.floats(-10.0, 10.0),
+       st.lists(st.builds(PeerReport, st.integers(1, 8), st.floats(-2.0, 0.0),
+                          st.floats(-4.0, 4.0), st.just(0.0), st.floats(-500.0, 500.0),
+                          st.floats(-500.0, 500.0), st.floats(-30.0, 30.0),
+                          st.floats(-30.0, 30.0)), max_size=7))
+def test_predictive_avoidance_is_bounded_for_plausible_input(
+        n: float, e: float, vn: float, ve: float, a_g: float, peers: list[PeerReport]) -> None:
+    from companion.core.coordination import predictive_avoidance
+
+    out = predictive_avoidance(0, n, e, vn, ve, a_g, peers, 0.0, G, 9.8)
+    assert math.isfinite(out.lateral_accel_m_s2) and 0.0 <= out.weight <= 1.0
+    assert abs(out.lateral_accel_m_s2) <= 9.8 + 1e-12
