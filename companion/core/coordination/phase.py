@@ -460,6 +460,8 @@ def predictive_avoidance(own_id: int, own_north_m: float, own_east_m: float,
         else float(d_g < buffer)
     if weight <= reactive.weight:
         return reactive if reactive.weight > 0.0 else Avoidance(0.0, 0.0, who, d_g)
+    if limit == 0.0:
+        return Avoidance(0.0, weight, who, d_g)  # no turn allowed: nothing to choose from
     score = np.minimum(closest, buffer) - DEVIATION_PENALTY_M * np.abs(accels - a_g) / limit
     best = float(accels[int(np.argmax(score))])
     return Avoidance(best * weight, weight, who, d_g)

@@ -225,6 +225,9 @@ def test_predictive_avoidance_extrapolates_over_the_message_delay() -> None:
     leaving = [PeerReport(1, -2.0, 0.0, 0.0, 150.0, 0.0, 25.0, 0.0)]
     hit = predictive_avoidance(0, 0.0, 0.0, 25.0, 0.0, 0.0, closing, 0.0, G, 9.8)
     assert hit.weight == 1.0 and hit.distance_m < 10.0
+    # No turn allowed (zero limit): the conflict is reported, the command stays 0.
+    stuck = predictive_avoidance(0, 0.0, 0.0, 25.0, 0.0, 0.0, closing, 0.0, G, 0.0)
+    assert (stuck.lateral_accel_m_s2, stuck.weight) == (0.0, 1.0)
     assert predictive_avoidance(0, 0.0, 0.0, 25.0, 0.0, 0.0, leaving, 0.0, G, 9.8).weight == 0.0
 
 
