@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from companion.cli import main
+from companion.core.coordination import CoordinationGains
 from companion.eval.coordination import CoordinationConfig, metrics, run, start_east_m
 
 
@@ -74,6 +75,12 @@ def test_eight_uavs_keep_the_minimum_separation_with_delay_and_loss() -> None:
     res = run(CoordinationConfig(law="improved", uavs=8, duration_s=60.0, delay_s=0.5,
                                  loss=0.2, seed=3))
     assert float(np.min(res.min_separation_m)) >= res.config.gains.min_separation_m
+
+
+def test_the_minimum_separation_is_configurable() -> None:
+    gains = CoordinationGains(min_separation_m=70.0)
+    res = run(CoordinationConfig(law="improved", duration_s=40.0, gains=gains))
+    assert float(np.min(res.min_separation_m)) >= 70.0
 
 
 @pytest.mark.parametrize("uavs", [5, 8])
