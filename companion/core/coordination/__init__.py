@@ -1,7 +1,9 @@
 """N-UAV phase separation: the paper's law (eqs. 35, 37) and a ring consensus through airspeed.
 
-See :mod:`companion.core.coordination.phase` for frames, equations and the
-handling of stale peers.
+See :mod:`companion.core.coordination.phase` for frames, equations, the
+handling of stale peers and the separation functions (``predictive_avoidance``,
+a look-ahead on the peers' reported velocities, and the reactive
+``separation_avoidance``).
 """
 
 from companion.core.coordination.phase import (
