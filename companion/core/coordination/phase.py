@@ -398,9 +398,10 @@ def predictive_avoidance(own_id: int, own_north_m: float, own_east_m: float,
     [0, 1] (fly ``(1 - w) clamp(guidance) + lateral_accel_m_s2``, as for
     :class:`Avoidance`). Every UAV does this for every peer (reciprocal, a
     sampled velocity-obstacle test in the spirit of collision-cone avoidance):
-    predicting the others as going straight while they turn too is
-    conservative-wrong in detail but each one's own look-ahead corrects it at
-    the next tick. Peers without a (plausible) velocity go to the reactive
+    peers are predicted straight although they turn too (the prediction is
+    wrong in detail), and every tick predicts again from the newest reports,
+    which is what keeps it right enough. Peers without a (plausible) velocity
+    go to the reactive
     :func:`separation_avoidance`; the stronger of the two wins.
 
     Finite, ``|a| <= limit`` and weight in [0, 1] for any input; absurd peers
