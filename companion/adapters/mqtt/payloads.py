@@ -87,6 +87,10 @@ class PeerState:
     orbit_ccw: bool
     tracking: bool
     estimate: TargetEstimatePayload | None
+    # Ground velocity (NED, m/s), for the peers' predictive separation avoidance.
+    # Optional in version 1: absent (NaN) in payloads from older companions.
+    vel_north_m_s: float = math.nan
+    vel_east_m_s: float = math.nan
 
 
 @dataclass(frozen=True, slots=True)
@@ -188,6 +192,8 @@ def encode_state(state: PeerState) -> bytes:
         "airspeed_m_s": state.airspeed_m_s,
         "orbit_ccw": state.orbit_ccw,
         "tracking": state.tracking,
+        **({"vel_north_m_s": state.vel_north_m_s, "vel_east_m_s": state.vel_east_m_s}
+           if math.isfinite(state.vel_north_m_s) and math.isfinite(state.vel_east_m_s) else {}),
         "estimate": None
         if est is None
         else {
@@ -247,6 +253,10 @@ def decode_state(data: bytes, topic_uav_id: str | None = None) -> PeerState:
         orbit_ccw=_bool(obj, "orbit_ccw"),
         tracking=_bool(obj, "tracking"),
         estimate=estimate,
+        vel_north_m_s=(_num(obj, "vel_north_m_s", -200.0, 200.0) if "vel_north_m_s" in obj
+                       else math.nan),
+        vel_east_m_s=(_num(obj, "vel_east_m_s", -200.0, 200.0) if "vel_east_m_s" in obj
+                      else math.nan),
     )
 
 

@@ -41,6 +41,18 @@ def test_state_round_trips() -> None:
     assert decode_state(encode_state(s2)) == s2
 
 
+def test_ground_velocity_is_optional_and_validated() -> None:
+    s = _state(vel_north_m_s=3.0, vel_east_m_s=-24.5)
+    assert decode_state(encode_state(s)) == s
+    obj = json.loads(encode_state(_state()))
+    assert "vel_north_m_s" not in obj  # NaN: left out, as an older companion sends it
+    out = decode_state(json.dumps(obj).encode())
+    assert math.isnan(out.vel_north_m_s) and math.isnan(out.vel_east_m_s)
+    with pytest.raises(PayloadError) as err:
+        decode_state(_mutate(vel_north_m_s=900.0))
+    assert err.value.reason == "out_of_range"
+
+
 def test_detection_and_status_round_trip() -> None:
     d = DetectionPayload("uav2", 1.7e9, 1, 300.0, -400.0, 600.0, (20.0, 5.0, 1.0))
     assert decode_detection(encode_detection(d), "uav2") == d
