@@ -48,6 +48,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also write the JSON summary here (default OUT/demo.json)")
     parser.add_argument("--no-offline", action="store_true",
                         help="skip the offline evaluation shown for comparison")
+    parser.add_argument("--iclgl-inside", choices=("symmetric", "paper"), default="symmetric",
+                        help="the service's tracking.iclgl_inside (default symmetric; "
+                             "paper: eq. 21 as published)")
     parser.add_argument("--uavs", type=int, default=1,
                         help="2 or more: the swarm demo (paper-5.4, that many companions "
                              "coordinating over a private Mosquitto; companion.demo_swarm)")
@@ -79,7 +82,7 @@ def radial_metrics(t_s: np.ndarray, range_m: np.ndarray) -> dict[str, float | No
 
 
 async def fly(personality: str, duration_s: float, seed: int, speedup: float,
-              out: Path) -> dict[str, Any]:
+              out: Path, tracking: dict[str, Any] | None = None) -> dict[str, Any]:
     """One end-to-end flight; returns the summary and the sampled series."""
     from companion.service.loop import TrackingService
     from companion.service.recorder import FlightRecorder
@@ -94,7 +97,7 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
         host, port = emu.address(1)
         settings = settings_from_dict({
             "vehicle": {"connection": f"udpout://{host}:{port}", "personality": personality},
-            "engage": {"auto_engage": True}})
+            "engage": {"auto_engage": True}, "tracking": dict(tracking or {})})
         with FlightRecorder(out / "record", emu.clock.now_s()) as recorder:
             svc = TrackingService(settings, emu.clock, recorder=recorder)
             task = asyncio.create_task(svc.run(duration_s))
@@ -118,6 +121,7 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
     summary: dict[str, Any] = {
         "scenario": "paper-5.3", "personality": personality, "seed": seed,
         "duration_s": duration_s, "speedup": speedup, "radius_m": RADIUS_M,
+        "iclgl_inside": settings.tracking.iclgl_inside,
         **radial_metrics(a[:, 0], rng),
         "commands_sent": stats.commands_sent,
         "commands_received_by_autopilot": emu_stats.set_attitude_target[1],
@@ -132,13 +136,18 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
     return {"summary": summary, "series": a}
 
 
-def offline(duration_s: float, seed: int) -> dict[str, Any]:
-    """The same scenario and seed through ``companion eval``'s offline closed loop."""
-    from companion.eval.closed_loop import run
+def offline(duration_s: float, seed: int, inside: str = "symmetric") -> dict[str, Any]:
+    """The same scenario and seed through ``companion eval``'s offline closed loop.
+
+    ``inside`` is the service's ``tracking.iclgl_inside``: "paper" flies eval's
+    ``iclgl``, "symmetric" its ``iclgl_sym``.
+    """
+    from companion.eval.closed_loop import LawName, run
     from companion.eval.guidance import Options, scenario_cases
 
     case = scenario_cases("paper-5.3", Options(estimator="otsckf"))[0].config
-    r = run(replace(case, seed=seed, duration_s=duration_s))
+    law: LawName = "iclgl" if inside == "paper" else "iclgl_sym"
+    r = run(replace(case, seed=seed, duration_s=duration_s, law=law))
     return radial_metrics(r.t_s, r.range_m)
 
 
@@ -157,7 +166,8 @@ def table(summary: dict[str, Any], off: dict[str, Any] | None) -> str:
             ("converge time, stays in band (s)", "converge_time_s"),
             ("radial error RMS after convergence (m)", "radial_error_rms_after_convergence_m")]
     lines = [f"## companion demo: paper-5.3, {summary['personality']}, seed {summary['seed']}, "
-             f"{summary['duration_s']:g} s at x{summary['speedup']:g}", "",
+             f"{summary['duration_s']:g} s at x{summary['speedup']:g}, ICLGL inside "
+             f"{summary['iclgl_inside']}", "",
              "| figure | end to end (MAVLink/UDP) | offline evaluation |", "|---|---|---|"]
     for label, key in rows:
         lines.append(f"| {label} | {_fmt(summary.get(key))} | "
@@ -222,9 +232,10 @@ def main(args: argparse.Namespace) -> int:
         args.speedup = 20.0
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
-    result = asyncio.run(fly(args.personality, args.duration, args.seed, args.speedup, out))
+    result = asyncio.run(fly(args.personality, args.duration, args.seed, args.speedup, out,
+                             {"iclgl_inside": args.iclgl_inside}))
     summary = result["summary"]
-    off = None if args.no_offline else offline(args.duration, args.seed)
+    off = None if args.no_offline else offline(args.duration, args.seed, args.iclgl_inside)
     if off is not None:
         summary["offline"] = off
     text = table(summary, off)

@@ -73,11 +73,11 @@ def make_guidance_law(settings: Settings) -> GuidanceLaw:
     direction: gd.OrbitDirection = "ccw" if t.direction == "ccw" else "cw"
     wind = (0.0, 0.0)  # the laws run on ground velocity; no wind estimate is needed
     if t.guidance == "iclgl":
-        # The swarm's speed law flies the symmetric-inside ICLGL, as `companion eval
-        # coordination` does: a UAV slowed or pushed inside recovers as fast as outside.
-        sw = settings.swarm
-        inside: Literal["paper", "symmetric"] = ("symmetric" if sw.enabled and sw.law == "improved"
-                                   else "paper")
+        # Default "symmetric": the paper's inside branch pulls back with a time constant
+        # of ~eps k R / V (80 s at R = 200 m, V = 25 m/s), so estimate noise that puts the
+        # UAV inside is rectified into an inward bias (README, "The onboard service").
+        inside: Literal["paper", "symmetric"] = ("paper" if t.iclgl_inside == "paper"
+                                                 else "symmetric")
         ig = gd.IclglGains(radius_m=t.standoff_radius_m, eps=t.iclgl_eps, k=t.iclgl_k,
                            direction=direction, turn_feedforward=t.turn_feedforward,
                            inside=inside)

@@ -106,6 +106,13 @@ class TrackingSettings:
                                 "ICLGL side-bearing gain epsilon (paper eq. 21; eps * k > 1)")
     iclgl_k: float = _setting(10.0, "1", _in(0.0, 100.0), "must be in (0, 100]",
                               "ICLGL gain k (paper eq. 21; eps * k > 1)")
+    iclgl_inside: str = _setting("symmetric", "", _one_of("symmetric", "paper"),
+                                 "must be 'symmetric' or 'paper'",
+                                 "ICLGL inside the circle: 'paper' is eq. 21 as published "
+                                 "(slow pull-back, time constant ~ eps k R / V, so estimate "
+                                 "noise becomes an inward bias); 'symmetric' mirrors the "
+                                 "outside distance term over the forward half (this "
+                                 "project's variant, companion eval's iclgl_sym)")
     turn_feedforward: bool = _setting(False, "", None, "",
                                       "ICLGL: feed the estimated target turn forward "
                                       "(not in the paper)")

@@ -31,6 +31,18 @@ RADIUS_M = 200.0
 SPEEDUP = 30.0
 SEED = 1  # fixed before any run was looked at
 FLIGHT_S = 200.0  # simulated seconds of the paper-5.3 flights
+# The comparison with the offline evaluation is made on the settled orbit, from
+# here on: the e2e flight starts from the autopilot's own loiter and engages at a
+# time that varies by ~2 s with scheduling (PX4 seed 1: 4.9 or 6.9 s), and an
+# early engagement turns in through the +-5 % band and undershoots to ~174 m,
+# so its window "after capture" holds an entry transient (max 22-27 m) that the
+# offline run, started on its fixed initial condition, does not have.
+SETTLED_S = 100.0
+
+
+def _settled(t_s: np.ndarray, range_m: np.ndarray) -> tuple[float, float]:
+    err = range_m[t_s >= t_s[0] + SETTLED_S] - RADIUS_M
+    return float(np.sqrt(np.mean(err**2))), float(np.max(np.abs(err)))
 
 
 def _after_capture(t_s: np.ndarray, range_m: np.ndarray) -> tuple[float, float]:
@@ -92,6 +104,10 @@ class Flight:
         a = np.array(self.samples)
         return _after_capture(a[:, 0], a[:, 1])
 
+    def settled(self) -> tuple[float, float]:
+        a = np.array(self.samples)
+        return _settled(a[:, 0], a[:, 1])
+
 
 def _free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
@@ -101,10 +117,15 @@ def _free_udp_port() -> int:
 
 @pytest.fixture(scope="module")
 def offline() -> tuple[float, float]:
-    """The offline evaluation of the same scenario and seed (no MAVLink, the same core)."""
+    """The offline evaluation of the same scenario and seed (no MAVLink, the same core),
+    RMS and max radial error on the settled orbit (``SETTLED_S`` on).
+
+    The service flies ICLGL with the symmetric inside branch by default
+    (``tracking.iclgl_inside``), which ``companion eval`` calls ``iclgl_sym``.
+    """
     case = scenario_cases("paper-5.3", Options(estimator="otsckf"))[0].config
-    r = run(replace(case, seed=SEED, duration_s=FLIGHT_S))
-    return _after_capture(r.t_s, r.range_m)
+    r = run(replace(case, seed=SEED, duration_s=FLIGHT_S, law="iclgl_sym"))
+    return _settled(r.t_s, r.range_m)
 
 
 @pytest.mark.parametrize("personality", ["ardupilot", "px4"])
@@ -113,7 +134,9 @@ async def test_paper_5_3_over_udp_close_to_the_offline_evaluation(
     flight = Flight(personality)
     svc, _ = await flight.fly(FLIGHT_S)
     rms, worst = flight.radial()
-    print(f"e2e {personality}: after capture RMS {rms:.2f} m, max {worst:.2f} m; offline "
+    s_rms, s_worst = flight.settled()
+    print(f"e2e {personality}: after capture RMS {rms:.2f} m, max {worst:.2f} m; from "
+          f"{SETTLED_S:g} s RMS {s_rms:.2f} m, max {s_worst:.2f} m; offline from {SETTLED_S:g} s "
           f"RMS {offline[0]:.2f} m, max {offline[1]:.2f} m; commands {svc.stats.commands_sent}, "
           f"detections {svc.stats.detections_used}")
     stats = flight.emu_stats
@@ -125,7 +148,9 @@ async def test_paper_5_3_over_udp_close_to_the_offline_evaluation(
     assert unused == 0 if personality == "ardupilot" else 20 <= unused <= prestream
     assert svc.stats.detections_used >= 0.95 * stats.detections[1]
     assert svc.stats.non_finite == 0
-    assert rms <= 1.5 * offline[0] + 1.0 and worst <= 1.5 * offline[1] + 5.0
+    assert s_rms <= 1.5 * offline[0] + 1.0 and s_worst <= 1.5 * offline[1] + 5.0
+    # The issue's acceptance bounds, after capture (radial RMS <= 10 m, max < 30 m).
+    assert rms <= 10.0 and worst < 30.0
 
 
 async def test_pilot_switches_to_loiter_mid_run() -> None:
@@ -278,11 +303,13 @@ async def test_px4_body_rate_setpoints_fly_the_orbit(offline: tuple[float, float
     flight = Flight("px4", speedup=30.0, command={"mode": "body_rate"})
     svc, _ = await flight.fly(150.0)
     rms, worst = flight.radial()
-    print(f"e2e px4 body rates: after capture RMS {rms:.2f} m, max {worst:.2f} m")
+    s_rms, s_worst = flight.settled()
+    print(f"e2e px4 body rates: after capture RMS {rms:.2f} m, max {worst:.2f} m; from "
+          f"{SETTLED_S:g} s RMS {s_rms:.2f} m, max {s_worst:.2f} m")
     assert flight.emu_stats.set_attitude_target[1] == svc.stats.commands_sent
-    # One 150 s flight (measured 7-19 m RMS over runs: accelerated time is not
-    # deterministic): the claim is that the rate path flies the orbit at all.
-    assert rms <= 2.0 * offline[0] + 1.0 and worst <= 2.0 * offline[1] + 5.0
+    # One 150 s flight (accelerated time is not deterministic): the claim is that
+    # the rate path flies the orbit at all.
+    assert s_rms <= 2.0 * offline[0] + 1.0 and s_worst <= 2.0 * offline[1] + 5.0
 
 
 async def test_signed_link_with_the_emulator() -> None:

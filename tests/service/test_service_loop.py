@@ -74,7 +74,8 @@ def offline() -> tuple[float, float]:
     the emulator and reported, since they move with the estimator's tuning."""
     case = scenario_cases("paper-5.3", Options(estimator="otsckf"))[0].config
     res = [_after_capture(r.t_s, r.range_m) for r in
-           (run(replace(case, seed=s, duration_s=DURATION_S)) for s in SEEDS)]
+           (run(replace(case, seed=s, duration_s=DURATION_S, law="iclgl_sym"))
+            for s in SEEDS)]
     return float(np.mean([r[0] for r in res])), float(np.mean([r[1] for r in res]))
 
 
@@ -286,3 +287,19 @@ def test_commands_are_finite_and_within_the_limits(
     # Rate-limited from the current roll (clamped to the limit) over one period.
     start = max(-math.radians(35.0), min(math.radians(35.0), roll))
     assert abs(cmd.bank_rad - start) <= math.radians(45.0) * 0.05 + 1e-9
+
+
+@pytest.mark.parametrize("inside", ["symmetric", "paper"])
+def test_iclgl_inside_setting_selects_the_law_of_that_name(inside: str) -> None:
+    # Oracle: the core law with the gains the setting names. 30 m inside the circle,
+    # flying the orbit's way (south, clockwise), where the branches differ.
+    from companion.core import guidance as gd
+    from companion.service.loop import make_guidance_law
+
+    law = make_guidance_law(_settings(tracking={"iclgl_inside": inside}))
+    own = gd.OwnKinematics(0.0, 170.0, -25.0, 0.0, 25.0, math.pi)
+    tgt = gd.TargetKinematics(0.0, 0.0)
+    want = {b: gd.iclgl(own, tgt, (0.0, 0.0), gd.IclglGains(radius_m=RADIUS_M, inside=b))
+            .lateral_accel_m_s2 for b in ("symmetric", "paper")}
+    assert law(own, tgt) == pytest.approx(want[inside], rel=1e-12)
+    assert abs(want["symmetric"] - want["paper"]) > 0.1

@@ -37,6 +37,7 @@ def test_defaults() -> None:
     assert (s.tracking.rate_hz, s.tracking.estimator, s.tracking.guidance) == (
         20.0, "otsckf", "iclgl")
     assert s.vehicle.compid == 191 and s.vehicle.heartbeat_timeout_s == 3.0
+    assert s.tracking.iclgl_inside == "symmetric"
 
 
 @pytest.mark.parametrize(("data", "message"), [
@@ -53,6 +54,8 @@ def test_defaults() -> None:
                                          r"'ardupilot' because ArduPlane ignores"),
     ({"origin": {"source": "fixed"}}, r"origin\.lat_deg/lon_deg: required"),
     ({"engage": {"auto_engage": "yes"}}, r"engage\.auto_engage = 'yes': expected true or false"),
+    ({"tracking": {"iclgl_inside": "mirror"}},
+     r"tracking\.iclgl_inside = 'mirror': must be 'symmetric' or 'paper'"),
     ({"limits": {"bank_limit_deg": 90}}, r"limits\.bank_limit_deg = 90\.0: must be in \(5, 80\]"),
 ])
 def test_bad_settings_fail_with_name_and_reason(data: dict[str, dict[str, object]],
