@@ -19,6 +19,7 @@ import asyncio
 import contextlib
 import logging
 import random
+import socket
 import ssl
 from collections import Counter
 from collections.abc import Callable
@@ -120,10 +121,29 @@ class MqttBus:
         self._pending_detections: list[bytes] = []
         self._wake = asyncio.Event()
         self._connected = asyncio.Event()
+        self._live: aiomqtt.Client | None = None
+        self._aborting = False
+        self.stopped = False  # run() returned after abort()
 
     @property
     def connected(self) -> bool:
         return self._connected.is_set()
+
+    def abort(self) -> None:
+        """Die as a crashed companion would: no DISCONNECT, no goodbye (tests, demo).
+
+        The socket is shut down under the client, so the broker sees the TCP
+        connection end without a DISCONNECT and publishes our last will at once;
+        ``run()`` then returns instead of reconnecting (``stopped`` becomes True).
+        """
+        self._aborting = True
+        client = self._live
+        if client is None:
+            return
+        sock = client._client.socket()
+        if isinstance(sock, socket.socket):
+            with contextlib.suppress(OSError):
+                sock.shutdown(socket.SHUT_RDWR)
 
     def own_topic(self, kind: str) -> str:
         return f"{self._prefix}/{self.settings.uav_id}/{kind}"
@@ -160,6 +180,10 @@ class MqttBus:
                 log.warning("mqtt event=disconnected uav=%s error=%s", self.settings.uav_id, exc)
             finally:
                 self._connected.clear()
+            if self._aborting:
+                log.warning("mqtt event=aborted uav=%s", self.settings.uav_id)
+                self.stopped = True
+                return
             delay = backoff_delay_s(attempt, self.settings.reconnect_min_s,
                                     self.settings.reconnect_max_s, self._rng)
             attempt += 1
@@ -186,6 +210,7 @@ class MqttBus:
         await client.subscribe(f"{self._prefix}/+/status", qos=1)
         await client.subscribe(f"{self._prefix}/+/detections", qos=0)
         self._connected.set()
+        self._live = client
         log.info("mqtt event=connected uav=%s broker=%s:%d", self.settings.uav_id,
                  self.settings.host, self.settings.port)
         tasks = {asyncio.create_task(self._receive_loop(client)),
@@ -200,6 +225,7 @@ class MqttBus:
                     qos=1, retain=True), timeout=1.0)
             raise
         finally:
+            self._live = None
             for task in tasks:
                 task.cancel()
             for task in tasks:
