@@ -178,3 +178,25 @@ def test_broker_down_each_companion_alone_then_reconnects(broker: MosquittoBroke
                                 _est(time.monotonic()), 10.0).alive == 2
             assert a.bus.stats.connects >= 2
     asyncio.run(main())
+
+
+def test_a_crashed_companion_is_dropped_on_its_last_will(broker: MosquittoBroker) -> None:
+    """Connection cut without DISCONNECT (a crash): the broker's last will drops it at once."""
+    async def main() -> None:
+        a, b = _link(broker, 1, time.monotonic), _link(broker, 2, time.monotonic)
+        task_b = asyncio.create_task(b.run())
+        async with _running(a):
+            await _until(lambda: a.connected and b.connected)
+            await _publish_for([(a, time.monotonic, 0.0), (b, time.monotonic, 400.0)], 0.5)
+            assert [r.uav_id for r in a.reports(time.monotonic())] == [2]
+            t_crash = time.monotonic()
+            b.bus.abort()
+            await asyncio.wait_for(task_b, 5.0)  # it stops by itself, and says no goodbye
+            assert b.bus.stopped and not b.connected
+            # Well before the 3 s peer timeout and the 3 s keep-alive expiry.
+            await _until(lambda: not a.reports(time.monotonic()), timeout_s=2.0)
+            assert time.monotonic() - t_crash < 1.5
+        log = (broker.workdir / "mosquitto.log").read_text()
+        assert "companion-swarm-uav2 closed its connection" in log  # not "disconnected."
+        assert "companion-swarm-uav2 disconnected." not in log
+    asyncio.run(main())
