@@ -59,6 +59,7 @@ class SwarmRunConfig:
     peer_timeout_s: float = 3.0
     kill_broker: tuple[float, float] | None = None  # (kill at, restart at), simulated s
     drop_uav: tuple[int, float] | None = None  # (sysid, at), simulated s: its companion stops
+    drop_crash: bool = False  # the dropped companion crashes (no goodbye: its last will)
     clock_offsets_s: tuple[float, ...] = CLOCK_OFFSETS_S
 
     def __post_init__(self) -> None:
@@ -140,6 +141,7 @@ async def fly_swarm(cfg: SwarmRunConfig, broker: Any) -> SwarmRun:
         t0 = emu.clock.now_s()
         end = t0 + cfg.duration_s
         broker_down = False
+        crashed = False
         while emu.clock.now_s() < end and not all(t.done() for t in tasks):
             await emu.clock.sleep(SAMPLE_PERIOD_S)
             now = emu.clock.now_s()
@@ -154,10 +156,19 @@ async def fly_swarm(cfg: SwarmRunConfig, broker: Any) -> SwarmRun:
                     broker_down = False
                     events.append((rel, "broker restarted"))
             if cfg.drop_uav is not None and rel >= cfg.drop_uav[1]:
-                task = tasks[cfg.drop_uav[0] - 1]
-                if not task.done():
+                sysid = cfg.drop_uav[0]
+                task, sw = tasks[sysid - 1], services[sysid - 1].swarm
+                if cfg.drop_crash and sw is not None and not sw.bus.stopped:
+                    if not crashed:
+                        # Its MQTT connection dies first, without a goodbye; the rest of
+                        # the companion once the bus has noticed (next sample).
+                        sw.bus.abort()
+                        crashed = True
+                        events.append((rel, f"companion uav{sysid} crashed (last will)"))
+                elif not task.done():
                     task.cancel()
-                    events.append((rel, f"companion uav{cfg.drop_uav[0]} stopped"))
+                    if not cfg.drop_crash:
+                        events.append((rel, f"companion uav{sysid} stopped"))
             tg = emu.target_truth
             rows["t"].append(rel)
             rows["tgt"].append((tg.north_m, tg.east_m))
@@ -438,6 +449,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="swarm: kill the broker at T1 and restart it at T2 (simulated s)")
     parser.add_argument("--drop-uav", type=_drop, default=None, metavar="SYSID@T",
                         help="swarm: stop that companion at T (simulated s)")
+    parser.add_argument("--crash", action="store_true",
+                        help="swarm: with --drop-uav, the companion crashes instead (no "
+                             "goodbye: the broker publishes its last will)")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -448,7 +462,7 @@ def main(args: argparse.Namespace) -> int:
     cfg = SwarmRunConfig(uavs=args.uavs, duration_s=args.duration, seed=args.seed,
                          speedup=args.speedup or 10.0, personality=args.personality, law=args.law,
                          fuse_estimates=not args.no_fusion, kill_broker=args.kill_broker,
-                         drop_uav=args.drop_uav)
+                         drop_uav=args.drop_uav, drop_crash=args.crash)
     try:
         with MosquittoBroker(broker_users(cfg.uavs)) as broker:
             run = asyncio.run(fly_swarm(cfg, broker))

@@ -56,7 +56,8 @@ def _print(name: str, m: dict[str, object]) -> None:
 
 def test_three_companions_space_evenly_and_survivors_re_space_when_one_is_killed(
         broker: MosquittoBroker) -> None:
-    cfg = SwarmRunConfig(duration_s=190.0, seed=SEED, drop_uav=(2, 120.0))
+    # Killed as a crash: no goodbye, the broker's last will tells the others.
+    cfg = SwarmRunConfig(duration_s=190.0, seed=SEED, drop_uav=(2, 120.0), drop_crash=True)
     run = asyncio.run(fly_swarm(cfg, broker))
     m = metrics(run)
     _print("drop", m)
@@ -68,6 +69,8 @@ def test_three_companions_space_evenly_and_survivors_re_space_when_one_is_killed
     # The survivors re-space to 2 pi / 2 and hold it to the end.
     assert m["recover_time_s"] is not None and m["recover_time_s"] < 60.0
     assert run.alive[-1].tolist() == [True, False, True]
+    assert run.events[0][1] == "companion uav2 crashed (last will)"
+    assert run.services[1].swarm is not None and run.services[1].swarm.bus.stopped
     assert all(run.tracking[-1, [0, 2]])
     # Fusion: reported beside the own-only estimate of the same run (no bound; see README).
     own, fused = m["estimate_rmse_own_m"], m["estimate_rmse_fused_m"]
