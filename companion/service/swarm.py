@@ -54,10 +54,11 @@ from companion.core.coordination import (
     improved_airspeed,
     paper_phase_accel,
     phase_rad,
+    predictive_avoidance,
     separation_avoidance,
 )
 from companion.core.fusion import fuse_all, predict_estimate
-from companion.core.geometry import GeodeticOrigin, wrap_angle
+from companion.core.geometry import GRAVITY_M_S2, GeodeticOrigin, wrap_angle
 from companion.core.timesync import StampMapper
 from companion.core.types import Detection, TargetEstimate, VehicleState
 from companion.service.logs import log_event
@@ -261,7 +262,7 @@ class SwarmLink:
                 n, e, _ = origin.to_ned(math.radians(s.lat_deg), math.radians(s.lon_deg),
                                         s.alt_m)
             out.append(PeerReport(s.sysid, view.state_t_s, s.phase_rad, s.phase_rate_rad_s,
-                                  n, e))
+                                  n, e, s.vel_north_m_s, s.vel_east_m_s))
         return out
 
     def peer_estimates(self, t_s: float) -> list[TargetEstimate]:
@@ -328,8 +329,15 @@ class SwarmLink:
 
     # -- coordination --------------------------------------------------------------
     def coordinate(self, t_s: float, vs: VehicleState, est: TargetEstimate,
-                   accel_limit_m_s2: float) -> CoordinationOutput:
-        """The configured law's contribution for this tick (finite for any peer input)."""
+                   accel_limit_m_s2: float, guidance_accel_m_s2: float = math.nan
+                   ) -> CoordinationOutput:
+        """The configured law's contribution for this tick (finite for any peer input).
+
+        ``guidance_accel_m_s2`` is the guidance law's own command this tick: given,
+        the improved law's separation looks ahead along it and the peers' reported
+        velocities (:func:`predictive_avoidance`, as ``companion eval coordination``
+        flies); not given, only the reactive :func:`separation_avoidance` acts.
+        """
         peers = self.reports(t_s)
         ph = phase_rad(vs.north_m, vs.east_m, est.north_m, est.east_m)
         ids = tuple(sorted(p.uav_id for p in peers))
@@ -343,8 +351,15 @@ class SwarmLink:
             if not (math.isfinite(vn) and math.isfinite(ve)):
                 vn = vs.groundspeed_m_s * math.cos(vs.course_rad)
                 ve = vs.groundspeed_m_s * math.sin(vs.course_rad)
-            av = separation_avoidance(vs.north_m, vs.east_m, vn, ve, peers, t_s, g,
-                                      accel_limit_m_s2)
+            if math.isfinite(guidance_accel_m_s2):
+                own_accel = GRAVITY_M_S2 * math.tan(vs.roll_rad) \
+                    if math.isfinite(vs.roll_rad) and abs(vs.roll_rad) < 1.5 else math.nan
+                av = predictive_avoidance(self.sysid, vs.north_m, vs.east_m, vn, ve,
+                                          guidance_accel_m_s2, peers, t_s, g,
+                                          accel_limit_m_s2, own_accel)
+            else:
+                av = separation_avoidance(vs.north_m, vs.east_m, vn, ve, peers, t_s, g,
+                                          accel_limit_m_s2)
             avoid, weight = av.lateral_accel_m_s2, av.weight
             imp = improved_airspeed(self.sysid, ph, peers, t_s, g, vs.north_m, vs.east_m,
                                     (est.vel_north_m_s, est.vel_east_m_s), (0.0, 0.0))
@@ -412,6 +427,11 @@ class SwarmLink:
                              1.0), 100_000.0)
         else:
             tracking = False
+        vn, ve = vs.vel_north_m_s, vs.vel_east_m_s
+        if not (math.isfinite(vn) and math.isfinite(ve)):
+            vn = vs.groundspeed_m_s * math.cos(vs.course_rad)
+            ve = vs.groundspeed_m_s * math.sin(vs.course_rad)
+        vn, ve = min(max(vn, -200.0), 200.0), min(max(ve, -200.0), 200.0)
         shared = None
         if posterior is not None and posterior.is_finite():
             shared = payload_from_estimate(posterior, origin)
@@ -422,7 +442,8 @@ class SwarmLink:
             lon_deg=math.degrees(lon), alt_m=alt,
             groundspeed_m_s=min(max(vs.groundspeed_m_s, 0.0), 200.0),
             airspeed_m_s=min(max(vs.airspeed_m_s, 0.0), 200.0),
-            orbit_ccw=self.gains.direction_sign < 0.0, tracking=tracking, estimate=shared)
+            orbit_ccw=self.gains.direction_sign < 0.0, tracking=tracking, estimate=shared,
+            vel_north_m_s=vn, vel_east_m_s=ve)
 
     def after_tick(self, t_s: float, vs: VehicleState | None, est: TargetEstimate | None,
                    posterior: TargetEstimate | None, tracking: bool) -> bool:

@@ -99,6 +99,8 @@ def test_peer_position_and_clock_land_in_our_frame_and_on_our_clock() -> None:
     assert pe.east_m == pytest.approx(-150.0, abs=0.01)
     assert pe.t_s == pytest.approx(now, abs=1e-9)
     assert r.phase_rad == pytest.approx(math.pi, abs=1e-9)  # B due south of its estimate
+    # Its ground velocity travels too (for the look-ahead separation): 25 m/s north.
+    assert (r.vel_north_m_s, r.vel_east_m_s) == pytest.approx((25.0, 0.0))
 
 
 def test_estimate_payload_round_trip() -> None:
@@ -118,7 +120,7 @@ def _feed(link: SwarmLink, sysid: int, t_s: float, n: float, e: float, phase: fl
     payload = payload_from_estimate(est, ORIGIN_A) if est is not None else None
     link.peers.on_state(PeerState(f"uav{sysid}", sysid, seq, t_s, phase, 0.125, 200.0,
                                   math.degrees(lat), math.degrees(lon), alt, 25.0, 25.0, False,
-                                  True, payload), t_s)
+                                  True, payload, vel_north_m_s=0.0, vel_east_m_s=25.0), t_s)
 
 
 def test_fused_estimate_is_covariance_intersection_of_aligned_estimates() -> None:
@@ -174,14 +176,15 @@ def test_lone_companion_flies_its_own_orbit() -> None:
 @given(law=st.sampled_from(["paper", "improved"]),
        peers=st.lists(st.tuples(st.integers(2, 8), st.floats(-1e4, 1e4), st.floats(-1e4, 1e4),
                                 st.floats(-4.0, 7.0), st.floats(-5.0, 5.0)), max_size=6),
-       own_n=st.floats(-1e4, 1e4), own_e=st.floats(-1e4, 1e4))
+       own_n=st.floats(-1e4, 1e4), own_e=st.floats(-1e4, 1e4),
+       guidance=st.one_of(st.just(math.nan), st.floats(-50.0, 50.0)))
 def test_commands_finite_and_bounded_for_any_peer_input(
         law: str, peers: list[tuple[int, float, float, float, float]], own_n: float,
-        own_e: float) -> None:
+        own_e: float, guidance: float) -> None:
     link = _link(1, ORIGIN_A, law=law)
     for i, (sysid, n, e, ph, dt) in enumerate(peers):
         _feed(link, sysid, 10.0 + dt, n, e, ph, _est(10.0 + dt, n, e), seq=i + 1)
-    out = link.coordinate(10.0, _vs(10.0, own_n, own_e), _est(10.0, 0.0, 0.0), 10.0)
+    out = link.coordinate(10.0, _vs(10.0, own_n, own_e), _est(10.0, 0.0, 0.0), 10.0, guidance)
     assert math.isfinite(out.extra_accel_m_s2) and math.isfinite(out.avoid_accel_m_s2)
     assert abs(out.avoid_accel_m_s2) <= 10.0 + 1e-9 and 0.0 <= out.avoid_weight <= 1.0
     if out.airspeed_m_s is not None:
