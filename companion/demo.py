@@ -51,12 +51,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--iclgl-inside", choices=("symmetric", "paper"), default="symmetric",
                         help="the service's tracking.iclgl_inside (default symmetric; "
                              "paper: eq. 21 as published)")
+    parser.add_argument("--wind", type=_wind, default=(0.0, 0.0), metavar="N,E",
+                        help="mean wind of the emulator's scenario, m/s toward north, east "
+                             "(default 0,0)")
+    parser.add_argument("--no-wind-estimate", action="store_true",
+                        help="the service flies on calm air (tracking.wind_estimate = false)")
     parser.add_argument("--uavs", type=int, default=1,
                         help="2 or more: the swarm demo (paper-5.4, that many companions "
                              "coordinating over a private Mosquitto; companion.demo_swarm)")
     from companion import demo_swarm
 
     demo_swarm.add_arguments(parser)
+
+
+def _wind(text: str) -> tuple[float, float]:
+    try:
+        north, east = (float(x) for x in text.split(","))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected N,E in m/s") from exc
+    if not (math.isfinite(north) and math.isfinite(east)):
+        raise argparse.ArgumentTypeError(f"{text!r}: wind must be finite")
+    return north, east
 
 
 def _after(t_s: np.ndarray, range_m: np.ndarray, start_s: float | None
@@ -82,16 +97,23 @@ def radial_metrics(t_s: np.ndarray, range_m: np.ndarray) -> dict[str, float | No
 
 
 async def fly(personality: str, duration_s: float, seed: int, speedup: float,
-              out: Path, tracking: dict[str, Any] | None = None) -> dict[str, Any]:
+              out: Path, tracking: dict[str, Any] | None = None,
+              wind_ne_m_s: tuple[float, float] = (0.0, 0.0)) -> dict[str, Any]:
     """One end-to-end flight; returns the summary and the sampled series."""
     from companion.service.loop import TrackingService
     from companion.service.recorder import FlightRecorder
     from companion.service.settings import settings_from_dict
     from sim_bridge.endpoint import Emulator, EmulatorConfig
+    from sim_bridge.scenario import load_scenario
 
-    cfg = EmulatorConfig(scenario="paper-5.3", personality=personality,  # type: ignore[arg-type]
+    scenario = load_scenario("paper-5.3")
+    scenario = replace(scenario, wind=replace(scenario.wind, mean_north_m_s=wind_ne_m_s[0],
+                                              mean_east_m_s=wind_ne_m_s[1]))
+    cfg = EmulatorConfig(scenario=scenario, personality=personality,  # type: ignore[arg-type]
                          speedup=speedup, seed=seed, truth_path=str(out / "truth.jsonl"))
     series: list[tuple[float, ...]] = []
+    winds: list[tuple[float, float]] = []  # service's wind - truth
+    engaged_s: float | None = None  # capture counts from here: the loiter before may cross
     wall0, cpu0 = time.perf_counter(), time.process_time()
     async with Emulator(cfg) as emu:
         host, port = emu.address(1)
@@ -105,6 +127,10 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
                 await emu.clock.sleep(0.1)
                 st, tg = emu.vehicles[1].state, emu.target_truth
                 est = svc.last_estimate
+                if engaged_s is None and svc.supervisor.state.value == "tracking":
+                    engaged_s = emu.clock.now_s()
+                w = svc.wind_ne_m_s(emu.clock.now_s())
+                winds.append((w[0] - emu.wind_ne_m_s[0], w[1] - emu.wind_ne_m_s[1]))
                 series.append((emu.clock.now_s(), st.north_m, st.east_m, tg.north_m, tg.east_m,
                                est.north_m if est is not None else math.nan,
                                est.east_m if est is not None else math.nan,
@@ -118,11 +144,17 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
     rng = np.hypot(a[:, 1] - a[:, 3], a[:, 2] - a[:, 4])
     est_err = np.hypot(a[:, 5] - a[:, 3], a[:, 6] - a[:, 4])
     est_err = est_err[np.isfinite(est_err)]
+    werr = np.hypot(*np.array(winds[len(winds) // 2:]).T) if winds else np.array([])
+    wind_err = float(np.sqrt(np.mean(werr**2))) if werr.size else None
+    engaged = a[:, 0] >= engaged_s if engaged_s is not None else np.ones(len(a), dtype=bool)
     summary: dict[str, Any] = {
         "scenario": "paper-5.3", "personality": personality, "seed": seed,
         "duration_s": duration_s, "speedup": speedup, "radius_m": RADIUS_M,
         "iclgl_inside": settings.tracking.iclgl_inside,
-        **radial_metrics(a[:, 0], rng),
+        "wind_ne_m_s": list(wind_ne_m_s), "wind_estimate": settings.tracking.wind_estimate,
+        "wind_error_rms_m_s_last_half": wind_err,
+        "engaged_s": None if engaged_s is None else engaged_s - a[0, 0],
+        **radial_metrics(a[engaged, 0], rng[engaged]),
         "commands_sent": stats.commands_sent,
         "commands_received_by_autopilot": emu_stats.set_attitude_target[1],
         "commands_used_by_autopilot": emu_stats.set_attitude_target_used[1],
@@ -136,7 +168,8 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
     return {"summary": summary, "series": a}
 
 
-def offline(duration_s: float, seed: int, inside: str = "symmetric") -> dict[str, Any]:
+def offline(duration_s: float, seed: int, inside: str = "symmetric",
+            wind_ne_m_s: tuple[float, float] = (0.0, 0.0)) -> dict[str, Any]:
     """The same scenario and seed through ``companion eval``'s offline closed loop.
 
     ``inside`` is the service's ``tracking.iclgl_inside``: "paper" flies eval's
@@ -145,7 +178,8 @@ def offline(duration_s: float, seed: int, inside: str = "symmetric") -> dict[str
     from companion.eval.closed_loop import LawName, run
     from companion.eval.guidance import Options, scenario_cases
 
-    case = scenario_cases("paper-5.3", Options(estimator="otsckf"))[0].config
+    case = scenario_cases("paper-5.3", Options(estimator="otsckf",
+                                               wind_ne_m_s=wind_ne_m_s))[0].config
     law: LawName = "iclgl" if inside == "paper" else "iclgl_sym"
     r = run(replace(case, seed=seed, duration_s=duration_s, law=law))
     return radial_metrics(r.t_s, r.range_m)
@@ -233,9 +267,11 @@ def main(args: argparse.Namespace) -> int:
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     result = asyncio.run(fly(args.personality, args.duration, args.seed, args.speedup, out,
-                             {"iclgl_inside": args.iclgl_inside}))
+                             {"iclgl_inside": args.iclgl_inside,
+                              "wind_estimate": not args.no_wind_estimate}, args.wind))
     summary = result["summary"]
-    off = None if args.no_offline else offline(args.duration, args.seed, args.iclgl_inside)
+    off = None if args.no_offline else offline(args.duration, args.seed, args.iclgl_inside,
+                                                    args.wind)
     if off is not None:
         summary["offline"] = off
     text = table(summary, off)

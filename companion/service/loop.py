@@ -63,15 +63,16 @@ LOG = logging.getLogger("companion.service")
 OWN_FIX_TIMEOUT_S = 1.0  # an own position older than this is not flown on
 HOUSEKEEPING_PERIOD_S = 2.0  # re-ask for what has not arrived (home, params, rates)
 
-GuidanceLaw = Callable[[gd.OwnKinematics, gd.TargetKinematics], float]
-"""Own and target kinematics -> lateral acceleration (m/s^2, + right)."""
+Wind = tuple[float, float]
+GuidanceLaw = Callable[[gd.OwnKinematics, gd.TargetKinematics, Wind], float]
+"""Own and target kinematics and the wind (north, east m/s) -> lateral acceleration
+(m/s^2, + right)."""
 
 
 def make_guidance_law(settings: Settings) -> GuidanceLaw:
-    """The configured standoff law as a function of (own, target) only."""
+    """The configured standoff law as a function of (own, target, wind)."""
     t = settings.tracking
     direction: gd.OrbitDirection = "ccw" if t.direction == "ccw" else "cw"
-    wind = (0.0, 0.0)  # the laws run on ground velocity; no wind estimate is needed
     if t.guidance == "iclgl":
         # Default "symmetric": the paper's inside branch pulls back with a time constant
         # of ~eps k R / V (80 s at R = 200 m, V = 25 m/s), so estimate noise that puts the
@@ -81,14 +82,14 @@ def make_guidance_law(settings: Settings) -> GuidanceLaw:
         ig = gd.IclglGains(radius_m=t.standoff_radius_m, eps=t.iclgl_eps, k=t.iclgl_k,
                            direction=direction, turn_feedforward=t.turn_feedforward,
                            inside=inside)
-        return lambda own, tgt: gd.iclgl(own, tgt, wind, ig).lateral_accel_m_s2
+        return lambda own, tgt, wind: gd.iclgl(own, tgt, wind, ig).lateral_accel_m_s2
     if t.guidance == "lvfg":
         lg = gd.LvfgGains(radius_m=t.standoff_radius_m, direction=direction)
-        return lambda own, tgt: gd.lvfg(own, tgt, wind, lg).lateral_accel_m_s2
+        return lambda own, tgt, wind: gd.lvfg(own, tgt, wind, lg).lateral_accel_m_s2
     l1g = gd.L1LoiterGains(radius_m=t.standoff_radius_m, direction=direction)
     last_nu = [0.0]
 
-    def l1(own: gd.OwnKinematics, tgt: gd.TargetKinematics) -> float:
+    def l1(own: gd.OwnKinematics, tgt: gd.TargetKinematics, wind: Wind) -> float:
         out = gd.l1_loiter(own, tgt, wind, l1g, last_nu[0])
         last_nu[0] = out.nu_rad
         return out.lateral_accel_m_s2
@@ -127,7 +128,8 @@ class TrackingService:
         if settings.origin.source == "fixed":
             origin = GeodeticOrigin(math.radians(settings.origin.lat_deg),
                                     math.radians(settings.origin.lon_deg), settings.origin.alt_m)
-        self.tracker = VehicleTracker(v.sysid, self.personality, origin, v.heartbeat_timeout_s)
+        self.tracker = VehicleTracker(v.sysid, self.personality, origin, v.heartbeat_timeout_s,
+                                      wind_time_constant_s=t.wind_time_constant_s)
         self.decoder = DetectionDecoder(v.sysid, self.tracker.position_at, v.sensor_compid,
                                         t.detection_max_age_s)
         self.sender = CommandSender(self.personality, v.sysid, 1,
@@ -358,13 +360,24 @@ class TrackingService:
                 bank_rate_limit_rad_s=math.radians(self.settings.limits.bank_rate_limit_deg_s))
         return self._limits_cache
 
+    def wind_ne_m_s(self, t_s: float) -> Wind:
+        """The wind handed to the laws: the tracker's estimate, or calm when it is off.
+
+        ICLGL uses it only without a heading (ATTITUDE yaw); LVFG and L1 fly the
+        air-relative geometry on it.
+        """
+        if not self.settings.tracking.wind_estimate:
+            return (0.0, 0.0)
+        w = self.tracker.wind(t_s)
+        return (w.north_m_s, w.east_m_s)
+
     def _command(self, t_s: float, vs: VehicleState, est: TargetEstimate
                  ) -> tuple[GuidanceCommand | None, float]:
         try:
             own = gd.own_from_vehicle_state(vs)
             if self.swarm is not None:  # a coordination law flies speed: ICLGL takes it out
                 own = replace(own, airspeed_rate_m_s2=self.swarm.airspeed_rate_m_s2(vs))
-            accel = self.law(own, gd.target_from_estimate(est))
+            accel = self.law(own, gd.target_from_estimate(est), self.wind_ne_m_s(t_s))
         except (ValueError, ZeroDivisionError, OverflowError):
             return None, math.nan
         if not math.isfinite(accel):
@@ -513,6 +526,10 @@ class TrackingService:
             f = self.swarm.last_fused
             rec["fused_est"] = {"north_m": f.north_m, "east_m": f.east_m,
                                 "heading_rad": f.heading_rad, "speed_m_s": f.speed_m_s}
+        if self.settings.tracking.wind_estimate:
+            w = self.tracker.wind(t_s)
+            rec["wind"] = {"north_m_s": w.north_m_s, "east_m_s": w.east_m_s,
+                           "source": w.source}
         rec["accel_m_s2"] = accel
         if cmd is not None:
             rec["bank_cmd_rad"] = cmd.bank_rad
@@ -631,4 +648,4 @@ class TrackingService:
                   detections_used=self.stats.detections_used, ticks=self.stats.ticks)
 
 
-__all__ = ["GuidanceLaw", "ServiceStats", "State", "TrackingService", "make_guidance_law"]
+__all__ = ["GuidanceLaw", "ServiceStats", "State", "TrackingService", "Wind", "make_guidance_law"]

@@ -116,6 +116,14 @@ class TrackingSettings:
     turn_feedforward: bool = _setting(False, "", None, "",
                                       "ICLGL: feed the estimated target turn forward "
                                       "(not in the paper)")
+    wind_estimate: bool = _setting(True, "", None, "",
+                                   "estimate the wind from telemetry (WIND_COV when the "
+                                   "autopilot sends it, else ground velocity - airspeed along "
+                                   "the yaw) and give it to the laws (false: calm)")
+    wind_time_constant_s: float = _setting(20.0, "s", _in(0.0, 600.0),
+                                           "must be in (0, 600] s",
+                                           "low-pass time constant of the telemetry wind "
+                                           "estimate (about one orbit's worth of samples)")
     coast_time_s: float = _setting(2.0, "s", _in(0.0, 60.0), "must be in (0, 60] s",
                                    "estimate older than this: keep orbiting the prediction")
     lost_time_s: float = _setting(10.0, "s", _in(0.0, 600.0), "must be in (0, 600] s",

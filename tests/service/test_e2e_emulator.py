@@ -56,17 +56,20 @@ class Flight:
     """One emulator + one service; samples the truth range every 0.1 s of simulated time."""
 
     def __init__(self, personality: str, speedup: float = SPEEDUP, seed: int = SEED,
-                 listen: bool = False, **sections: dict[str, Any]) -> None:
+                 listen: bool = False, scenario: Any = "paper-5.3",
+                 **sections: dict[str, Any]) -> None:
         self.personality = personality
         self.listen_port = _free_udp_port() if listen else None
         self.cfg = EmulatorConfig(
-            scenario="paper-5.3", personality=personality,  # type: ignore[arg-type]
+            scenario=scenario, personality=personality,  # type: ignore[arg-type]
             speedup=speedup, seed=seed,
             listen=None if listen else "udpin://127.0.0.1:0",
             connect=f"udpout://127.0.0.1:{self.listen_port}" if listen else None)
         self.sections = sections
         self.samples: list[tuple[float, float]] = []
         self.ticks: list[tuple[float, str, int]] = []  # (t, supervisor state, commands sent)
+        # (t, estimate N, E, truth N, E incl. gusts, source)
+        self.winds: list[tuple[float, float, float, float, float, str]] = []
 
     async def fly(self, duration_s: float, script: Any = None) -> tuple[TrackingService, Any]:
         async with Emulator(self.cfg) as emu:
@@ -82,8 +85,14 @@ class Flight:
             for k, v in self.sections.items():
                 data.setdefault(k, {}).update(v)
             svc = TrackingService(settings_from_dict(data), emu.clock)
-            svc.on_tick = lambda t, rec: self.ticks.append(
-                (t, rec["state"], svc.stats.commands_sent))
+            def on_tick(t: float, rec: dict[str, Any]) -> None:
+                self.ticks.append((t, rec["state"], svc.stats.commands_sent))
+                if "wind" in rec:
+                    w, truth = rec["wind"], emu.wind_ne_m_s
+                    self.winds.append((t, w["north_m_s"], w["east_m_s"], truth[0], truth[1],
+                                       w["source"]))
+
+            svc.on_tick = on_tick
             task = asyncio.create_task(svc.run(duration_s))
             actions = asyncio.create_task(script(emu, svc)) if script else None
             while not task.done():
@@ -101,7 +110,12 @@ class Flight:
             return svc, emu
 
     def radial(self) -> tuple[float, float]:
+        """After the first capture once the service is tracking: before that the
+        autopilot's own loiter may cross the band (in an 8 m/s wind it does at
+        4.5 s, 1.4 s before the service engaged, and the approach is counted)."""
         a = np.array(self.samples)
+        engaged = next(t for t, state, _ in self.ticks if state == "tracking")
+        a = a[a[:, 0] >= engaged]
         return _after_capture(a[:, 0], a[:, 1])
 
     def settled(self) -> tuple[float, float]:
@@ -341,3 +355,38 @@ async def test_tcp_link_as_to_sitl_port_5760() -> None:
         assert emu.vehicles[1].mode_name == "GUIDED"
         assert svc.stats.commands_sent > 200
         assert emu.stats.set_attitude_target_used[1] == svc.stats.commands_sent
+
+
+async def test_crosswind_8_m_s_wind_estimated_from_telemetry() -> None:
+    # paper-5.3 in an 8 m/s wind from the west (toward east) with 1.5 m/s gusts
+    # (5 s time constant). The estimate comes from GLOBAL_POSITION_INT - VFR_HUD
+    # airspeed along ATTITUDE yaw (the emulator sends no WIND_COV), reaches the
+    # laws and the tick records, and follows the mean wind through the gusts.
+    from sim_bridge.scenario import load_scenario
+
+    base = load_scenario("paper-5.3")
+    scenario = replace(base, wind=replace(base.wind, mean_north_m_s=0.0, mean_east_m_s=8.0,
+                                          gust_sigma_m_s=1.5))
+    flight = Flight("ardupilot", scenario=scenario)
+    svc, _ = await flight.fly(150.0)
+    rms, worst = flight.radial()
+    w = np.array([row[:5] for row in flight.winds if row[5] == "telemetry"])
+    late = w[w[:, 0] >= w[0, 0] + 60.0]
+    err = np.hypot(late[:, 1], late[:, 2] - 8.0)
+    err_now = np.hypot(late[:, 1] - late[:, 3], late[:, 2] - late[:, 4])
+    gust = np.hypot(late[:, 3], late[:, 4] - 8.0)
+    s_rms, s_worst = flight.settled()
+    print(f"crosswind 8 m/s: from 60 s after it is ready, wind estimate - mean wind RMS "
+          f"{float(np.sqrt(np.mean(err**2))):.2f} m/s, max {float(err.max()):.2f} m/s; - the "
+          f"gusting wind RMS {float(np.sqrt(np.mean(err_now**2))):.2f} m/s (gust itself "
+          f"{float(np.sqrt(np.mean(gust**2))):.2f} m/s); radial after capture RMS {rms:.2f} m, "
+          f"max {worst:.2f} m, from {SETTLED_S:g} s RMS {s_rms:.2f} m, max {s_worst:.2f} m")
+    assert w[0, 0] - flight.ticks[0][0] < 60.0  # ready within a minute of flight
+    # The 20 s low-pass follows the gusts' slow part (calm air would be 8 m/s off).
+    assert float(np.sqrt(np.mean(err**2))) < 2.0 and float(err.max()) < 4.0
+    assert svc.stats.non_finite == 0
+    # On the settled orbit only: this flight engages while the autopilot's loiter
+    # crosses the band flying downwind, and runs out to ~400 m before turning back
+    # (the same with the estimate off: ICLGL flies on the ATTITUDE yaw and needs
+    # no wind), so its "after capture" window holds that entry.
+    assert s_rms <= 10.0 and s_worst < 30.0

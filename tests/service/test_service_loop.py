@@ -185,7 +185,7 @@ async def test_non_finite_guidance_output_sends_nothing() -> None:
     v = SimVehicle("ardupilot", seed=8)
     calls = [0]
 
-    def law(own: Any, tgt: Any) -> float:
+    def law(own: Any, tgt: Any, wind: Any) -> float:
         calls[0] += 1
         return math.nan if 400 <= calls[0] < 600 else 0.0
 
@@ -301,5 +301,5 @@ def test_iclgl_inside_setting_selects_the_law_of_that_name(inside: str) -> None:
     tgt = gd.TargetKinematics(0.0, 0.0)
     want = {b: gd.iclgl(own, tgt, (0.0, 0.0), gd.IclglGains(radius_m=RADIUS_M, inside=b))
             .lateral_accel_m_s2 for b in ("symmetric", "paper")}
-    assert law(own, tgt) == pytest.approx(want[inside], rel=1e-12)
+    assert law(own, tgt, (0.0, 0.0)) == pytest.approx(want[inside], rel=1e-12)
     assert abs(want["symmetric"] - want["paper"]) > 0.1

@@ -49,6 +49,76 @@ class PositionFix:
     vel_down_m_s: float
 
 
+@dataclass(frozen=True, slots=True)
+class WindEstimate:
+    """Mean wind over the last ``time_constant_s`` or so (NED, m/s), service clock.
+
+    ``source`` is "wind_cov" (the autopilot's own WIND_COV), "telemetry" (the
+    triangle ground velocity - airspeed along the heading) or "none" (not yet
+    known: zero wind is reported).
+    """
+
+    north_m_s: float
+    east_m_s: float
+    source: str
+    t_s: float
+
+
+class WindFromTelemetry:
+    """Wind from the wind triangle, averaged: w = v_ground - V_air (cos psi, sin psi).
+
+    Each GLOBAL_POSITION_INT gives one sample with the latest VFR_HUD airspeed
+    and the ATTITUDE yaw moved to the fix's time along ATTITUDE's yaw rate (a
+    0.1 s old yaw on a 200 m orbit is 0.3 m/s of error across track). One
+    sample is noisy (airspeed and heading errors show as a wind that turns with
+    the aircraft) but on an orbit those errors point all around the circle and
+    average out, so the samples go through a first-order low-pass of time
+    constant ``time_constant_s``; the estimate is reported once samples have
+    covered one time constant.
+    """
+
+    MIN_AIRSPEED_M_S = 5.0  # below this the aircraft is not flying on its wing
+    MAX_AIRSPEED_AGE_S = 2.0  # VFR_HUD comes at ~2 Hz
+    MAX_ATTITUDE_AGE_S = 0.5
+
+    def __init__(self, time_constant_s: float = 20.0) -> None:
+        if not (math.isfinite(time_constant_s) and time_constant_s > 0.0):
+            raise ValueError("time_constant_s must be finite and > 0")
+        self.time_constant_s = time_constant_s
+        self.north_m_s = 0.0
+        self.east_m_s = 0.0
+        self.covered_s = 0.0
+        self.last_t_s = math.nan
+
+    @property
+    def ready(self) -> bool:
+        return self.covered_s >= self.time_constant_s
+
+    def sample(self, t_s: float, vel_north_m_s: float, vel_east_m_s: float,
+               airspeed_m_s: float, yaw_rad: float) -> bool:
+        """Take one triangle sample; False (ignored) if it is not usable."""
+        vals = (t_s, vel_north_m_s, vel_east_m_s, airspeed_m_s, yaw_rad)
+        if not all(math.isfinite(v) for v in vals) or airspeed_m_s < self.MIN_AIRSPEED_M_S:
+            return False
+        wn = vel_north_m_s - airspeed_m_s * math.cos(yaw_rad)
+        we = vel_east_m_s - airspeed_m_s * math.sin(yaw_rad)
+        if math.isnan(self.last_t_s):
+            self.north_m_s, self.east_m_s, self.last_t_s = wn, we, t_s
+            return True
+        dt = t_s - self.last_t_s
+        if dt <= 0.0:
+            return False
+        if dt > self.time_constant_s:  # a long gap: start again
+            self.north_m_s, self.east_m_s, self.covered_s = wn, we, 0.0
+        else:
+            alpha = -math.expm1(-dt / self.time_constant_s)
+            self.north_m_s += alpha * (wn - self.north_m_s)
+            self.east_m_s += alpha * (we - self.east_m_s)
+            self.covered_s += dt
+        self.last_t_s = t_s
+        return True
+
+
 class VehicleTracker:
     """What the service knows of its vehicle (sysid ``sysid``, autopilot compid 1).
 
@@ -58,7 +128,7 @@ class VehicleTracker:
 
     def __init__(self, sysid: int, personality: Personality | None = None,
                  origin: GeodeticOrigin | None = None, heartbeat_timeout_s: float = 3.0,
-                 history: int = 64) -> None:
+                 history: int = 64, wind_time_constant_s: float = 20.0) -> None:
         if not heartbeat_timeout_s > 0.0:
             raise ValueError("heartbeat_timeout_s must be > 0")
         self.sysid = sysid
@@ -83,6 +153,10 @@ class VehicleTracker:
         self.params: dict[str, float] = {}
         self.acks: dict[int, tuple[int, float]] = {}  # command -> (result, t_s)
         self.wrong_personality = False
+        self.yaw_rate_rad_s = 0.0
+        self.airspeed_t_s = math.nan
+        self.wind_telemetry = WindFromTelemetry(wind_time_constant_s)
+        self.wind_cov: tuple[float, float, float] | None = None  # north, east, t_s
 
     # -- input -----------------------------------------------------------
     def handle(self, msg: Any, t_s: float) -> bool:
@@ -99,10 +173,16 @@ class VehicleTracker:
         elif mtype == "ATTITUDE":
             self.roll_rad = float(msg.roll)
             self.yaw_rad = float(msg.yaw)
+            self.yaw_rate_rad_s = float(msg.yawspeed)
             self.attitude_t_s = t_s
         elif mtype == "VFR_HUD":
             self.airspeed_m_s = float(msg.airspeed)
+            self.airspeed_t_s = t_s
             self.vfr_seen = True
+        elif mtype == "WIND_COV":
+            wn, we = float(msg.wind_x), float(msg.wind_y)
+            if math.isfinite(wn) and math.isfinite(we):
+                self.wind_cov = (wn, we, t_s)
         elif mtype == "HOME_POSITION":
             self._home(msg)
         elif mtype == "PARAM_VALUE":
@@ -150,6 +230,17 @@ class VehicleTracker:
         if self.fixes and t_s < self.fixes[-1].t_s:
             return
         self.fixes.append(fix)
+        self._wind_sample(fix)
+
+    def _wind_sample(self, fix: PositionFix) -> None:
+        t = fix.t_s
+        if not (t - self.airspeed_t_s <= WindFromTelemetry.MAX_AIRSPEED_AGE_S
+                and t - self.attitude_t_s <= WindFromTelemetry.MAX_ATTITUDE_AGE_S):
+            return  # NaN times (never received) fail the comparisons too
+        rate = self.yaw_rate_rad_s if math.isfinite(self.yaw_rate_rad_s) else 0.0
+        yaw = self.yaw_rad + rate * (t - self.attitude_t_s)
+        self.wind_telemetry.sample(t, fix.vel_north_m_s, fix.vel_east_m_s, self.airspeed_m_s,
+                                   yaw)
 
     # -- output ----------------------------------------------------------
     def link_alive(self, t_s: float) -> bool:
@@ -201,6 +292,17 @@ class VehicleTracker:
                 return (b.north_m + w * (a.north_m - b.north_m),
                         b.east_m + w * (a.east_m - b.east_m))
         return None  # pragma: no cover - the bracketing loop always finds a pair
+
+    WIND_COV_TIMEOUT_S = 3.0  # the autopilot's own estimate is preferred while this fresh
+
+    def wind(self, t_s: float) -> WindEstimate:
+        """The wind to fly on at ``t_s``: WIND_COV while fresh, else the triangle's average."""
+        if self.wind_cov is not None and t_s - self.wind_cov[2] <= self.WIND_COV_TIMEOUT_S:
+            return WindEstimate(self.wind_cov[0], self.wind_cov[1], "wind_cov", self.wind_cov[2])
+        w = self.wind_telemetry
+        if w.ready:
+            return WindEstimate(w.north_m_s, w.east_m_s, "telemetry", w.last_t_s)
+        return WindEstimate(0.0, 0.0, "none", t_s)
 
     def fix_age_s(self, t_s: float) -> float:
         return t_s - self.fixes[-1].t_s if self.fixes else math.inf
