@@ -329,14 +329,16 @@ class SwarmLink:
 
     # -- coordination --------------------------------------------------------------
     def coordinate(self, t_s: float, vs: VehicleState, est: TargetEstimate,
-                   accel_limit_m_s2: float, guidance_accel_m_s2: float = math.nan
-                   ) -> CoordinationOutput:
+                   accel_limit_m_s2: float, guidance_accel_m_s2: float = math.nan,
+                   wind_ne_m_s: tuple[float, float] = (0.0, 0.0)) -> CoordinationOutput:
         """The configured law's contribution for this tick (finite for any peer input).
 
         ``guidance_accel_m_s2`` is the guidance law's own command this tick: given,
         the improved law's separation looks ahead along it and the peers' reported
         velocities (:func:`predictive_avoidance`, as ``companion eval coordination``
         flies); not given, only the reactive :func:`separation_avoidance` acts.
+        ``wind_ne_m_s`` (the service's estimate) turns the wanted target-relative
+        speed into an airspeed.
         """
         peers = self.reports(t_s)
         ph = phase_rad(vs.north_m, vs.east_m, est.north_m, est.east_m)
@@ -362,7 +364,7 @@ class SwarmLink:
                                           accel_limit_m_s2)
             avoid, weight = av.lateral_accel_m_s2, av.weight
             imp = improved_airspeed(self.sysid, ph, peers, t_s, g, vs.north_m, vs.east_m,
-                                    (est.vel_north_m_s, est.vel_east_m_s), (0.0, 0.0))
+                                    (est.vel_north_m_s, est.vel_east_m_s), wind_ne_m_s)
             airspeed, alive = imp.airspeed_m_s, imp.alive
         if not (math.isfinite(extra) and math.isfinite(avoid) and 0.0 <= weight <= 1.0):
             extra, avoid, weight = 0.0, 0.0, 0.0
