@@ -41,6 +41,7 @@ from companion.core import guidance as gd
 from companion.core.estimation import make_estimator
 from companion.core.geometry import GeodeticOrigin
 from companion.core.types import Detection, GuidanceCommand, TargetEstimate, VehicleState
+from companion.service.airspeed_hold import AirspeedHold, AirspeedHoldGains
 from companion.service.clock import Clock
 from companion.service.logs import log_event
 from companion.service.recorder import FlightRecorder
@@ -145,6 +146,11 @@ class TrackingService:
         self.estimator = estimator if estimator is not None else make_estimator(t.estimator)
         self.law = guidance_law if guidance_law is not None else make_guidance_law(settings)
         self.filter_state: Any | None = None
+        # PX4 OFFBOARD takes thrust from the set-point and ignores DO_CHANGE_SPEED: an
+        # airspeed to fly (swarm speed law, command.airspeed_m_s) is held through thrust
+        # here. Trim from FW_THR_TRIM once read (thrust()).
+        self.airspeed_hold: AirspeedHold | None = None
+        self._hold_trim = math.nan
         self.posterior: TargetEstimate | None = None  # estimate at the last update
         self._limits_cache: gd.CommandLimits | None = None
         self._init_buffer: list[Detection] = []
@@ -346,6 +352,23 @@ class TrackingService:
         trim = self.tracker.params.get("FW_THR_TRIM")
         return trim if trim is not None and 0.0 <= trim <= 1.0 else self.sender.thrust
 
+    def _thrust_now(self, t_s: float, vs: VehicleState, cmd: GuidanceCommand) -> float:
+        """PX4 thrust: the airspeed hold's when there is an airspeed to fly and thrust is
+        left to the companion (command.thrust = -1), else ``thrust()``."""
+        trim = self.thrust()
+        c = self.settings.command
+        if (self.personality != "px4" or c.thrust >= 0.0 or cmd.airspeed_m_s is None
+                or not math.isfinite(cmd.airspeed_m_s)):
+            return trim
+        if self.airspeed_hold is None or trim != self._hold_trim:
+            lo, hi = c.thrust_min, c.thrust_max
+            self.airspeed_hold = AirspeedHold(AirspeedHoldGains(
+                trim_thrust=min(max(trim, lo), hi), kp_per_m_s=c.thrust_kp_per_m_s,
+                ki_per_m=c.thrust_ki_per_m, thrust_min=lo, thrust_max=hi,
+                rate_limit_1_s=c.thrust_rate_limit_1_s))
+            self._hold_trim = trim
+        return self.airspeed_hold.update(t_s, cmd.airspeed_m_s, vs.airspeed_m_s)
+
     def bank_limit_rad(self) -> float:
         own = math.radians(self.settings.limits.bank_limit_deg)
         autopilot = self.tracker.roll_limit_rad()
@@ -435,8 +458,10 @@ class TrackingService:
         if decision.send and cmd is not None and vs is not None:
             msg = self.sender.attitude_target(self.time_boot_ms(t_s), cmd.bank_rad,
                                               cmd.turn_rate_rad_s, vs.heading_rad, vs.roll_rad,
-                                              self.thrust())
+                                              self._thrust_now(t_s, vs, cmd))
             sent = self.send(msg)
+        if not sent and self.airspeed_hold is not None:
+            self.airspeed_hold.reset()
         if sent and cmd is not None:
             self.stats.commands_sent += 1
             self.stats.last_command_t_s = t_s
@@ -458,7 +483,9 @@ class TrackingService:
         assert swarm is not None
         co = swarm.last_output
         if sent and cmd is not None and co is not None and co.airspeed_m_s is not None:
-            if swarm.airspeed_due(t_s, cmd.airspeed_m_s):
+            # On PX4 the thrust loop flies it (airspeed_due still paces the model of
+            # the airspeed's rate that ICLGL takes out).
+            if swarm.airspeed_due(t_s, cmd.airspeed_m_s) and self.personality != "px4":
                 self.send(self.sender.change_airspeed(co.airspeed_m_s))
         elif not sent:
             swarm.forget_airspeed()

@@ -157,7 +157,21 @@ class CommandSettings:
                              "FW_THR_TRIM (ArduPlane leaves throttle to TECS)")
     airspeed_m_s: float = _setting(0.0, "m/s", lambda v: v == 0.0 or 5.0 <= v <= 60.0,
                                    "must be 0 (off) or in [5, 60] m/s",
-                                   "airspeed to request with DO_CHANGE_SPEED on entry (0: off)")
+                                   "airspeed to fly: DO_CHANGE_SPEED on entry (ArduPlane), "
+                                   "the companion's thrust loop (PX4, thrust = -1); 0: off")
+    thrust_kp_per_m_s: float = _setting(0.05, "1/(m/s)", _in(0.0, 1.0, lo_open=False),
+                                        "must be in [0, 1] per m/s",
+                                        "PX4 airspeed hold: thrust per m/s of airspeed error")
+    thrust_ki_per_m: float = _setting(0.02, "1/m", _in(0.0, 1.0, lo_open=False),
+                                      "must be in [0, 1] per m",
+                                      "PX4 airspeed hold: integral gain (thrust per m/s*s)")
+    thrust_min: float = _setting(0.05, "1", _in(0.0, 1.0, lo_open=False),
+                                 "must be in [0, 1]", "PX4 airspeed hold: lowest thrust")
+    thrust_max: float = _setting(1.0, "1", _in(0.0, 1.0), "must be in (0, 1]",
+                                 "PX4 airspeed hold: highest thrust")
+    thrust_rate_limit_1_s: float = _setting(0.5, "1/s", _in(0.0, 10.0),
+                                            "must be in (0, 10] per s",
+                                            "PX4 airspeed hold: thrust slew limit")
 
 
 @dataclass(frozen=True, slots=True)
@@ -302,11 +316,17 @@ class Settings:
                 "(the stability proof of the paper, Lemma 1)")
         _check_estimator(self.tracking.estimator)
         sw = self.swarm
-        if sw.enabled and sw.law == "improved" and self.vehicle.personality == "px4":
+        c = self.command
+        if not c.thrust_min < c.thrust_max:
+            raise SettingsError(f"command.thrust_min = {c.thrust_min:g}: must be below "
+                                f"command.thrust_max = {c.thrust_max:g}")
+        if (sw.enabled and sw.law == "improved" and self.vehicle.personality == "px4"
+                and c.thrust >= 0.0):
             raise SettingsError(
-                "swarm.law = 'improved': refused for personality 'px4' because the law flies "
-                "airspeed (DO_CHANGE_SPEED) and PX4 in OFFBOARD attitude control takes thrust "
-                "from the set-point, not an airspeed; use 'paper' or 'none'")
+                f"command.thrust = {c.thrust:g}: refused with swarm.law = 'improved' and "
+                "personality 'px4' because the law flies airspeed, which on PX4 (OFFBOARD "
+                "attitude control ignores DO_CHANGE_SPEED) only the companion's thrust loop "
+                "can fly; leave command.thrust = -1")
         if sw.password and sw.password_file:
             raise SettingsError("swarm.password and swarm.password_file: set one, not both")
         if bool(sw.tls_cert_file) != bool(sw.tls_key_file):

@@ -254,11 +254,12 @@ def test_daemon_refuses_an_unreadable_password_file_and_masks_the_password(
     assert "swarm.password = '***'" in out and "hunter2" not in out
 
 
-def test_speed_law_refused_on_px4_offboard_attitude() -> None:
-    """PX4 OFFBOARD attitude set-points carry thrust: no airspeed channel for the speed law."""
-    with pytest.raises(SettingsError, match=r"swarm\.law = 'improved': refused for personality"):
-        settings_from_dict({"vehicle": {"personality": "px4"},
+def test_speed_law_on_px4_needs_the_companions_thrust_loop() -> None:
+    """PX4 OFFBOARD attitude set-points carry thrust and PX4 ignores DO_CHANGE_SPEED there:
+    the speed law flies through the companion's airspeed hold, so a fixed thrust is refused."""
+    with pytest.raises(SettingsError, match=r"command\.thrust = 0\.5: refused with swarm\.law"):
+        settings_from_dict({"vehicle": {"personality": "px4"}, "command": {"thrust": 0.5},
                             "swarm": {"enabled": True, "law": "improved"}})
     s = settings_from_dict({"vehicle": {"personality": "px4"},
-                            "swarm": {"enabled": True, "law": "paper"}})
-    assert s.swarm.law == "paper"
+                            "swarm": {"enabled": True, "law": "improved"}})
+    assert s.swarm.law == "improved" and s.command.thrust == -1.0
