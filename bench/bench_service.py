@@ -232,6 +232,39 @@ async def _serve(port: int) -> dict[str, Any]:
     return out
 
 
+def estimator_step_cost_s(idle_s: float, n: int = 100) -> list[float]:
+    """OTSCKF predict + update of one detection on a settled orbit track, each after
+    ``idle_s`` of sleep (0: back to back).
+
+    The detection path's dominant cost. In the service a detection arrives after
+    ~50 ms asleep, when the small-matrix numpy calls run on cold caches (and, on a
+    shared machine, after other processes ran): the idle figure is the one the
+    latency sees, the back-to-back one the code's own cost.
+    """
+    from companion.core.estimation import make_estimator
+    from companion.core.types import Detection
+
+    est = make_estimator("otsckf")
+
+    def det(t_s: float) -> Detection:
+        a = SPEED_M_S / RADIUS_M * t_s
+        on, oe = RADIUS_M * math.cos(a), RADIUS_M * math.sin(a)
+        return Detection(t_s, math.hypot(on, oe), math.atan2(-oe, -on), 2.0, 0.01, on, oe)
+
+    state = est.initialise(det(0.0), speed_m_s=1.0, heading_rad=0.0, speed_sigma_m_s=3.0,
+                           heading_sigma_rad=1.0)
+    for i in range(1, 100):
+        state = est.update(est.predict(state, 0.1 * i), det(0.1 * i)).state
+    out = []
+    for k in range(n):
+        if idle_s > 0.0:
+            time.sleep(idle_s)
+        t0 = time.perf_counter()
+        est.update(est.predict(state, 10.0 + 0.1 * (k + 1)), det(10.0 + 0.1 * (k + 1)))
+        out.append(time.perf_counter() - t0)
+    return out
+
+
 def _pct(xs: list[float]) -> dict[str, float]:
     a = np.array(xs) * 1e3
     return {"n": float(a.size), "p50_ms": float(np.percentile(a, 50)),
@@ -280,6 +313,11 @@ def main() -> int:
           f"({service['ticks_per_s']:.1f} ticks/s, {service['commands_per_s']:.1f} commands/s, "
           f"state {service['supervisor_state']}); {peer['timeouts']} events without a command "
           f"within 20 ms")
+    for label, idle in (("back to back", 0.0), ("after 50 ms idle", 0.05)):
+        p = _pct(estimator_step_cost_s(idle))
+        result[f"estimator_predict_update_{'hot' if idle == 0.0 else 'idle_50ms'}"] = p
+        print(f"OTSCKF predict + update of one detection, {label}: p50 {p['p50_ms']:.3f} ms, "
+              f"p99 {p['p99_ms']:.3f} ms (n = {int(p['n'])})")
     out = Path("out/bench")
     out.mkdir(parents=True, exist_ok=True)
     result.update(service)
