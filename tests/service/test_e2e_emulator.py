@@ -390,3 +390,25 @@ async def test_crosswind_8_m_s_wind_estimated_from_telemetry() -> None:
     # (the same with the estimate off: ICLGL flies on the ATTITUDE yaw and needs
     # no wind), so its "after capture" window holds that entry.
     assert s_rms <= 10.0 and s_worst < 30.0
+
+
+async def test_crosswind_8_m_s_lvfg_flies_on_the_wind_estimate() -> None:
+    # LVFG builds its desired ground velocity from the air-relative geometry, so it
+    # is the law that needs the wind (ICLGL flies on the ATTITUDE yaw). Steady 8 m/s
+    # toward east; settled orbit (from 100 s) with the estimate and with calm assumed.
+    from sim_bridge.scenario import load_scenario
+
+    base = load_scenario("paper-5.3")
+    scenario = replace(base, wind=replace(base.wind, mean_east_m_s=8.0))
+    settled = {}
+    for estimate in (True, False):
+        flight = Flight("ardupilot", scenario=scenario,
+                        tracking={"guidance": "lvfg", "wind_estimate": estimate})
+        svc, _ = await flight.fly(150.0)
+        assert svc.stats.non_finite == 0
+        settled[estimate] = flight.settled()
+    print(f"crosswind 8 m/s, LVFG from {SETTLED_S:g} s: with the wind estimate RMS "
+          f"{settled[True][0]:.2f} m, max {settled[True][1]:.2f} m; calm assumed RMS "
+          f"{settled[False][0]:.2f} m, max {settled[False][1]:.2f} m")
+    assert settled[True][0] <= 10.0 and settled[True][1] < 30.0
+    assert settled[True][0] < 0.5 * settled[False][0]
