@@ -2,7 +2,9 @@
 
 Hypothesis deadlines are off: the suite runs on 2 shared cores beside other
 jobs, and a per-example wall-clock deadline there measures the machine, not
-the code. Example counts stay at Hypothesis' default.
+the code. Example counts stay at Hypothesis' default. Under CI (``CI`` set)
+the examples are derandomised, so a submission's verdict does not depend on a
+draw; local runs keep exploring new examples every time.
 
 ``async def`` tests run on a fresh event loop each (no asyncio plugin is
 installed); they drive simulated time or real loopback sockets.
@@ -12,11 +14,12 @@ from __future__ import annotations
 
 import asyncio
 import inspect
+import os
 
 import pytest
 from hypothesis import settings
 
-settings.register_profile("companion", deadline=None)
+settings.register_profile("companion", deadline=None, derandomize=bool(os.environ.get("CI")))
 settings.load_profile("companion")
 
 

@@ -46,6 +46,9 @@ def test_commanded_air_velocity_has_the_airspeed_and_ground_velocity_along_field
         n: float, e: float, vtn: float, vte: float, wn: float, we: float, va: float,
         s: float) -> None:
     assume(math.hypot(n, e) > 1.0)
+    # Progress along the field needs the aircraft faster through the air than the
+    # target moves relative to the air (|v_t - w| < Va); beyond that no heading gives it.
+    assume(math.hypot(vtn - wn, vte - we) < va)
     tgt = TargetKinematics(0.0, 0.0, vtn, vte)
     psi_d = lvfg_heading_cmd(n, e, tgt, (wn, we), va, R, s)
     # Ground velocity = air velocity + wind; minus the target's, it must lie along f.
