@@ -51,6 +51,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Literal
 
+from sim_bridge.angles import wrap_angle
 from sim_bridge.autopilot import modes
 from sim_bridge.autopilot.l1 import bank_from_accel, heading_hold_accel, l1_loiter
 from sim_bridge.autopilot.params import ParamTable
@@ -92,10 +93,6 @@ def euler_to_quaternion(roll_rad: float, pitch_rad: float, yaw_rad: float) -> li
     cy, sy = math.cos(yaw_rad / 2), math.sin(yaw_rad / 2)
     return [cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
             cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]
-
-
-def _wrap(angle_rad: float) -> float:
-    return math.atan2(math.sin(angle_rad), math.cos(angle_rad))
 
 
 def float_to_int(value: float, default: int = -1) -> int:
@@ -441,7 +438,7 @@ class Autopilot:
         else:
             if not (math.isfinite(p[1]) and math.isfinite(p[2])):
                 return mavlink.MAV_RESULT_DENIED
-            self._guided_heading = (_wrap(math.radians(p[1])), max(p[2], 0.0))
+            self._guided_heading = (wrap_angle(math.radians(p[1])), max(p[2], 0.0))
         return mavlink.MAV_RESULT_ACCEPTED
 
     def reposition(self, flags: float, radius_m: float, ccw: float, north_m: float,

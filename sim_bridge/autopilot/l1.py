@@ -19,6 +19,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from sim_bridge.angles import wrap_angle
+
 GRAVITY_M_S2 = 9.80665
 _NU_INDECISION_RAD = 0.9 * math.pi
 
@@ -33,10 +35,6 @@ class LoiterOutput:
     crosstrack_m: float  # distance outside the circle (negative inside)
     distance_to_centre_m: float
     circling: bool  # False while in the capture phase
-
-
-def _wrap(angle_rad: float) -> float:
-    return math.atan2(math.sin(angle_rad), math.cos(angle_rad))
 
 
 def l1_loiter(
@@ -81,7 +79,7 @@ def l1_loiter(
     # _prevent_indecision: flying away from the centre, do not flip the turn direction.
     bearing_to_centre = math.atan2(-u_e, -u_n)
     if (abs(nu) > _NU_INDECISION_RAD and abs(last_nu_rad) > _NU_INDECISION_RAD
-            and abs(_wrap(bearing_to_centre - heading_rad)) > math.radians(120.0)
+            and abs(wrap_angle(bearing_to_centre - heading_rad)) > math.radians(120.0)
             and nu * last_nu_rad < 0.0):
         nu = last_nu_rad
     nu_used = min(max(nu, -math.pi / 2), math.pi / 2)
@@ -113,7 +111,7 @@ def l1_loiter(
 def heading_hold_accel(course_rad: float, desired_course_rad: float, speed_m_s: float,
                        time_constant_s: float = 2.0) -> float:
     """Lateral acceleration turning the course towards ``desired_course_rad`` (first order)."""
-    return speed_m_s * _wrap(desired_course_rad - course_rad) / time_constant_s
+    return speed_m_s * wrap_angle(desired_course_rad - course_rad) / time_constant_s
 
 
 def bank_from_accel(lateral_accel_m_s2: float) -> float:

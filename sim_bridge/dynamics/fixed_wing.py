@@ -13,11 +13,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
+from sim_bridge.angles import wrap_angle
+
 GRAVITY_M_S2 = 9.80665
-
-
-def _wrap(angle_rad: float) -> float:
-    return math.atan2(math.sin(angle_rad), math.cos(angle_rad))
 
 
 @dataclass(frozen=True, slots=True)
@@ -151,7 +149,7 @@ def step(
         north_m=state.north_m + dn_air + wn * dt_s,
         east_m=state.east_m + de_air + we * dt_s,
         alt_m=alt,
-        heading_rad=_wrap(psi1),
+        heading_rad=wrap_angle(psi1),
         airspeed_m_s=va,
         bank_rad=bank,
         climb_rate_m_s=climb,

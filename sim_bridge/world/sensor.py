@@ -23,18 +23,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sim_bridge.angles import wrap_angle
 from sim_bridge.world.target import TargetTruth
 
-_TWO_PI = 2.0 * math.pi
 # Grid points are hit by accumulated floating-point time; accept this much early.
 _TIME_SLACK_S = 1e-9
-
-
-def _wrap(angle_rad: float) -> float:
-    wrapped = math.fmod(angle_rad + math.pi, _TWO_PI)
-    if wrapped <= 0.0:
-        wrapped += _TWO_PI
-    return wrapped - math.pi
 
 
 @dataclass(frozen=True, slots=True)
@@ -129,7 +122,7 @@ class RangeBearingSensor:
         # A range sensor never reports a negative range: reflect at zero (matters
         # only within a few sigma of overflight).
         range_m = abs(true_range_m + self.sigma_range_m * float(noise_r))
-        bearing = _wrap(math.atan2(de, dn) + self.sigma_bearing_rad * float(noise_b))
+        bearing = wrap_angle(math.atan2(de, dn) + self.sigma_bearing_rad * float(noise_b))
         return SensorDetection(t_s, range_m, bearing, self.sigma_range_m,
                                self.sigma_bearing_rad, observer_north_m, observer_east_m,
                                self.sensor_id)

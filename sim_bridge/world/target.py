@@ -29,16 +29,10 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 import numpy.typing as npt
 
-_TWO_PI = 2.0 * math.pi
+from sim_bridge.angles import wrap_angle
+
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(8)
 _MAX_PANEL_S = 1.0
-
-
-def _wrap(angle_rad: float) -> float:
-    wrapped = math.fmod(angle_rad + math.pi, _TWO_PI)
-    if wrapped <= 0.0:
-        wrapped += _TWO_PI
-    return wrapped - math.pi
 
 
 @dataclass(frozen=True, slots=True)
@@ -221,7 +215,7 @@ class ManoeuvringTarget:
 
     def initial(self) -> TargetTruth:
         return TargetTruth(self.t0_s, self.start_north_m, self.start_east_m,
-                           _wrap(self.start_heading_rad), self.speed_m_s,
+                           wrap_angle(self.start_heading_rad), self.speed_m_s,
                            self.turn_rate_at(self.t0_s))
 
     def advance(self, truth: TargetTruth, dt_s: float) -> TargetTruth:
@@ -229,7 +223,7 @@ class ManoeuvringTarget:
         t_b = truth.t_s + dt_s
         dn, de = self._displacement(truth.t_s, t_b)
         return TargetTruth(t_b, truth.north_m + dn, truth.east_m + de,
-                           _wrap(self.heading_unwrapped_at(t_b)), self.speed_m_s,
+                           wrap_angle(self.heading_unwrapped_at(t_b)), self.speed_m_s,
                            self.turn_rate_at(t_b))
 
     def state_at(self, t_s: float) -> TargetTruth:
