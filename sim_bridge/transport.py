@@ -214,7 +214,26 @@ def parse_into(peer: Peer, data: bytes, stats: LinkStats, datagram: bool = True)
     return good
 
 
-class UdpLink(asyncio.DatagramProtocol):
+class _PeerFanOut:
+    """What every link does with outgoing messages: each goes to every known peer."""
+
+    peers: dict[Any, Peer]
+
+    def broadcast(self, outgoing: Iterable[Outgoing]) -> None:
+        peers = list(self.peers.values())
+        if not peers:
+            return
+        for compid, msg in outgoing:
+            for peer in peers:
+                peer.send(compid, msg)
+
+    def reply(self, peer: Peer, outgoing: Iterable[Outgoing]) -> None:
+        """Command replies go to every peer, as an autopilot broadcasts its ACKs on a link."""
+        del peer
+        self.broadcast(outgoing)
+
+
+class UdpLink(_PeerFanOut, asyncio.DatagramProtocol):
     """One vehicle's UDP socket (udpin or udpout)."""
 
     def __init__(self, spec: LinkSpec, sysid: int, sink: MessageSink,
@@ -290,25 +309,12 @@ class UdpLink(asyncio.DatagramProtocol):
         except OSError:
             self.stats.send_errors += 1
 
-    def broadcast(self, outgoing: Iterable[Outgoing]) -> None:
-        peers = list(self.peers.values())
-        if not peers:
-            return
-        for compid, msg in outgoing:
-            for peer in peers:
-                peer.send(compid, msg)
-
-    def reply(self, peer: Peer, outgoing: Iterable[Outgoing]) -> None:
-        """Command replies go to every peer, as an autopilot broadcasts its ACKs on a link."""
-        del peer
-        self.broadcast(outgoing)
-
     def close(self) -> None:
         if self.transport is not None:
             self.transport.close()
 
 
-class TcpLink:
+class TcpLink(_PeerFanOut):
     """A TCP server for one vehicle; each accepted connection is a peer."""
 
     def __init__(self, spec: LinkSpec, sysid: int, sink: MessageSink,
@@ -361,16 +367,6 @@ class TcpLink:
             return
         writer.write(data)
         self.stats.messages_out += 1
-
-    def broadcast(self, outgoing: Iterable[Outgoing]) -> None:
-        peers = list(self.peers.values())
-        for compid, msg in outgoing:
-            for peer in peers:
-                peer.send(compid, msg)
-
-    def reply(self, peer: Peer, outgoing: Iterable[Outgoing]) -> None:
-        del peer
-        self.broadcast(outgoing)
 
     def close(self) -> None:
         for w in list(self._writers.values()):
