@@ -3,8 +3,9 @@
 Loads and validates the settings (a bad one stops the daemon before it opens
 any link, naming the setting and why), configures structured logging, opens
 the MAVLink link and runs the tracking service on the monotonic wall clock
-until SIGINT or SIGTERM. Exit codes: 0 stopped cleanly, 2 bad settings,
-1 the link could not be opened.
+until SIGINT or SIGTERM, holding the ``[realtime]`` host aids while it runs
+(an aid the host refuses is logged and the daemon flies on). Exit codes:
+0 stopped cleanly, 2 bad settings, 1 the link could not be opened.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from typing import Any
 
 from companion.service.clock import MonotonicClock
 from companion.service.logs import configure_logging, log_event
+from companion.service.realtime import RealtimeHold, RealtimeRequest, RealtimeStatus
 from companion.service.settings import Settings, SettingsError, load_settings, with_overrides
 
 LOG = logging.getLogger("companion.daemon")
@@ -87,7 +89,9 @@ async def run_service(settings: Settings, duration_s: float | None = None,
     service = TrackingService(settings, clock, recorder=recorder)
     end = clock.now_s() + duration_s if duration_s is not None else math.inf
     opened = False
+    hold = RealtimeHold(realtime_request(settings))
     try:
+        log_realtime(hold.acquire().status)
         # The outer loop owns the reconnect policy: a TCP autopilot that restarts or a
         # serial adapter that is replugged is reopened; the track and the supervisor
         # (which has stopped commanding on the heartbeat timeout) carry over.
@@ -105,9 +109,23 @@ async def run_service(settings: Settings, duration_s: float | None = None,
             await asyncio.sleep(RECONNECT_S)
             log_event(LOG, "reconnecting", connection=settings.vehicle.connection)
     finally:
+        hold.release()
         if recorder is not None:
             recorder.close()
     return 0
+
+
+def realtime_request(settings: Settings) -> RealtimeRequest:
+    r = settings.realtime
+    return RealtimeRequest(r.cpu_latency_us, r.sched_priority, r.lock_memory)
+
+
+def log_realtime(status: RealtimeStatus) -> None:
+    for aid in status.applied:
+        log_event(LOG, "realtime", applied=aid)
+    for aid, reason in status.refused.items():
+        log_event(LOG, "realtime_refused", logging.WARNING, setting=f"realtime.{aid}",
+                  reason=reason)
 
 
 def main(args: argparse.Namespace) -> int:

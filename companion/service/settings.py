@@ -215,6 +215,20 @@ class LogSettings:
                           "must be debug, info, warning or error", "log level")
 
 
+@dataclass(frozen=True, slots=True)
+class RealtimeSettings:
+    """Host aids for event-to-command latency (see companion.service.realtime)."""
+
+    cpu_latency_us: int = _setting(-1, "us", lambda v: -1 <= v <= 100_000,
+                                   "must be -1 (off) or in 0..100000 us",
+                                   "PM QoS CPU wake-up latency held on /dev/cpu_dma_latency "
+                                   "while running (0: idle cores poll; -1: no request)")
+    sched_priority: int = _setting(0, "", lambda v: 0 <= v <= 99, "must be in 0..99",
+                                   "SCHED_FIFO priority of the daemon (0: normal scheduling)")
+    lock_memory: bool = _setting(False, "", None, "",
+                                 "mlockall the daemon's memory so no page is reclaimed")
+
+
 def _mqtt_id(v: str) -> bool:
     return 0 < len(v) <= 64 and not any(c in v for c in "/+#\0")
 
@@ -295,6 +309,7 @@ class Settings:
     status: StatusSettings = field(default_factory=StatusSettings)
     log: LogSettings = field(default_factory=LogSettings)
     swarm: SwarmSettings = field(default_factory=SwarmSettings)
+    realtime: RealtimeSettings = field(default_factory=RealtimeSettings)
 
     def __post_init__(self) -> None:
         if self.tracking.lost_time_s <= self.tracking.coast_time_s:
@@ -353,7 +368,7 @@ SECTIONS: dict[str, type] = {
     "vehicle": VehicleSettings, "origin": OriginSettings, "tracking": TrackingSettings,
     "limits": LimitSettings, "command": CommandSettings, "engage": EngageSettings,
     "record": RecordSettings, "status": StatusSettings, "log": LogSettings,
-    "swarm": SwarmSettings,
+    "swarm": SwarmSettings, "realtime": RealtimeSettings,
 }
 
 
