@@ -19,7 +19,14 @@ service runs as in flight: wall monotonic clock, 20 Hz loop, ``tick_on_events``
   SET_ATTITUDE_TARGET, the codec work any MAVLink companion does per command;
   latencies are also given as a ratio to it.
 
-Target (issue 6): p99 <= 2 ms on this machine. Writes ``out/bench/service.json``.
+Each figure is taken in three phases, one after the other in this process
+(``PHASES``): the service with default settings, then with the ``[realtime]``
+host aids (a PM QoS CPU-latency request, then that plus SCHED_FIFO and
+mlockall). The aids touch nothing in the service's code path; they change how
+fast the host hands it the datagram and lets it run.
+
+Target: p99 <= 2 ms on the development machine (2 vCPUs). Writes
+``out/bench/service.json``.
 """
 
 from __future__ import annotations
@@ -36,23 +43,28 @@ from typing import Any
 import numpy as np
 
 from companion.service.clock import MonotonicClock
+from companion.service.daemon import realtime_request
 from companion.service.loop import TrackingService
-from companion.service.settings import settings_from_dict
+from companion.service.realtime import RealtimeHold, RealtimeRequest
+from companion.service.settings import Settings, settings_from_dict
 from tracking_dialect import mavlink
 
 WARMUP_S = 5.0  # the track starts after its 3 s initiation window
-MEASURE_S = 20.0
+MEASURE_S = 30.0
 EVENT_PERIOD_S = 0.05
 RADIUS_M = 200.0
 SPEED_M_S = 25.0
 LAT0, LON0, ALT0 = -35.363261, 149.165230, 584.0
 TARGET_P99_MS = 2.0
+# How long the peer waits for the event's command: past the 20 Hz loop's own tick
+# (50 ms), so a late command is timed, not lost; none by then counts as infinitely late.
+COMMAND_WAIT_S = 0.1
 
 
 class Peer:
     """The autopilot (compid 1) and its camera (compid 100), sysid 1."""
 
-    def __init__(self, stop: Any) -> None:
+    def __init__(self, stop: Any, window: Any) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.settimeout(0.1)
@@ -63,8 +75,9 @@ class Peer:
         self.rx.robust_parsing = True
         self.service_addr: tuple[str, int] | None = None
         self.latency_s: dict[str, list[float]] = {"telemetry": [], "detection": []}
-        self.timeouts = 0
+        self.timeouts: dict[str, list[float]] = {"telemetry": [], "detection": []}
         self.stop = stop
+        self.window = window  # set by the service while it measures
         self.commands = 0
 
     def _send(self, frame: bytes) -> None:
@@ -136,10 +149,11 @@ class Peer:
                 self._send(f)
             sent = time.perf_counter()
             self._send(frames[-1])
-            got = self._wait_command(sent + 0.02)
-            if t >= WARMUP_S:
+            in_window = self.window.is_set()
+            got = self._wait_command(sent + COMMAND_WAIT_S)
+            if in_window and self.window.is_set():
                 if got is None:
-                    self.timeouts += 1
+                    self.timeouts[kind].append(t)
                 else:
                     self.latency_s[kind].append(got - sent)
             k += 1
@@ -158,8 +172,8 @@ class Peer:
                     self.commands += 1
 
 
-def _peer_main(port_q: Any, result_q: Any, stop: Any) -> None:
-    peer = Peer(stop)
+def _peer_main(port_q: Any, result_q: Any, stop: Any, window: Any) -> None:
+    peer = Peer(stop, window)
     port_q.put(peer.port)
     peer.run()
     peer.sock.close()
@@ -181,10 +195,18 @@ def codec_baseline_s() -> float:
     return best
 
 
-async def _serve(port: int) -> dict[str, Any]:
+async def _serve(port: int, realtime: dict[str, Any], window: Any) -> dict[str, Any]:
     settings = settings_from_dict({
         "vehicle": {"connection": f"udpout://127.0.0.1:{port}"},
-        "tracking": {"rate_hz": 20.0, "tick_on_events": True}})
+        "tracking": {"rate_hz": 20.0, "tick_on_events": True}, "realtime": realtime})
+    with RealtimeHold(realtime_request(settings)) as hold:
+        out = await _measure(settings, window)
+    out["realtime_applied"] = hold.status.applied
+    out["realtime_refused"] = hold.status.refused
+    return out
+
+
+async def _measure(settings: Settings, window: Any) -> dict[str, Any]:
     svc = TrackingService(settings, MonotonicClock())
     stop = asyncio.Event()
     task = asyncio.create_task(svc.run(stop=stop))
@@ -219,13 +241,16 @@ async def _serve(port: int) -> dict[str, Any]:
     svc._send_fn = timed_send
     await asyncio.sleep(WARMUP_S - 0.5)
     measuring[0] = True
+    window.set()
     cpu0, wall0, ticks0, sent0 = time.process_time(), time.perf_counter(), svc.stats.ticks, \
         svc.stats.commands_sent
     await asyncio.sleep(MEASURE_S)
+    window.clear()
     cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
     out = {"cpu_s_per_flight_s": cpu / wall, "ticks_per_s": (svc.stats.ticks - ticks0) / wall,
            "commands_per_s": (svc.stats.commands_sent - sent0) / wall,
            "detections_used": svc.stats.detections_used, "in_process_s": inproc,
+           "detections_rejected": dict(svc.stats.detections_rejected),
            "supervisor_state": svc.supervisor.state.value}
     stop.set()
     await task
@@ -266,30 +291,48 @@ def estimator_step_cost_s(idle_s: float, n: int = 100) -> list[float]:
 
 
 def _pct(xs: list[float]) -> dict[str, float]:
-    a = np.array(xs) * 1e3
-    return {"n": float(a.size), "p50_ms": float(np.percentile(a, 50)),
-            "p99_ms": float(np.percentile(a, 99)), "max_ms": float(a.max())}
+    a = np.sort(np.array(xs)) * 1e3
+    # Nearest-rank percentiles: defined with infinite (timed-out) samples, never interpolated.
+    return {"n": float(a.size), "p50_ms": float(a[math.ceil(0.50 * a.size) - 1]),
+            "p99_ms": float(a[math.ceil(0.99 * a.size) - 1]), "max_ms": float(a[-1])}
 
 
-def main() -> int:
-    base = codec_baseline_s()
+# The service as shipped, then with the [realtime] host aids (README "Latency"), one
+# after the other in this process against a fresh peer each: the same code, the same
+# machine, minutes apart.
+PHASES: tuple[tuple[str, dict[str, Any]], ...] = (
+    ("default", {}),
+    ("cpu_latency_us=0", {"cpu_latency_us": 0}),
+    ("cpu_latency_us=0 + sched_priority=10 + lock_memory",
+     {"cpu_latency_us": 0, "sched_priority": 10, "lock_memory": True}),
+)
+
+
+def _phase(realtime: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
     ctx = multiprocessing.get_context("spawn")
-    port_q, result_q, stop = ctx.Queue(), ctx.Queue(), ctx.Event()
-    proc = ctx.Process(target=_peer_main, args=(port_q, result_q, stop), daemon=True)
+    port_q, result_q, stop, window = ctx.Queue(), ctx.Queue(), ctx.Event(), ctx.Event()
+    proc = ctx.Process(target=_peer_main, args=(port_q, result_q, stop, window), daemon=True)
     proc.start()
     try:
-        service = asyncio.run(_serve(port_q.get(timeout=30.0)))
+        service = asyncio.run(_serve(port_q.get(timeout=30.0), realtime, window))
         stop.set()
         peer = result_q.get(timeout=30.0)
     finally:
         stop.set()
         proc.join(timeout=5.0)
+    return service, peer
+
+
+def _report(label: str, service: dict[str, Any], peer: dict[str, Any],
+            base: float) -> tuple[dict[str, Any], bool]:
     latency: dict[str, list[float]] = peer["latency_s"]
-    result: dict[str, Any] = {"codec_pack_parse_baseline_ms": base * 1e3,
-                              "timeouts": peer["timeouts"]}
-    print(f"baseline: pymavlink pack+parse of SET_ATTITUDE_TARGET {base * 1e6:.1f} us")
+    result: dict[str, Any] = {"timeouts": peer["timeouts"]}
+    print(f"-- {label}: applied {service['realtime_applied'] or 'nothing'}"
+          + (f", refused {service['realtime_refused']}" if service["realtime_refused"] else ""))
     ok = True
-    for kind, xs in latency.items():
+    for kind, got in latency.items():
+        # An event without a command within COMMAND_WAIT_S counts as infinitely late.
+        xs = got + [math.inf] * len(peer["timeouts"][kind])
         if not xs:
             print(f"{kind}-to-command: no samples")
             ok = False
@@ -299,7 +342,9 @@ def main() -> int:
         verdict = "meets" if p["p99_ms"] <= TARGET_P99_MS else "MISSES"
         ok &= p["p99_ms"] <= TARGET_P99_MS
         print(f"{kind}-to-command latency over UDP loopback: p50 {p['p50_ms']:.3f} ms, "
-              f"p99 {p['p99_ms']:.3f} ms, max {p['max_ms']:.3f} ms (n = {int(p['n'])}; "
+              f"p99 {p['p99_ms']:.3f} ms, max {p['max_ms']:.3f} ms (n = {int(p['n'])}, "
+              f"{len(peer['timeouts'][kind])} without a command within "
+              f"{COMMAND_WAIT_S * 1e3:.0f} ms; "
               f"p99 = {p['p99_ms'] / (base * 1e3):.1f}x the codec baseline) -> {verdict} "
               f"the {TARGET_P99_MS:g} ms p99 target")
     for kind, xs in service.pop("in_process_s").items():
@@ -311,19 +356,35 @@ def main() -> int:
                   f"(n = {int(p['n'])})")
     print(f"CPU: {service['cpu_s_per_flight_s']:.4f} s per flight second "
           f"({service['ticks_per_s']:.1f} ticks/s, {service['commands_per_s']:.1f} commands/s, "
-          f"state {service['supervisor_state']}); {peer['timeouts']} events without a command "
-          f"within 20 ms")
-    for label, idle in (("back to back", 0.0), ("after 50 ms idle", 0.05)):
-        p = _pct(estimator_step_cost_s(idle))
-        result[f"estimator_predict_update_{'hot' if idle == 0.0 else 'idle_50ms'}"] = p
+          f"state {service['supervisor_state']}); detections rejected: "
+          f"{service['detections_rejected'] or 'none'}")
+    result.update(service)
+    return result, ok
+
+
+def main() -> int:
+    base = codec_baseline_s()
+    print(f"baseline: pymavlink pack+parse of SET_ATTITUDE_TARGET {base * 1e6:.1f} us")
+    result: dict[str, Any] = {"codec_pack_parse_baseline_ms": base * 1e3, "phases": {}}
+    met: dict[str, bool] = {}
+    for label, realtime in PHASES:
+        service, peer = _phase(realtime)
+        result["phases"][label], met[label] = _report(label, service, peer, base)
+    for key, label, idle, request in (
+            ("hot", "back to back", 0.0, RealtimeRequest()),
+            ("idle_50ms", "after 50 ms idle", 0.05, RealtimeRequest()),
+            ("idle_50ms_cpu_latency_0", "after 50 ms idle, cpu_latency_us=0", 0.05,
+             RealtimeRequest(cpu_latency_us=0))):
+        with RealtimeHold(request):
+            p = _pct(estimator_step_cost_s(idle, n=200))
+        result[f"estimator_predict_update_{key}"] = p
         print(f"OTSCKF predict + update of one detection, {label}: p50 {p['p50_ms']:.3f} ms, "
               f"p99 {p['p99_ms']:.3f} ms (n = {int(p['n'])})")
     out = Path("out/bench")
     out.mkdir(parents=True, exist_ok=True)
-    result.update(service)
     (out / "service.json").write_text(json.dumps(result, indent=2))
-    if not ok:
-        print("bench_service: target missed (reported, not a failure of the bench)")
+    for label, ok in met.items():
+        print(f"bench_service: {label}: p99 target {'met' if ok else 'missed'}")
     return 0
 
 
