@@ -81,19 +81,24 @@ def constant_turn_bias_jacobian(x: FloatArray, omega_rad_s: float, dt_s: float) 
     ``dpsi/dw = T``. Same values as the note's closed form, without its
     small-``wT`` branch for ``s`` (``s'`` keeps a series below 1e-4).
     """
-    v = float(x[3])
+    return np.array(constant_turn_bias_jacobian_terms(float(x[3]), float(x[2]), omega_rad_s,
+                                                      dt_s))
+
+
+def constant_turn_bias_jacobian_terms(speed_m_s: float, heading_rad: float, omega_rad_s: float,
+                                      dt_s: float) -> tuple[float, float, float, float]:
+    """The four entries of :func:`constant_turn_bias_jacobian`, as floats (no array)."""
     h = 0.5 * omega_rad_s * dt_s
-    mid = float(x[2]) + h
+    mid = heading_rad + h
     if abs(h) < 1e-4:
         s = 1.0 - h * h / 6.0
         ds = -h / 3.0 + h**3 / 30.0
     else:
         s = math.sin(h) / h
         ds = (math.cos(h) - s) / h
-    k = v * dt_s * 0.5 * dt_s
-    return np.array([k * (ds * math.cos(mid) - s * math.sin(mid)),
-                     k * (ds * math.sin(mid) + s * math.cos(mid)),
-                     dt_s, 0.0])
+    k = speed_m_s * dt_s * 0.5 * dt_s
+    c, sn = math.cos(mid), math.sin(mid)
+    return k * (ds * c - s * sn), k * (ds * sn + s * c), dt_s, 0.0
 
 
 def range_bearing(X: FloatArray, observer_north_m: float, observer_east_m: float) -> FloatArray:

@@ -31,15 +31,24 @@ Cholesky factorisation, and every covariance update is a QR (``Tria``) of a
 factor, so ``Pbar`` stays symmetric positive semi-definite by construction:
 
     Sbar-  = Tria([D / sqrt(2n), sqrt(Qbar)])        D: propagated deviations
-    sqrt(Qbar): the trailing block of Tria([sqrt(Pb) [1; Ubar], sqrt(Q_[b,x])]),
-                Qbar being the Schur complement of the bias in that joint matrix
+             in one QR: the trailing block of Tria([[0, g_b], [D / sqrt(2n), G_x]]),
+             [g_b; G_x] = [sqrt(Pb) [1; Ubar], sqrt(Q_[b,x])] being the factor of
+             the joint [b, x] matrix whose Schur complement in the bias is Qbar
     Sbar   = Tria([Xc - Kbar Zc, Kbar sqrt(R)])     Xc, Zc: weighted deviations
+
+Nor does it solve with ``Pbar``: the points are ``x +- sqrt(n) Sbar e_k``, so a
+cross-covariance with them is ``C = Sbar Delta / (2 sqrt n)`` (``Delta_k`` the
+difference of the deviations of points ``k`` and ``n + k``) and
+``C^T Pbar^-1 v = Delta^T (Sbar^-1 v) / (2 sqrt n)``: one forward substitution
+gives ``A V`` and ``H U`` (the only products of ``A`` and ``H`` the recursion uses).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
+from operator import mul, sub
 
 import numpy as np
 
@@ -53,20 +62,12 @@ from companion.core.estimation.base import (
     detection_prior,
     gate_threshold,
 )
-from companion.core.estimation.ckf import measurement_stats
 from companion.core.estimation.config import EstimatorConfig
-from companion.core.estimation.cubature import (
-    cubature_offsets_from_factor,
-    inv_2x2,
-    mean_and_deviations,
-    symmetrise,
-    tria,
-)
+from companion.core.estimation.cubature import solve_lower, symmetrise, tria
 from companion.core.estimation.models import (
     HEADING,
     SPEED,
-    constant_turn,
-    constant_turn_bias_jacobian,
+    constant_turn_bias_jacobian_terms,
     turn_rate_noise,
 )
 from companion.core.geometry import FloatArray, wrap_angle
@@ -99,11 +100,130 @@ class OTSCKFState:
         return np.asarray(P, dtype=np.float64)
 
 
+def _wrapped_heading_bar(psi_bar: float, v_psi: float, b: float) -> float:
+    """``xbar``'s heading shifted so that ``x = xbar + V b`` has its heading in (-pi, pi]."""
+    psi = psi_bar + v_psi * b
+    return psi_bar + (wrap_angle(psi) - psi)
+
+
 def _wrapped_heading(xbar: FloatArray, V: FloatArray, b: float) -> FloatArray:
-    """Shift ``xbar``'s heading so that ``x = xbar + V b`` has its heading in (-pi, pi]."""
-    psi = float(xbar[HEADING] + V[HEADING] * b)
-    xbar[HEADING] += wrap_angle(psi) - psi
+    """:func:`_wrapped_heading_bar` on ``xbar``'s heading, in place."""
+    xbar[HEADING] = _wrapped_heading_bar(float(xbar[HEADING]), float(V[HEADING]), b)
     return xbar
+
+
+# The filter's arithmetic runs on Python floats: at n = 4 (8 points, 2x2 innovation
+# blocks) a numpy call costs more than the work it does, and after the service has
+# been idle each distinct numpy entry point also pays its cache misses. Only the QR
+# (Tria) goes to LAPACK. Vectors are lists; per-point quantities are columns (one
+# list over the points, in cubature_offsets_from_factor's order: plus, then minus).
+_N = 4  # bias-free state dimension
+_M = 2 * _N  # cubature points
+_SQRT_N = math.sqrt(_N)
+_INV_SQRT_M = 1.0 / math.sqrt(_M)
+_HALF_INV_SQRT_N = 0.5 / _SQRT_N
+_PI = math.pi
+_TWO_PI = 2.0 * math.pi
+
+
+def _wrap_dev(a: float) -> float:
+    """A deviation wrapped to [-pi, pi) (:func:`cubature.wrap_pm_pi` on one float)."""
+    if -_PI <= a < _PI:
+        return a
+    return (a + _PI) % _TWO_PI - _PI
+
+
+def _dot(a: Iterable[float], b: Iterable[float]) -> float:
+    total: float = sum(map(mul, a, b))
+    return total
+
+
+def _diff_dot(d: list[float], w: list[float]) -> float:
+    """``sum_k (d_k - d_(n+k)) w_k``: a column of plus-minus point deviations against ``w``.
+
+    The points are ``x +- sqrt(n) Sbar e_k``, so a cross-covariance with them is
+    ``Sbar Delta / (2 sqrt n)`` with ``Delta_k = D_k - D_(n+k)``; against ``Pbar^-1``
+    it needs no solve with ``Pbar``, only ``Sbar^-1`` (``w = Sbar^-1 v``):
+    ``C^T Pbar^-1 v = Delta^T w / (2 sqrt n)``.
+    """
+    total: float = sum(map(mul, map(sub, d[:_N], d[_N:]), w))
+    return total
+
+
+def _point_columns(x: list[float], S: list[list[float]]) -> list[list[float]]:
+    """Component ``i`` of the cubature points ``x +- sqrt(n) S e_k``, one list per ``i``."""
+    cols = []
+    for xi, Si in zip(x, S, strict=True):
+        o = [_SQRT_N * s for s in Si]
+        cols.append([xi + v for v in o] + [xi - v for v in o])
+    return cols
+
+
+def _propagated_moments(x: list[float], S: list[list[float]], h: float, chord_per_speed: float
+                        ) -> tuple[list[float], list[list[float]]]:
+    """The cubature points of ``N(x, S S^T)`` through :func:`models.constant_turn`.
+
+    ``h = omega T / 2``; the chord is ``v chord_per_speed`` along ``psi + h``.
+    Returns the mean (heading circular) and the deviation columns (heading
+    wrapped). The turn adds ``2 h`` to every heading, so the circular mean is
+    taken over the chord headings ``psi + h`` (whose sines and cosines the step
+    needs anyway) and shifted by ``h``.
+    """
+    pn, pe, ppsi, pv = _point_columns(x, S)
+    mids = [psi + h for psi in ppsi]
+    cs = [math.cos(a) for a in mids]
+    sn = [math.sin(a) for a in mids]
+    chords = [v * chord_per_speed for v in pv]
+    Yn = [a + c * k for a, c, k in zip(pn, chords, cs, strict=True)]
+    Ye = [a + c * s for a, c, s in zip(pe, chords, sn, strict=True)]
+    mid_mean = math.atan2(sum(sn), sum(cs))
+    mn, me, mv = sum(Yn) / _M, sum(Ye) / _M, sum(pv) / _M
+    D = [[y - mn for y in Yn], [y - me for y in Ye],
+         [_wrap_dev(a - mid_mean) for a in mids], [v - mv for v in pv]]
+    return [mn, me, mid_mean + h, mv], D
+
+
+def _range_bearing_moments(x: list[float], S: list[list[float]], d: Detection
+                           ) -> tuple[float, float, float, float, float,
+                                      list[float], list[float]] | None:
+    """:func:`ckf.measurement_stats` for the points ``x +- sqrt(n) S e_k``, on floats.
+
+    Returns the wrapped innovation ``(nu_r, nu_phi)``, ``Pzz`` (R included) as
+    ``p_rr, p_rphi, p_phiphi`` and the range and (wrapped) bearing deviation
+    columns; None when ``Pzz`` is not positive definite. The bearings' circular
+    mean uses ``sin phi = de / r``, ``cos phi = dn / r`` instead of trigonometry.
+    """
+    pn, pe = _point_columns(x[:2], S[:2])
+    on, oe = d.observer_north_m, d.observer_east_m
+    dn = [a - on for a in pn]
+    de = [a - oe for a in pe]
+    rs = list(map(math.hypot, dn, de))
+    phis = list(map(math.atan2, de, dn))
+    sum_s = sum_c = 0.0
+    for a, c, r in zip(de, dn, rs, strict=True):
+        if r > 0.0:
+            sum_s += a / r
+            sum_c += c / r
+        else:  # atan2(0, 0) = 0
+            sum_c += 1.0
+    r_hat = sum(rs) / _M
+    phi_hat = math.atan2(sum_s, sum_c)
+    Dr = [r - r_hat for r in rs]
+    Dphi = [_wrap_dev(phi - phi_hat) for phi in phis]
+    p_rr = _dot(Dr, Dr) / _M + d.sigma_range_m**2
+    p_rphi = _dot(Dr, Dphi) / _M
+    p_phiphi = _dot(Dphi, Dphi) / _M + d.sigma_bearing_rad**2
+    det = p_rr * p_phiphi - p_rphi * p_rphi
+    if not (math.isfinite(det) and det > 0.0 and p_rr > 0.0):
+        return None
+    return (d.range_m - r_hat, _wrap_dev(d.bearing_rad - phi_hat), p_rr, p_rphi, p_phiphi,
+            Dr, Dphi)
+
+
+def _singular(state: OTSCKFState) -> UpdateResult[OTSCKFState]:
+    return UpdateResult(state, False, Rejection(
+        RejectionReason.SINGULAR,
+        "predicted covariance or innovation covariance not positive definite"), math.nan)
 
 
 @dataclass(frozen=True, slots=True)
@@ -137,38 +257,43 @@ class OTSCKF:
         if dt == 0.0:
             return state
         c = self.config
-        b, Pb, V = state.b, state.Pb, state.V
-        x = state.xbar + V * b
-        offs = cubature_offsets_from_factor(state.Sbar)
-        Y = constant_turn(x + offs, b, dt)
-        m, D = mean_and_deviations(Y, HEADING)
-        n_pts = offs.shape[0]
-        C_xf = offs.T @ D / n_pts
-        # Statistical linearisation A = C_xf^T Pbar^-1, by two triangular solves' worth of
-        # one small dense solve (numpy beats scipy's triangular solver at 4x4).
-        A = np.linalg.solve(state.bias_free_covariance, C_xf).T
-        Ubar = A @ V + constant_turn_bias_jacobian(x, b, dt)
+        b, Pb = state.b, state.Pb
+        S = state.Sbar.tolist()
+        V = state.V.tolist()
+        x = [xi + vi * b for xi, vi in zip(state.xbar.tolist(), V, strict=True)]
+        h = 0.5 * b * dt
+        m, D = _propagated_moments(x, S, h, dt * (math.sin(h) / h if h != 0.0 else 1.0))
+        # Ubar = A V + B with A = C_xf^T Pbar^-1 (see _diff_dot).
+        w = solve_lower(S, V)
+        B = constant_turn_bias_jacobian_terms(x[SPEED], x[HEADING], b, dt)
+        Ubar = [bi + _HALF_INV_SQRT_N * _diff_dot(Di, w) for bi, Di in zip(B, D, strict=True)]
         q_pp, q_pb, q_bb = turn_rate_noise(dt, c.turn_rate_noise_rad2_s3)
         Pb_pred = Pb + q_bb
-        U = Ubar * (Pb / Pb_pred)
+        gain = Pb / Pb_pred
+        U = [u * gain for u in Ubar]
         U[HEADING] += q_pb / Pb_pred
-        # Joint factor over [b, x]: sqrt(Pb) [1; Ubar] and the process noise's factor
-        # (the (b, psi) block q_b [[T, T^2/2], [T^2/2, T^3/3]] in closed form).
-        G = np.zeros((5, 6))
-        G[0, 0] = math.sqrt(Pb)
-        G[1:, 0] = math.sqrt(Pb) * Ubar
+        # One QR for Sbar- = Tria([D / sqrt(2n), sqrt(Qbar)]): Qbar is the Schur complement
+        # of the bias in the joint covariance of [b, x], whose factor is
+        # [[0, sqrt(Pb), l_bb, 0], [D / sqrt(2n), sqrt(Pb) Ubar, l_xb, sqrt(Qx - l_xb l_xb^T)]]
+        # (the (b, psi) noise block q_b [[T, T^2/2], [T^2/2, T^3/3]] factored in closed
+        # form), so Sbar- is the trailing block of that factor's Tria.
+        sq_pb = math.sqrt(Pb)
         l_bb = math.sqrt(q_bb)
-        G[0, 1] = l_bb
-        G[1 + HEADING, 1] = q_pb / l_bb
-        G[1 + HEADING, 2] = math.sqrt(max(q_pp - (q_pb / l_bb) ** 2, 0.0))
+        l_pb = q_pb / l_bb
         sq_pos = math.sqrt(c.position_noise_m2_s * dt)
-        G[1, 3] = sq_pos
-        G[2, 4] = sq_pos
-        G[1 + SPEED, 5] = math.sqrt(c.speed_noise_m2_s3 * dt)
-        sqrt_Qbar = tria(G)[1:, 1:]
-        Sbar = tria(np.hstack((D.T / math.sqrt(n_pts), sqrt_Qbar)))
-        xbar = _wrapped_heading(m - U * b, U, b)
-        return OTSCKFState(t_s, xbar, Sbar, b, Pb_pred, U)
+        noise = ((0.0, 0.0, sq_pos, 0.0, 0.0), (0.0, 0.0, 0.0, sq_pos, 0.0),
+                 (l_pb, math.sqrt(max(q_pp - l_pb * l_pb, 0.0)), 0.0, 0.0, 0.0),
+                 (0.0, 0.0, 0.0, 0.0, math.sqrt(c.speed_noise_m2_s3 * dt)))
+        joint = [0.0] * _M
+        joint += (sq_pb, l_bb, 0.0, 0.0, 0.0, 0.0)
+        for Di, ui, qi in zip(D, Ubar, noise, strict=True):
+            joint += [v * _INV_SQRT_M for v in Di]
+            joint.append(sq_pb * ui)
+            joint += qi
+        Sbar = tria(np.array(joint).reshape(_N + 1, _M + 6))[1:, 1:]
+        xbar = [mi - ui * b for mi, ui in zip(m, U, strict=True)]
+        xbar[HEADING] = _wrapped_heading_bar(xbar[HEADING], U[HEADING], b)
+        return OTSCKFState(t_s, np.array(xbar), Sbar, b, Pb_pred, np.array(U))
 
     def update(self, state: OTSCKFState, detection: Detection) -> UpdateResult[OTSCKFState]:
         c = self.config
@@ -177,52 +302,70 @@ class OTSCKF:
             return UpdateResult(state, False, rej, math.nan)
         try:
             prior = self.predict(state, detection.t_s)
-            offs = cubature_offsets_from_factor(prior.Sbar)
-            ms = measurement_stats(prior.mean, None, detection, offsets=offs)
-            H = None if ms is None else np.linalg.solve(prior.bias_free_covariance, ms.Pxz).T
+            S = prior.Sbar.tolist()
+            U = prior.V.tolist()
+            b, Pb = prior.b, prior.Pb
+            xbar = prior.xbar.tolist()
+            moments = _range_bearing_moments(
+                [xi + ui * b for xi, ui in zip(xbar, U, strict=True)], S, detection)
+            # H = Pxz^T Pbar^-1 is only needed as S = H U (see _diff_dot).
+            w = solve_lower(S, U)
         except np.linalg.LinAlgError:
-            ms = H = None
-        if ms is None or H is None or not np.all(np.isfinite(H)):
-            return UpdateResult(state, False, Rejection(
-                RejectionReason.SINGULAR,
-                "predicted covariance or innovation covariance not positive definite"),
-                math.nan)
-        U, b, Pb = prior.V, prior.b, prior.Pb
-        S = H @ U
+            return _singular(state)
+        if moments is None:
+            return _singular(state)
+        nu_r, nu_p, p_rr, p_rp, p_pp, Dr, Dp = moments
+        s_r = _HALF_INV_SQRT_N * _diff_dot(Dr, w)
+        s_p = _HALF_INV_SQRT_N * _diff_dot(Dp, w)
         # The innovation covariance of the full (augmented) state, for the gate and Kb.
-        C = ms.Pzz + Pb * np.outer(S, S)
-        C_inv = inv_2x2(C)
-        nu = ms.innovation
-        nis = float(nu @ C_inv @ nu)
+        c_rr, c_rp, c_pp = p_rr + Pb * s_r * s_r, p_rp + Pb * s_r * s_p, p_pp + Pb * s_p * s_p
+        det_c = c_rr * c_pp - c_rp * c_rp
+        if not (math.isfinite(s_r) and math.isfinite(s_p) and det_c > 0.0):
+            return _singular(state)
+        nis = (nu_r * nu_r * c_pp - 2.0 * nu_r * nu_p * c_rp + nu_p * nu_p * c_rr) / det_c
         gate = gate_threshold(c.gate_probability)
         if nis > gate:
             return UpdateResult(state, False, Rejection(
                 RejectionReason.GATED,
                 f"NIS {nis:.1f} beyond the {c.gate_probability:.3%} gate {gate:.1f}"), nis)
-        Kbar = ms.Pxz @ ms.Pzz_inv
-        xbar = prior.xbar + Kbar @ (nu + S * b)
-        n_pts = offs.shape[0]
-        Xc = offs.T / math.sqrt(n_pts)
-        Zc = ms.z_dev.T / math.sqrt(n_pts)
-        sqrt_R = np.diag([detection.sigma_range_m, detection.sigma_bearing_rad])
-        Sbar = tria(np.hstack((Xc - Kbar @ Zc, Kbar @ sqrt_R)))
-        Kb = Pb * (S @ C_inv)
-        b_new = b + float(Kb @ nu)
-        Pb_new = (1.0 - float(Kb @ S)) * Pb
-        V = U - Kbar @ S
+        # Kbar = Pxz Pzz^-1 with Pxz = Sbar Delta_z / (2 sqrt n) (see _diff_dot).
+        det_p = p_rr * p_pp - p_rp * p_rp
+        i_rr, i_rp, i_pp = p_pp / det_p, -p_rp / det_p, p_rr / det_p
+        dz_r = list(map(sub, Dr[:_N], Dr[_N:]))
+        dz_p = list(map(sub, Dp[:_N], Dp[_N:]))
+        r_r, r_p = nu_r + s_r * b, nu_p + s_p * b
+        # Sbar = Tria([Xc - Kbar Zc, Kbar sqrt(R)]), Xc = offs^T / sqrt(2n), Zc = Dz^T / sqrt(2n).
+        zr = [v * _INV_SQRT_M for v in Dr]
+        zp = [v * _INV_SQRT_M for v in Dp]
+        sig_r, sig_p = detection.sigma_range_m, detection.sigma_bearing_rad
+        flat: list[float] = []
+        V: list[float] = []
+        for i, Si in enumerate(S):
+            x_r = _HALF_INV_SQRT_N * _dot(Si, dz_r)
+            x_p = _HALF_INV_SQRT_N * _dot(Si, dz_p)
+            k_r, k_p = x_r * i_rr + x_p * i_rp, x_r * i_rp + x_p * i_pp
+            xbar[i] += k_r * r_r + k_p * r_p
+            V.append(U[i] - k_r * s_r - k_p * s_p)
+            o = [_SQRT_N * _INV_SQRT_M * s for s in Si]
+            flat += [a - k_r * e - k_p * f for a, e, f in zip(o, zr[:_N], zp[:_N], strict=True)]
+            flat += [-a - k_r * e - k_p * f for a, e, f in zip(o, zr[_N:], zp[_N:], strict=True)]
+            flat += (k_r * sig_r, k_p * sig_p)
+        Sbar = tria(np.array(flat).reshape(_N, _M + 2))
+        kb_r = Pb * (s_r * c_pp - s_p * c_rp) / det_c
+        kb_p = Pb * (s_p * c_rr - s_r * c_rp) / det_c
+        b_new = b + kb_r * nu_r + kb_p * nu_p
+        Pb_new = (1.0 - (kb_r * s_r + kb_p * s_p)) * Pb
         if xbar[SPEED] + V[SPEED] * b_new < 0.0:
             # The reparametrisation of models.non_negative_speed, on both stages:
             # x = xbar + V b maps linearly, so xbar, V and Sbar's speed row map alike.
-            xbar = xbar.copy()
             xbar[SPEED] = -xbar[SPEED]
             xbar[HEADING] += math.pi
-            V = V.copy()
             V[SPEED] = -V[SPEED]
             Sbar = Sbar.copy()
             Sbar[SPEED, :] *= -1.0
-        xbar = _wrapped_heading(xbar, V, b_new)
-        return UpdateResult(OTSCKFState(detection.t_s, xbar, Sbar, b_new, Pb_new, V), True,
-                            None, nis)
+        xbar[HEADING] = _wrapped_heading_bar(xbar[HEADING], V[HEADING], b_new)
+        return UpdateResult(OTSCKFState(detection.t_s, np.array(xbar), Sbar, b_new, Pb_new,
+                                        np.array(V)), True, None, nis)
 
     def estimate(self, state: OTSCKFState) -> TargetEstimate:
         return TargetEstimate(state.t_s, state.mean, symmetrise(state.covariance), state.b,

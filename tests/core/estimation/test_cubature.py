@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -13,6 +14,7 @@ from companion.core.estimation.cubature import (
     cubature_offsets,
     cubature_offsets_from_factor,
     mean_and_deviations,
+    solve_lower,
     tria,
     wrap_pm_pi,
 )
@@ -49,3 +51,19 @@ def test_circular_mean_and_wrapped_deviations_across_pi() -> None:
     assert np.allclose(np.sort(np.abs(D[:, 1])), [0.05, 0.05, 0.1, 0.1])
     assert np.allclose(wrap_pm_pi(np.array([3 * math.pi, -3.5 * math.pi])),
                        [-math.pi, 0.5 * math.pi])
+
+
+@settings(max_examples=60, deadline=None)
+@given(arrays(np.float64, (5, 5), elements=finite), arrays(np.float64, 5, elements=finite),
+       st.integers(1, 5))
+def test_solve_lower_matches_numpy_solve(M: np.ndarray, v: np.ndarray, n: int) -> None:
+    # A Cholesky factor, as the square-root filter's Sbar is (well conditioned here).
+    L = np.linalg.cholesky(M[:n, :n] @ M[:n, :n].T + 0.5 * np.eye(n))
+    w = solve_lower(L.tolist(), v[:n].tolist())
+    assert np.allclose(w, np.linalg.solve(L, v[:n]), rtol=1e-10, atol=1e-10)
+    assert np.allclose(L @ np.array(w), v[:n], atol=1e-9)
+
+
+def test_solve_lower_rejects_a_singular_factor() -> None:
+    with pytest.raises(np.linalg.LinAlgError):
+        solve_lower([[1.0, 0.0], [2.0, 0.0]], [1.0, 1.0])
