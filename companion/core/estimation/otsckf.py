@@ -48,7 +48,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass
-from operator import mul, sub
+from operator import mul, sub, truediv
 
 import numpy as np
 
@@ -63,7 +63,7 @@ from companion.core.estimation.base import (
     gate_threshold,
 )
 from companion.core.estimation.config import EstimatorConfig
-from companion.core.estimation.cubature import solve_lower, symmetrise, tria
+from companion.core.estimation.cubature import solve_lower, symmetrise, tria_rows
 from companion.core.estimation.models import (
     HEADING,
     SPEED,
@@ -120,8 +120,12 @@ def _wrapped_heading(xbar: FloatArray, V: FloatArray, b: float) -> FloatArray:
 _N = 4  # bias-free state dimension
 _M = 2 * _N  # cubature points
 _SQRT_N = math.sqrt(_N)
-_INV_SQRT_M = 1.0 / math.sqrt(_M)
+_SQRT_M = math.sqrt(_M)
+_INV_SQRT_M = 1.0 / _SQRT_M
 _HALF_INV_SQRT_N = 0.5 / _SQRT_N
+_PM_SQRT_N = [_SQRT_N] * _N + [-_SQRT_N] * _N
+_SCALE_M = [_INV_SQRT_M] * _M
+_PM_XC = [_SQRT_N * _INV_SQRT_M] * _N + [-_SQRT_N * _INV_SQRT_M] * _N  # offs / sqrt(2n)
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
 
@@ -138,25 +142,27 @@ def _dot(a: Iterable[float], b: Iterable[float]) -> float:
     return total
 
 
-def _diff_dot(d: list[float], w: list[float]) -> float:
-    """``sum_k (d_k - d_(n+k)) w_k``: a column of plus-minus point deviations against ``w``.
+def _plus_minus(w: list[float]) -> list[float]:
+    """``[w, -w]``: with it, ``_dot(d, [w, -w]) = Delta^T w`` for a deviation column ``d``.
 
     The points are ``x +- sqrt(n) Sbar e_k``, so a cross-covariance with them is
     ``Sbar Delta / (2 sqrt n)`` with ``Delta_k = D_k - D_(n+k)``; against ``Pbar^-1``
     it needs no solve with ``Pbar``, only ``Sbar^-1`` (``w = Sbar^-1 v``):
     ``C^T Pbar^-1 v = Delta^T w / (2 sqrt n)``.
     """
-    total: float = sum(map(mul, map(sub, d[:_N], d[_N:]), w))
-    return total
+    return w + [-v for v in w]
 
 
-def _point_columns(x: list[float], S: list[list[float]]) -> list[list[float]]:
-    """Component ``i`` of the cubature points ``x +- sqrt(n) S e_k``, one list per ``i``."""
-    cols = []
-    for xi, Si in zip(x, S, strict=True):
-        o = [_SQRT_N * s for s in Si]
-        cols.append([xi + v for v in o] + [xi - v for v in o])
-    return cols
+def _offsets(S_row: list[float]) -> list[float]:
+    """One component of the cubature offsets ``+- sqrt(n) S e_k`` (plus points, then minus)."""
+    return list(map(mul, _PM_SQRT_N, S_row + S_row))
+
+
+def _wrapped_devs(angles: list[float], mean: float) -> list[float]:
+    devs = [a - mean for a in angles]
+    if min(devs) < -_PI or max(devs) >= _PI:
+        return list(map(_wrap_dev, devs))
+    return devs
 
 
 def _propagated_moments(x: list[float], S: list[list[float]], h: float, chord_per_speed: float
@@ -165,22 +171,26 @@ def _propagated_moments(x: list[float], S: list[list[float]], h: float, chord_pe
 
     ``h = omega T / 2``; the chord is ``v chord_per_speed`` along ``psi + h``.
     Returns the mean (heading circular) and the deviation columns (heading
-    wrapped). The turn adds ``2 h`` to every heading, so the circular mean is
-    taken over the chord headings ``psi + h`` (whose sines and cosines the step
-    needs anyway) and shifted by ``h``.
+    wrapped). The offsets have zero mean, so positions and speeds are centred
+    on ``x`` without summing points (and the speed, unchanged by the step, keeps
+    its offsets as deviations). The turn adds ``2 h`` to every heading, so the
+    circular mean is taken over the chord headings ``psi + h`` (whose sines and
+    cosines the step needs anyway) and shifted by ``h``.
     """
-    pn, pe, ppsi, pv = _point_columns(x, S)
-    mids = [psi + h for psi in ppsi]
-    cs = [math.cos(a) for a in mids]
-    sn = [math.sin(a) for a in mids]
-    chords = [v * chord_per_speed for v in pv]
-    Yn = [a + c * k for a, c, k in zip(pn, chords, cs, strict=True)]
-    Ye = [a + c * s for a, c, s in zip(pe, chords, sn, strict=True)]
+    o_n, o_e, o_psi, o_v = map(_offsets, S)
+    x_n, x_e, x_psi, x_v = x
+    mids = [x_psi + o + h for o in o_psi]
+    cs = list(map(math.cos, mids))
+    sn = list(map(math.sin, mids))
+    chords = [(x_v + o) * chord_per_speed for o in o_v]
+    dn = list(map(mul, chords, cs))
+    de = list(map(mul, chords, sn))
+    mdn, mde = sum(dn) / _M, sum(de) / _M
     mid_mean = math.atan2(sum(sn), sum(cs))
-    mn, me, mv = sum(Yn) / _M, sum(Ye) / _M, sum(pv) / _M
-    D = [[y - mn for y in Yn], [y - me for y in Ye],
-         [_wrap_dev(a - mid_mean) for a in mids], [v - mv for v in pv]]
-    return [mn, me, mid_mean + h, mv], D
+    D = [[o + d - mdn for o, d in zip(o_n, dn, strict=True)],
+         [o + d - mde for o, d in zip(o_e, de, strict=True)],
+         _wrapped_devs(mids, mid_mean), o_v]
+    return [x_n + mdn, x_e + mde, mid_mean + h, x_v], D
 
 
 def _range_bearing_moments(x: list[float], S: list[list[float]], d: Detection
@@ -193,23 +203,18 @@ def _range_bearing_moments(x: list[float], S: list[list[float]], d: Detection
     columns; None when ``Pzz`` is not positive definite. The bearings' circular
     mean uses ``sin phi = de / r``, ``cos phi = dn / r`` instead of trigonometry.
     """
-    pn, pe = _point_columns(x[:2], S[:2])
-    on, oe = d.observer_north_m, d.observer_east_m
-    dn = [a - on for a in pn]
-    de = [a - oe for a in pe]
+    dx_n, dx_e = x[0] - d.observer_north_m, x[1] - d.observer_east_m
+    dn = [dx_n + o for o in _offsets(S[0])]
+    de = [dx_e + o for o in _offsets(S[1])]
     rs = list(map(math.hypot, dn, de))
     phis = list(map(math.atan2, de, dn))
-    sum_s = sum_c = 0.0
-    for a, c, r in zip(de, dn, rs, strict=True):
-        if r > 0.0:
-            sum_s += a / r
-            sum_c += c / r
-        else:  # atan2(0, 0) = 0
-            sum_c += 1.0
+    if min(rs) > 0.0:
+        phi_hat = math.atan2(sum(map(truediv, de, rs)), sum(map(truediv, dn, rs)))
+    else:
+        phi_hat = math.atan2(sum(map(math.sin, phis)), sum(map(math.cos, phis)))
     r_hat = sum(rs) / _M
-    phi_hat = math.atan2(sum_s, sum_c)
     Dr = [r - r_hat for r in rs]
-    Dphi = [_wrap_dev(phi - phi_hat) for phi in phis]
+    Dphi = _wrapped_devs(phis, phi_hat)
     p_rr = _dot(Dr, Dr) / _M + d.sigma_range_m**2
     p_rphi = _dot(Dr, Dphi) / _M
     p_phiphi = _dot(Dphi, Dphi) / _M + d.sigma_bearing_rad**2
@@ -263,10 +268,10 @@ class OTSCKF:
         x = [xi + vi * b for xi, vi in zip(state.xbar.tolist(), V, strict=True)]
         h = 0.5 * b * dt
         m, D = _propagated_moments(x, S, h, dt * (math.sin(h) / h if h != 0.0 else 1.0))
-        # Ubar = A V + B with A = C_xf^T Pbar^-1 (see _diff_dot).
-        w = solve_lower(S, V)
+        # Ubar = A V + B with A = C_xf^T Pbar^-1 (see _plus_minus).
+        w = _plus_minus(solve_lower(S, V))
         B = constant_turn_bias_jacobian_terms(x[SPEED], x[HEADING], b, dt)
-        Ubar = [bi + _HALF_INV_SQRT_N * _diff_dot(Di, w) for bi, Di in zip(B, D, strict=True)]
+        Ubar = [bi + _HALF_INV_SQRT_N * _dot(Di, w) for bi, Di in zip(B, D, strict=True)]
         q_pp, q_pb, q_bb = turn_rate_noise(dt, c.turn_rate_noise_rad2_s3)
         Pb_pred = Pb + q_bb
         gain = Pb / Pb_pred
@@ -287,13 +292,14 @@ class OTSCKF:
         joint = [0.0] * _M
         joint += (sq_pb, l_bb, 0.0, 0.0, 0.0, 0.0)
         for Di, ui, qi in zip(D, Ubar, noise, strict=True):
-            joint += [v * _INV_SQRT_M for v in Di]
+            joint += map(mul, Di, _SCALE_M)
             joint.append(sq_pb * ui)
             joint += qi
-        Sbar = tria(np.array(joint).reshape(_N + 1, _M + 6))[1:, 1:]
+        L = tria_rows(np.array(joint).reshape(_N + 1, _M + 6))
         xbar = [mi - ui * b for mi, ui in zip(m, U, strict=True)]
         xbar[HEADING] = _wrapped_heading_bar(xbar[HEADING], U[HEADING], b)
-        return OTSCKFState(t_s, np.array(xbar), Sbar, b, Pb_pred, np.array(U))
+        return OTSCKFState(t_s, np.array(xbar), np.array([row[1:] for row in L[1:]]), b,
+                           Pb_pred, np.array(U))
 
     def update(self, state: OTSCKFState, detection: Detection) -> UpdateResult[OTSCKFState]:
         c = self.config
@@ -308,15 +314,15 @@ class OTSCKF:
             xbar = prior.xbar.tolist()
             moments = _range_bearing_moments(
                 [xi + ui * b for xi, ui in zip(xbar, U, strict=True)], S, detection)
-            # H = Pxz^T Pbar^-1 is only needed as S = H U (see _diff_dot).
-            w = solve_lower(S, U)
+            # H = Pxz^T Pbar^-1 is only needed as S = H U (see _plus_minus).
+            w = _plus_minus(solve_lower(S, U))
         except np.linalg.LinAlgError:
             return _singular(state)
         if moments is None:
             return _singular(state)
         nu_r, nu_p, p_rr, p_rp, p_pp, Dr, Dp = moments
-        s_r = _HALF_INV_SQRT_N * _diff_dot(Dr, w)
-        s_p = _HALF_INV_SQRT_N * _diff_dot(Dp, w)
+        s_r = _HALF_INV_SQRT_N * _dot(Dr, w)
+        s_p = _HALF_INV_SQRT_N * _dot(Dp, w)
         # The innovation covariance of the full (augmented) state, for the gate and Kb.
         c_rr, c_rp, c_pp = p_rr + Pb * s_r * s_r, p_rp + Pb * s_r * s_p, p_pp + Pb * s_p * s_p
         det_c = c_rr * c_pp - c_rp * c_rp
@@ -328,29 +334,28 @@ class OTSCKF:
             return UpdateResult(state, False, Rejection(
                 RejectionReason.GATED,
                 f"NIS {nis:.1f} beyond the {c.gate_probability:.3%} gate {gate:.1f}"), nis)
-        # Kbar = Pxz Pzz^-1 with Pxz = Sbar Delta_z / (2 sqrt n) (see _diff_dot).
+        # Kbar = Pxz Pzz^-1 with Pxz = Sbar Delta_z / (2 sqrt n) (see _plus_minus).
         det_p = p_rr * p_pp - p_rp * p_rp
         i_rr, i_rp, i_pp = p_pp / det_p, -p_rp / det_p, p_rr / det_p
         dz_r = list(map(sub, Dr[:_N], Dr[_N:]))
         dz_p = list(map(sub, Dp[:_N], Dp[_N:]))
         r_r, r_p = nu_r + s_r * b, nu_p + s_p * b
         # Sbar = Tria([Xc - Kbar Zc, Kbar sqrt(R)]), Xc = offs^T / sqrt(2n), Zc = Dz^T / sqrt(2n).
-        zr = [v * _INV_SQRT_M for v in Dr]
-        zp = [v * _INV_SQRT_M for v in Dp]
         sig_r, sig_p = detection.sigma_range_m, detection.sigma_bearing_rad
-        flat: list[float] = []
         V: list[float] = []
+        rows: list[list[float]] = []
         for i, Si in enumerate(S):
             x_r = _HALF_INV_SQRT_N * _dot(Si, dz_r)
             x_p = _HALF_INV_SQRT_N * _dot(Si, dz_p)
             k_r, k_p = x_r * i_rr + x_p * i_rp, x_r * i_rp + x_p * i_pp
             xbar[i] += k_r * r_r + k_p * r_p
             V.append(U[i] - k_r * s_r - k_p * s_p)
-            o = [_SQRT_N * _INV_SQRT_M * s for s in Si]
-            flat += [a - k_r * e - k_p * f for a, e, f in zip(o, zr[:_N], zp[:_N], strict=True)]
-            flat += [-a - k_r * e - k_p * f for a, e, f in zip(o, zr[_N:], zp[_N:], strict=True)]
-            flat += (k_r * sig_r, k_p * sig_p)
-        Sbar = tria(np.array(flat).reshape(_N, _M + 2))
+            kz_r, kz_p = k_r * _INV_SQRT_M, k_p * _INV_SQRT_M
+            row = [a - kz_r * e - kz_p * f
+                   for a, e, f in zip(map(mul, _PM_XC, Si + Si), Dr, Dp, strict=True)]
+            row += (k_r * sig_r, k_p * sig_p)
+            rows.append(row)
+        L = tria_rows(np.array(rows))
         kb_r = Pb * (s_r * c_pp - s_p * c_rp) / det_c
         kb_p = Pb * (s_p * c_rr - s_r * c_rp) / det_c
         b_new = b + kb_r * nu_r + kb_p * nu_p
@@ -361,10 +366,9 @@ class OTSCKF:
             xbar[SPEED] = -xbar[SPEED]
             xbar[HEADING] += math.pi
             V[SPEED] = -V[SPEED]
-            Sbar = Sbar.copy()
-            Sbar[SPEED, :] *= -1.0
+            L[SPEED] = [-v for v in L[SPEED]]
         xbar[HEADING] = _wrapped_heading_bar(xbar[HEADING], V[HEADING], b_new)
-        return UpdateResult(OTSCKFState(detection.t_s, np.array(xbar), Sbar, b_new, Pb_new,
+        return UpdateResult(OTSCKFState(detection.t_s, np.array(xbar), np.array(L), b_new, Pb_new,
                                         np.array(V)), True, None, nis)
 
     def estimate(self, state: OTSCKFState) -> TargetEstimate:
