@@ -63,7 +63,7 @@ from companion.core.estimation.base import (
     gate_threshold,
 )
 from companion.core.estimation.config import EstimatorConfig
-from companion.core.estimation.cubature import solve_lower, symmetrise, tria_rows
+from companion.core.estimation.cubature import solve_lower, tria_rows
 from companion.core.estimation.models import (
     HEADING,
     SPEED,
@@ -372,8 +372,21 @@ class OTSCKF:
                                         np.array(V)), True, None, nis)
 
     def estimate(self, state: OTSCKFState) -> TargetEstimate:
-        return TargetEstimate(state.t_s, state.mean, symmetrise(state.covariance), state.b,
-                              state.Pb)
+        """``x = xbar + V b``, ``Px = Sbar Sbar^T + Pb V V^T`` (symmetric by construction).
+
+        On floats like predict and update: the service asks for it after every
+        accepted detection.
+        """
+        S = state.Sbar.tolist()
+        V = state.V.tolist()
+        b, Pb = state.b, state.Pb
+        P = [[0.0] * _N for _ in range(_N)]
+        for i, (Si, vi) in enumerate(zip(S, V, strict=True)):
+            pb_vi = Pb * vi
+            for j in range(i + 1):
+                P[i][j] = P[j][i] = _dot(Si, S[j]) + pb_vi * V[j]
+        return TargetEstimate(state.t_s, np.array([xi + vi * b for xi, vi in zip(
+            state.xbar.tolist(), V, strict=True)]), np.array(P), b, Pb)
 
 
 def otsckf(config: EstimatorConfig | None = None) -> OTSCKF:
