@@ -35,6 +35,7 @@ factor, so ``Pbar`` stays symmetric positive semi-definite by construction:
              [g_b; G_x] = [sqrt(Pb) [1; Ubar], sqrt(Q_[b,x])] being the factor of
              the joint [b, x] matrix whose Schur complement in the bias is Qbar
     Sbar   = Tria([Xc - Kbar Zc, Kbar sqrt(R)])     Xc, Zc: weighted deviations
+             as the equal 4 x 6 Tria([Sbar - Kbar Delta, Kbar C]) (see ``update``)
 
 Nor does it solve with ``Pbar``: the points are ``x +- sqrt(n) Sbar e_k``, so a
 cross-covariance with them is ``C = Sbar Delta / (2 sqrt n)`` (``Delta_k`` the
@@ -48,7 +49,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass
-from operator import mul, sub, truediv
+from operator import mul, truediv
 
 import numpy as np
 
@@ -125,7 +126,6 @@ _INV_SQRT_M = 1.0 / _SQRT_M
 _HALF_INV_SQRT_N = 0.5 / _SQRT_N
 _PM_SQRT_N = [_SQRT_N] * _N + [-_SQRT_N] * _N
 _SCALE_M = [_INV_SQRT_M] * _M
-_PM_XC = [_SQRT_N * _INV_SQRT_M] * _N + [-_SQRT_N * _INV_SQRT_M] * _N  # offs / sqrt(2n)
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
 
@@ -225,6 +225,19 @@ def _range_bearing_moments(x: list[float], S: list[list[float]], d: Detection
             Dr, Dphi)
 
 
+def _tria_2x(a: list[float], b: list[float], sigma_a: float, sigma_b: float
+             ) -> tuple[float, float, float]:
+    """``(c_00, c_10, c_11)`` of ``C = Tria([[a, sigma_a, 0], [b, 0, sigma_b]])`` (2 rows).
+
+    The Cholesky factor of that matrix's 2x2 Gram, whose ``c_11^2 = g_bb - c_10^2``
+    is at least ``sigma_b^2`` by Cauchy-Schwarz (no cancellation to fear).
+    """
+    g_aa = _dot(a, a) + sigma_a * sigma_a
+    c_00 = math.sqrt(g_aa)
+    c_10 = _dot(a, b) / c_00
+    return c_00, c_10, math.sqrt(max(_dot(b, b) + sigma_b * sigma_b - c_10 * c_10, 0.0))
+
+
 def _singular(state: OTSCKFState) -> UpdateResult[OTSCKFState]:
     return UpdateResult(state, False, Rejection(
         RejectionReason.SINGULAR,
@@ -314,15 +327,17 @@ class OTSCKF:
             xbar = prior.xbar.tolist()
             moments = _range_bearing_moments(
                 [xi + ui * b for xi, ui in zip(xbar, U, strict=True)], S, detection)
-            # H = Pxz^T Pbar^-1 is only needed as S = H U (see _plus_minus).
-            w = _plus_minus(solve_lower(S, U))
+            w = solve_lower(S, U)
         except np.linalg.LinAlgError:
             return _singular(state)
         if moments is None:
             return _singular(state)
         nu_r, nu_p, p_rr, p_rp, p_pp, Dr, Dp = moments
-        s_r = _HALF_INV_SQRT_N * _dot(Dr, w)
-        s_p = _HALF_INV_SQRT_N * _dot(Dp, w)
+        # Pxz = Sbar Delta^T and S = H U = Delta Sbar^-1 U, with the columns
+        # Delta_k = (Dz_k - Dz_(n+k)) / (2 sqrt n) (see _plus_minus).
+        del_r = [(p - q) * _HALF_INV_SQRT_N for p, q in zip(Dr[:_N], Dr[_N:], strict=True)]
+        del_p = [(p - q) * _HALF_INV_SQRT_N for p, q in zip(Dp[:_N], Dp[_N:], strict=True)]
+        s_r, s_p = _dot(del_r, w), _dot(del_p, w)
         # The innovation covariance of the full (augmented) state, for the gate and Kb.
         c_rr, c_rp, c_pp = p_rr + Pb * s_r * s_r, p_rp + Pb * s_r * s_p, p_pp + Pb * s_p * s_p
         det_c = c_rr * c_pp - c_rp * c_rp
@@ -334,26 +349,27 @@ class OTSCKF:
             return UpdateResult(state, False, Rejection(
                 RejectionReason.GATED,
                 f"NIS {nis:.1f} beyond the {c.gate_probability:.3%} gate {gate:.1f}"), nis)
-        # Kbar = Pxz Pzz^-1 with Pxz = Sbar Delta_z / (2 sqrt n) (see _plus_minus).
         det_p = p_rr * p_pp - p_rp * p_rp
         i_rr, i_rp, i_pp = p_pp / det_p, -p_rp / det_p, p_rr / det_p
-        dz_r = list(map(sub, Dr[:_N], Dr[_N:]))
-        dz_p = list(map(sub, Dp[:_N], Dp[_N:]))
         r_r, r_p = nu_r + s_r * b, nu_p + s_p * b
-        # Sbar = Tria([Xc - Kbar Zc, Kbar sqrt(R)]), Xc = offs^T / sqrt(2n), Zc = Dz^T / sqrt(2n).
-        sig_r, sig_p = detection.sigma_range_m, detection.sigma_bearing_rad
+        # Sbar = Tria([Xc - Kbar Zc, Kbar sqrt(R)]), Xc = offs^T / sqrt(2n) = [Sbar, -Sbar] / sqrt2,
+        # Zc = Dz^T / sqrt(2n). Tria ignores an orthogonal map of the columns: rotating each pair
+        # (k, n + k) by 45 degrees makes it Tria([-Kbar Sigma, Sbar - Kbar Delta, Kbar sqrt(R)])
+        # with Sigma_k = (Dz_k + Dz_(n+k)) / (2 sqrt n), and the two Kbar blocks merge into
+        # Kbar C, C = Tria([Sigma, sqrt(R)]) (2 x 2, closed form): a 4 x 6 Tria.
+        c_00, c_10, c_11 = _tria_2x(
+            [(p + q) * _HALF_INV_SQRT_N for p, q in zip(Dr[:_N], Dr[_N:], strict=True)],
+            [(p + q) * _HALF_INV_SQRT_N for p, q in zip(Dp[:_N], Dp[_N:], strict=True)],
+            detection.sigma_range_m, detection.sigma_bearing_rad)
         V: list[float] = []
         rows: list[list[float]] = []
         for i, Si in enumerate(S):
-            x_r = _HALF_INV_SQRT_N * _dot(Si, dz_r)
-            x_p = _HALF_INV_SQRT_N * _dot(Si, dz_p)
-            k_r, k_p = x_r * i_rr + x_p * i_rp, x_r * i_rp + x_p * i_pp
+            x_r, x_p = _dot(Si, del_r), _dot(Si, del_p)  # row i of Pxz
+            k_r, k_p = x_r * i_rr + x_p * i_rp, x_r * i_rp + x_p * i_pp  # row i of Kbar
             xbar[i] += k_r * r_r + k_p * r_p
             V.append(U[i] - k_r * s_r - k_p * s_p)
-            kz_r, kz_p = k_r * _INV_SQRT_M, k_p * _INV_SQRT_M
-            row = [a - kz_r * e - kz_p * f
-                   for a, e, f in zip(map(mul, _PM_XC, Si + Si), Dr, Dp, strict=True)]
-            row += (k_r * sig_r, k_p * sig_p)
+            row = [a - k_r * e - k_p * f for a, e, f in zip(Si, del_r, del_p, strict=True)]
+            row += (k_r * c_00 + k_p * c_10, k_p * c_11)
             rows.append(row)
         L = tria_rows(np.array(rows))
         kb_r = Pb * (s_r * c_pp - s_p * c_rp) / det_c
