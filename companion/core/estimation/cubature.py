@@ -42,26 +42,26 @@ def cubature_offsets_from_factor(S: FloatArray) -> FloatArray:
     return np.concatenate((St, -St))
 
 
-def tria_rows(A: FloatArray) -> list[list[float]]:
-    """Rows of the square lower-triangular ``S`` with ``S S^T = A A^T`` (QR of ``A^T``;
-    Arasaratnam & Haykin's ``Tria``). ``A`` is ``n x k`` with ``k >= n``.
+def tria(A: FloatArray, lead: int = 0) -> FloatArray:
+    """Square lower-triangular ``S`` with ``S S^T = A A^T`` (QR of ``A^T``; Arasaratnam &
+    Haykin's ``Tria``). ``A`` is ``n x k`` with ``k >= n``.
+
+    With ``lead = j``, only the trailing ``(n - j) x (n - j)`` block of ``S``: the
+    factor of the Schur complement of ``A A^T``'s leading ``j x j`` block.
 
     LAPACK's ``dgeqrf`` directly (``numpy.linalg.qr`` costs about 25x more at
-    these sizes, in Python-level checks and its own ``triu``); ``S = R^T`` is read
-    off as plain rows, which is what a float-arithmetic filter consumes, and no
-    ufunc is called (after idle, each distinct numpy entry point costs its cache misses).
+    these sizes, in Python-level checks and its own ``triu``), and ``R``'s
+    reflectors are cleared by slice assignment rather than a mask (no ufunc:
+    after idle, each distinct numpy entry point costs its own cache misses).
     """
     n = A.shape[0]
     qr, _tau, _work, info = lapack.dgeqrf(A.T)
     if info != 0:
         raise np.linalg.LinAlgError(f"dgeqrf failed (info {info})")
-    # Row i of S is column i of R down to the diagonal; below it dgeqrf keeps reflectors.
-    return [col[:i + 1] + [0.0] * (n - 1 - i) for i, col in enumerate(qr[:n, :n].T.tolist())]
-
-
-def tria(A: FloatArray) -> FloatArray:
-    """:func:`tria_rows` as an array."""
-    return np.array(tria_rows(A))
+    S: FloatArray = qr[lead:n, lead:n].T.copy()  # R^T; dgeqrf left reflectors above the diagonal
+    for i in range(n - lead - 1):
+        S[i, i + 1:] = 0.0
+    return S
 
 
 def solve_lower(L: list[list[float]], v: list[float]) -> list[float]:

@@ -64,7 +64,7 @@ from companion.core.estimation.base import (
     gate_threshold,
 )
 from companion.core.estimation.config import EstimatorConfig
-from companion.core.estimation.cubature import solve_lower, tria_rows
+from companion.core.estimation.cubature import solve_lower, tria
 from companion.core.estimation.models import (
     HEADING,
     SPEED,
@@ -124,6 +124,7 @@ _SQRT_N = math.sqrt(_N)
 _SQRT_M = math.sqrt(_M)
 _INV_SQRT_M = 1.0 / _SQRT_M
 _HALF_INV_SQRT_N = 0.5 / _SQRT_N
+# Component i of the cubature offsets +- sqrt(n) S e_k is _PM_SQRT_N * (S[i] + S[i]).
 _PM_SQRT_N = [_SQRT_N] * _N + [-_SQRT_N] * _N
 _SCALE_M = [_INV_SQRT_M] * _M
 _PI = math.pi
@@ -153,11 +154,6 @@ def _plus_minus(w: list[float]) -> list[float]:
     return w + [-v for v in w]
 
 
-def _offsets(S_row: list[float]) -> list[float]:
-    """One component of the cubature offsets ``+- sqrt(n) S e_k`` (plus points, then minus)."""
-    return list(map(mul, _PM_SQRT_N, S_row + S_row))
-
-
 def _wrapped_devs(angles: list[float], mean: float) -> list[float]:
     devs = [a - mean for a in angles]
     if min(devs) < -_PI or max(devs) >= _PI:
@@ -177,7 +173,7 @@ def _propagated_moments(x: list[float], S: list[list[float]], h: float, chord_pe
     circular mean is taken over the chord headings ``psi + h`` (whose sines and
     cosines the step needs anyway) and shifted by ``h``.
     """
-    o_n, o_e, o_psi, o_v = map(_offsets, S)
+    o_n, o_e, o_psi, o_v = [list(map(mul, _PM_SQRT_N, Si + Si)) for Si in S]
     x_n, x_e, x_psi, x_v = x
     mids = [x_psi + o + h for o in o_psi]
     cs = list(map(math.cos, mids))
@@ -204,8 +200,8 @@ def _range_bearing_moments(x: list[float], S: list[list[float]], d: Detection
     mean uses ``sin phi = de / r``, ``cos phi = dn / r`` instead of trigonometry.
     """
     dx_n, dx_e = x[0] - d.observer_north_m, x[1] - d.observer_east_m
-    dn = [dx_n + o for o in _offsets(S[0])]
-    de = [dx_e + o for o in _offsets(S[1])]
+    dn = [dx_n + k * s for k, s in zip(_PM_SQRT_N, S[0] + S[0], strict=True)]
+    de = [dx_e + k * s for k, s in zip(_PM_SQRT_N, S[1] + S[1], strict=True)]
     rs = list(map(math.hypot, dn, de))
     phis = list(map(math.atan2, de, dn))
     if min(rs) > 0.0:
@@ -308,11 +304,10 @@ class OTSCKF:
             joint += map(mul, Di, _SCALE_M)
             joint.append(sq_pb * ui)
             joint += qi
-        L = tria_rows(np.array(joint).reshape(_N + 1, _M + 6))
+        Sbar = tria(np.array(joint).reshape(_N + 1, _M + 6), lead=1)
         xbar = [mi - ui * b for mi, ui in zip(m, U, strict=True)]
         xbar[HEADING] = _wrapped_heading_bar(xbar[HEADING], U[HEADING], b)
-        return OTSCKFState(t_s, np.array(xbar), np.array([row[1:] for row in L[1:]]), b,
-                           Pb_pred, np.array(U))
+        return OTSCKFState(t_s, np.array(xbar), Sbar, b, Pb_pred, np.array(U))
 
     def update(self, state: OTSCKFState, detection: Detection) -> UpdateResult[OTSCKFState]:
         c = self.config
@@ -364,14 +359,14 @@ class OTSCKF:
         V: list[float] = []
         rows: list[list[float]] = []
         for i, Si in enumerate(S):
-            x_r, x_p = _dot(Si, del_r), _dot(Si, del_p)  # row i of Pxz
+            x_r, x_p = sum(map(mul, Si, del_r)), sum(map(mul, Si, del_p))  # row i of Pxz
             k_r, k_p = x_r * i_rr + x_p * i_rp, x_r * i_rp + x_p * i_pp  # row i of Kbar
             xbar[i] += k_r * r_r + k_p * r_p
             V.append(U[i] - k_r * s_r - k_p * s_p)
             row = [a - k_r * e - k_p * f for a, e, f in zip(Si, del_r, del_p, strict=True)]
             row += (k_r * c_00 + k_p * c_10, k_p * c_11)
             rows.append(row)
-        L = tria_rows(np.array(rows))
+        Sbar = tria(np.array(rows))
         kb_r = Pb * (s_r * c_pp - s_p * c_rp) / det_c
         kb_p = Pb * (s_p * c_rr - s_r * c_rp) / det_c
         b_new = b + kb_r * nu_r + kb_p * nu_p
@@ -382,9 +377,9 @@ class OTSCKF:
             xbar[SPEED] = -xbar[SPEED]
             xbar[HEADING] += math.pi
             V[SPEED] = -V[SPEED]
-            L[SPEED] = [-v for v in L[SPEED]]
+            Sbar[SPEED, :] *= -1.0
         xbar[HEADING] = _wrapped_heading_bar(xbar[HEADING], V[HEADING], b_new)
-        return UpdateResult(OTSCKFState(detection.t_s, np.array(xbar), np.array(L), b_new, Pb_new,
+        return UpdateResult(OTSCKFState(detection.t_s, np.array(xbar), Sbar, b_new, Pb_new,
                                         np.array(V)), True, None, nis)
 
     def estimate(self, state: OTSCKFState) -> TargetEstimate:

@@ -67,3 +67,14 @@ def test_solve_lower_matches_numpy_solve(M: np.ndarray, v: np.ndarray, n: int) -
 def test_solve_lower_rejects_a_singular_factor() -> None:
     with pytest.raises(np.linalg.LinAlgError):
         solve_lower([[1.0, 0.0], [2.0, 0.0]], [1.0, 1.0])
+
+
+@settings(max_examples=60, deadline=None)
+@given(arrays(np.float64, (5, 11), elements=finite))
+def test_tria_lead_is_the_factor_of_the_schur_complement(A: np.ndarray) -> None:
+    P = A @ A.T + 0.5 * np.eye(5)
+    S = tria(np.hstack((A, math.sqrt(0.5) * np.eye(5))), lead=1)
+    schur = P[1:, 1:] - np.outer(P[1:, 0], P[0, 1:]) / P[0, 0]
+    assert S.shape == (4, 4)
+    assert np.allclose(np.triu(S, 1), 0.0)
+    assert np.allclose(S @ S.T, schur, atol=1e-9 * max(1.0, float(np.abs(P).max())))
