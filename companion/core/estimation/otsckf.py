@@ -35,13 +35,14 @@ factor, so ``Pbar`` stays symmetric positive semi-definite by construction:
              [g_b; G_x] = [sqrt(Pb) [1; Ubar], sqrt(Q_[b,x])] being the factor of
              the joint [b, x] matrix whose Schur complement in the bias is Qbar
     Sbar   = Tria([Xc - Kbar Zc, Kbar sqrt(R)])     Xc, Zc: weighted deviations
-             as the equal 4 x 6 Tria([Sbar - Kbar Delta, Kbar C]) (see ``update``)
+             as an equal 4 x 6 Tria (the 4 x 10 input's point pairs rotated; ``update``)
 
-Nor does it solve with ``Pbar``: the points are ``x +- sqrt(n) Sbar e_k``, so a
-cross-covariance with them is ``C = Sbar Delta / (2 sqrt n)`` (``Delta_k`` the
-difference of the deviations of points ``k`` and ``n + k``) and
-``C^T Pbar^-1 v = Delta^T (Sbar^-1 v) / (2 sqrt n)``: one forward substitution
-gives ``A V`` and ``H U`` (the only products of ``A`` and ``H`` the recursion uses).
+Nor does it solve with ``Pbar``: the points are ``x +- sqrt(n) Sbar e_k``, so the
+cross-covariance of the points with any deviations ``D`` is ``Sbar Delta / (2 sqrt n)``
+(``Delta_k = D_k - D_(n+k)``, the plus point's deviation minus the minus point's),
+and its transpose times ``Pbar^-1 v`` is ``Delta^T (Sbar^-1 v) / (2 sqrt n)``: one
+forward substitution gives ``A V`` and ``H U``, the only products of ``A`` and ``H``
+the recursion uses. The arithmetic itself runs on Python floats (see below).
 """
 
 from __future__ import annotations
