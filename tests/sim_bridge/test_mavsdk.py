@@ -8,7 +8,7 @@ Telemetry is matched against the truth log by simulated arrival time.
 from __future__ import annotations
 
 import asyncio
-import bisect
+import itertools
 import math
 from pathlib import Path
 from typing import Any
@@ -46,12 +46,28 @@ async def _collect(gen: Any, emu: Emulator, n: int) -> list[tuple[float, Any]]:
     return out
 
 
-def _truth_at(states: list[dict[str, Any]], t_s: float) -> dict[str, Any]:
-    """Truth of vehicle 1 at the last record not after ``t_s``."""
-    times = [s["t_s"] for s in states]
-    i = max(0, bisect.bisect_right(times, t_s + 1e-9) - 1)
-    v: dict[str, Any] = states[i]["vehicles"][0]
-    return v
+def _distance_to_recent_track_m(states: list[dict[str, Any]], t_s: float, lat_deg: float,
+                                lon_deg: float) -> tuple[float, dict[str, Any]]:
+    """Metres from (lat, lon) to vehicle 1's true track over ``[t_s - 1, t_s]``, and the
+    truth record nearest to it."""
+    recent = [s["vehicles"][0] for s in states if t_s - 1.0 <= s["t_s"] <= t_s + 1e-9]
+    assert len(recent) >= 2, t_s
+    m_per_deg_lat = 111_200.0
+    m_per_deg_lon = m_per_deg_lat * math.cos(math.radians(lat_deg))
+
+    def ne(v: dict[str, Any]) -> tuple[float, float]:
+        return ((v["lat_deg"] - lat_deg) * m_per_deg_lat, (v["lon_deg"] - lon_deg) * m_per_deg_lon)
+
+    best, nearest = math.inf, recent[-1]
+    for a, b in itertools.pairwise(recent):
+        (an, ae), (bn, be) = ne(a), ne(b)
+        dn, de = bn - an, be - ae
+        seg2 = dn * dn + de * de
+        u = min(max(-(an * dn + ae * de) / seg2, 0.0), 1.0) if seg2 > 0.0 else 0.0
+        d = math.hypot(an + u * dn, ae + u * de)
+        if d < best:
+            best, nearest = d, (a if u < 0.5 else b)
+    return best, nearest
 
 
 def test_mavsdk_finds_the_autopilot_and_reads_position_and_attitude(tmp_path: Path) -> None:
@@ -83,17 +99,19 @@ def test_mavsdk_finds_the_autopilot_and_reads_position_and_attitude(tmp_path: Pa
     assert mode == FlightMode.HOLD  # what MAVSDK calls ArduPlane's LOITER
     states = [r for r in read_truth(truth_path) if r["kind"] == "state"]
     for t, pos in positions:
-        v = _truth_at(states, t)
-        # Metres between MAVSDK's position and the truth (1e-7 deg resolution on the wire).
-        dn = (pos.latitude_deg - v["lat_deg"]) * 111_200.0
-        de = (pos.longitude_deg - v["lon_deg"]) * 111_200.0 * math.cos(math.radians(v["lat_deg"]))
-        assert math.hypot(dn, de) < 3.0, (t, dn, de)
+        # MAVSDK hands a position over from its own thread a moment after the emulator
+        # sent it (at x2, 10 ms late is 0.5 m of flight): it must lie on the true track
+        # flown in the last simulated second, to the wire's 1e-7 deg resolution.
+        gap_m, v = _distance_to_recent_track_m(states, t, pos.latitude_deg, pos.longitude_deg)
+        assert gap_m < 0.1, (t, gap_m)
         assert abs(pos.relative_altitude_m - v["alt_m"]) < 0.1
     for t, att in attitudes:
-        v = _truth_at(states, t)
-        assert abs(att.roll_deg - math.degrees(v["roll_rad"])) < 1.0
-        yaw_err = math.remainder(att.yaw_deg - math.degrees(v["heading_rad"]), 360.0)
-        assert abs(yaw_err) < 3.0
+        # As for positions: the attitude of some instant of the last simulated second.
+        recent = [s["vehicles"][0] for s in states if t - 1.0 <= s["t_s"] <= t + 1e-9]
+        err = min(math.hypot(att.roll_deg - math.degrees(v["roll_rad"]),
+                             math.remainder(att.yaw_deg - math.degrees(v["heading_rad"]), 360.0))
+                  for v in recent)
+        assert err < 0.5, (t, err)
 
 
 def test_mavsdk_offboard_attitude_against_the_px4_personality() -> None:
