@@ -19,11 +19,13 @@ service runs as in flight: wall monotonic clock, 20 Hz loop, ``tick_on_events``
   SET_ATTITUDE_TARGET, the codec work any MAVLink companion does per command;
   latencies are also given as a ratio to it.
 
-Each figure is taken in three phases, one after the other in this process
-(``PHASES``): the service with default settings, then with the ``[realtime]``
-host aids (a PM QoS CPU-latency request, then that plus SCHED_FIFO and
-mlockall). The aids touch nothing in the service's code path; they change how
-fast the host hands it the datagram and lets it run.
+Each figure is taken in four phases, one after the other in this process
+(``PHASES``): the service with default settings, then with ``[realtime]`` host
+aids (a PM QoS CPU-latency request; the service and the peer on one CPU; both).
+The aids touch nothing in the service's code path; they change how fast the
+host hands it the datagram and lets it run. Before each phase, under the same
+aids, the host's own jitter is taken as the baseline no service can beat: how
+often, and how long, a loop that only reads the clock loses its vCPU.
 
 Target: p99 <= 2 ms on the development machine (2 vCPUs). Writes
 ``out/bench/service.json``.
@@ -35,6 +37,7 @@ import asyncio
 import json
 import math
 import multiprocessing
+import os
 import socket
 import time
 from pathlib import Path
@@ -172,7 +175,9 @@ class Peer:
                     self.commands += 1
 
 
-def _peer_main(port_q: Any, result_q: Any, stop: Any, window: Any) -> None:
+def _peer_main(port_q: Any, result_q: Any, stop: Any, window: Any, cpu: int | None) -> None:
+    if cpu is not None:
+        os.sched_setaffinity(0, {cpu})
     peer = Peer(stop, window)
     port_q.put(peer.port)
     peer.run()
@@ -297,21 +302,46 @@ def _pct(xs: list[float]) -> dict[str, float]:
             "p99_ms": float(a[math.ceil(0.99 * a.size) - 1]), "max_ms": float(a[-1])}
 
 
-# The service as shipped, then with the [realtime] host aids (README "Latency"), one
-# after the other in this process against a fresh peer each: the same code, the same
-# machine, minutes apart.
+# The service as shipped, then with [realtime] host aids (README "Latency"), one after
+# the other in this process against a fresh peer each: the same code, the same machine,
+# minutes apart. With cpu_affinity the peer is pinned to the service's CPU too: it
+# stands for the link's interrupt steered to the daemon's core, so that the event
+# wakes the service on its own CPU, not through an inter-processor interrupt.
+_PIN = str(max(os.sched_getaffinity(0)))
 PHASES: tuple[tuple[str, dict[str, Any]], ...] = (
     ("default", {}),
     ("cpu_latency_us=0", {"cpu_latency_us": 0}),
-    ("cpu_latency_us=0 + sched_priority=10 + lock_memory",
-     {"cpu_latency_us": 0, "sched_priority": 10, "lock_memory": True}),
+    (f"cpu_affinity={_PIN}", {"cpu_affinity": _PIN}),
+    (f"cpu_affinity={_PIN} + cpu_latency_us=0", {"cpu_affinity": _PIN, "cpu_latency_us": 0}),
 )
 
 
+def host_stalls(realtime: dict[str, Any], duration_s: float = 5.0) -> dict[str, float]:
+    """The host's own jitter, the baseline no service code can beat: a loop that only
+    reads the clock, under the same aids, for ``duration_s``. Every gap over 0.5 ms
+    between two reads is time the vCPU was taken away (no syscall, no page touched)."""
+    settings = settings_from_dict({"realtime": realtime})
+    gaps: list[float] = []
+    with RealtimeHold(realtime_request(settings)):
+        t0 = last = time.perf_counter()
+        while (t := time.perf_counter()) - t0 < duration_s:
+            if t - last > 0.0005:
+                gaps.append(t - last)
+            last = t
+    wall = time.perf_counter() - t0
+    return {"gaps_per_s": len(gaps) / wall,
+            "gaps_over_2ms_per_s": sum(1 for g in gaps if g > 0.002) / wall,
+            "max_gap_ms": max(gaps, default=0.0) * 1e3,
+            "lost_fraction": sum(gaps) / wall}
+
+
 def _phase(realtime: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    stalls = host_stalls(realtime)
     ctx = multiprocessing.get_context("spawn")
     port_q, result_q, stop, window = ctx.Queue(), ctx.Queue(), ctx.Event(), ctx.Event()
-    proc = ctx.Process(target=_peer_main, args=(port_q, result_q, stop, window), daemon=True)
+    pin = realtime.get("cpu_affinity")
+    proc = ctx.Process(target=_peer_main, daemon=True, args=(
+        port_q, result_q, stop, window, int(pin) if pin else None))
     proc.start()
     try:
         service = asyncio.run(_serve(port_q.get(timeout=30.0), realtime, window))
@@ -320,6 +350,7 @@ def _phase(realtime: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
     finally:
         stop.set()
         proc.join(timeout=5.0)
+    service["host_stalls"] = stalls
     return service, peer
 
 
@@ -329,6 +360,10 @@ def _report(label: str, service: dict[str, Any], peer: dict[str, Any],
     result: dict[str, Any] = {"timeouts": peer["timeouts"]}
     print(f"-- {label}: applied {service['realtime_applied'] or 'nothing'}"
           + (f", refused {service['realtime_refused']}" if service["realtime_refused"] else ""))
+    h = service["host_stalls"]
+    print(f"host baseline (a loop reading the clock, 5 s): {h['gaps_per_s']:.1f} stalls/s over "
+          f"0.5 ms, {h['gaps_over_2ms_per_s']:.1f}/s over 2 ms, longest {h['max_gap_ms']:.1f} ms, "
+          f"{h['lost_fraction']:.2%} of the time lost")
     ok = True
     for kind, got in latency.items():
         # An event without a command within COMMAND_WAIT_S counts as infinitely late.

@@ -23,7 +23,12 @@ from typing import Any
 
 from companion.service.clock import MonotonicClock
 from companion.service.logs import configure_logging, log_event
-from companion.service.realtime import RealtimeHold, RealtimeRequest, RealtimeStatus
+from companion.service.realtime import (
+    RealtimeHold,
+    RealtimeRequest,
+    RealtimeStatus,
+    parse_cpu_list,
+)
 from companion.service.settings import Settings, SettingsError, load_settings, with_overrides
 
 LOG = logging.getLogger("companion.daemon")
@@ -117,7 +122,8 @@ async def run_service(settings: Settings, duration_s: float | None = None,
 
 def realtime_request(settings: Settings) -> RealtimeRequest:
     r = settings.realtime
-    return RealtimeRequest(r.cpu_latency_us, r.sched_priority, r.lock_memory)
+    return RealtimeRequest(r.cpu_latency_us, r.sched_priority, r.lock_memory,
+                           parse_cpu_list(r.cpu_affinity))
 
 
 def log_realtime(status: RealtimeStatus) -> None:

@@ -19,6 +19,10 @@ and held only while the daemon runs:
   service preempts ordinary processes.
 - ``lock_memory``: ``mlockall(MCL_CURRENT | MCL_FUTURE)``, so no page of the
   daemon is reclaimed and faulted back in on the command path.
+- ``cpu_affinity``: the CPUs the daemon may run on (``sched_setaffinity``).
+  On one CPU it keeps its caches and is woken on the CPU that takes the link's
+  interrupt when that interrupt is steered there too (``/proc/irq/N/smp_affinity``),
+  with no inter-processor wake-up in between; it needs no privilege.
 
 Each needs privileges (root, or CAP_SYS_NICE / CAP_IPC_LOCK and write access to
 ``/dev/cpu_dma_latency``). One that cannot be applied is logged with the reason
@@ -49,9 +53,11 @@ class RealtimeRequest:
     cpu_latency_us: int = -1
     sched_priority: int = 0
     lock_memory: bool = False
+    cpu_affinity: frozenset[int] = frozenset()
 
     def any(self) -> bool:
-        return self.cpu_latency_us >= 0 or self.sched_priority > 0 or self.lock_memory
+        return (self.cpu_latency_us >= 0 or self.sched_priority > 0 or self.lock_memory
+                or bool(self.cpu_affinity))
 
 
 @dataclass(slots=True)
@@ -87,6 +93,7 @@ class RealtimeHold:
         self.status = RealtimeStatus()
         self._qos_fd: int | None = None
         self._old_sched: tuple[int, int] | None = None
+        self._old_affinity: set[int] | None = None
         self._locked = False
 
     def __enter__(self) -> RealtimeHold:
@@ -101,6 +108,8 @@ class RealtimeHold:
             self._set_fifo(r.sched_priority)
         if r.lock_memory:
             self._lock_memory()
+        if r.cpu_affinity:
+            self._pin(r.cpu_affinity)
         return self
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
@@ -119,6 +128,9 @@ class RealtimeHold:
         if self._locked:
             _libc().munlockall()
             self._locked = False
+        if self._old_affinity is not None:
+            os.sched_setaffinity(0, self._old_affinity)
+            self._old_affinity = None
 
     def _hold_cpu_latency(self, us: int) -> None:
         try:
@@ -148,6 +160,17 @@ class RealtimeHold:
         self._old_sched = old
         self.status.applied.append(f"sched_priority={priority}")
 
+    def _pin(self, cpus: frozenset[int]) -> None:
+        old = os.sched_getaffinity(0)
+        try:
+            os.sched_setaffinity(0, cpus)
+        except OSError as exc:
+            listed = ",".join(map(str, sorted(cpus)))
+            self.status.refused["cpu_affinity"] = f"CPUs {listed}: {_reason(exc)}"
+            return
+        self._old_affinity = old
+        self.status.applied.append(f"cpu_affinity={','.join(map(str, sorted(cpus)))}")
+
     def _lock_memory(self) -> None:
         libc = _libc()
         if libc.mlockall(MCL_CURRENT | MCL_FUTURE) != 0:
@@ -159,9 +182,21 @@ class RealtimeHold:
         self.status.applied.append("lock_memory")
 
 
+def parse_cpu_list(text: str) -> frozenset[int]:
+    """CPUs from the kernel's list format (``"1"``, ``"0,2-3"``); ValueError if malformed."""
+    cpus: set[int] = set()
+    for part in filter(None, (p.strip() for p in text.split(","))):
+        lo, dash, hi = part.partition("-")
+        first, last = int(lo), int(hi) if dash else int(lo)
+        if not 0 <= first <= last < 4096:
+            raise ValueError(f"bad CPU range {part!r}")
+        cpus.update(range(first, last + 1))
+    return frozenset(cpus)
+
+
 def _libc() -> ctypes.CDLL:
     return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
 
 
 __all__ = ["PM_QOS_DEVICE", "RealtimeHold", "RealtimeRequest", "RealtimeStatus",
-           "read_cpu_latency_us"]
+           "parse_cpu_list", "read_cpu_latency_us"]

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any, get_type_hints
 
 from companion.adapters.mavlink.connection import ConnectionStringError, parse_connection_string
+from companion.service.realtime import parse_cpu_list
 
 
 class SettingsError(ValueError):
@@ -215,6 +216,14 @@ class LogSettings:
                           "must be debug, info, warning or error", "log level")
 
 
+def _cpu_list(v: str) -> bool:
+    try:
+        parse_cpu_list(v)
+    except ValueError:
+        return False
+    return True
+
+
 @dataclass(frozen=True, slots=True)
 class RealtimeSettings:
     """Host aids for event-to-command latency (see companion.service.realtime)."""
@@ -227,6 +236,8 @@ class RealtimeSettings:
                                    "SCHED_FIFO priority of the daemon (0: normal scheduling)")
     lock_memory: bool = _setting(False, "", None, "",
                                  "mlockall the daemon's memory so no page is reclaimed")
+    cpu_affinity: str = _setting("", "", _cpu_list, "must be a CPU list such as '1' or '0,2-3'",
+                                 "CPUs the daemon runs on (empty: any)")
 
 
 def _mqtt_id(v: str) -> bool:

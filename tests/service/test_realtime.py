@@ -20,6 +20,7 @@ from companion.service.realtime import (
     PM_QOS_DEVICE,
     RealtimeHold,
     RealtimeRequest,
+    parse_cpu_list,
     read_cpu_latency_us,
 )
 from companion.service.settings import SettingsError, settings_from_dict
@@ -77,10 +78,37 @@ def test_nothing_is_asked_by_default() -> None:
     ("cpu_latency_us", -2, "must be -1 (off) or in 0..100000 us"),
     ("cpu_latency_us", 200_000, "must be -1 (off) or in 0..100000 us"),
     ("sched_priority", 100, "must be in 0..99"),
+    ("cpu_affinity", "1-", "must be a CPU list such as '1' or '0,2-3'"),
+    ("cpu_affinity", "3-1", "must be a CPU list such as '1' or '0,2-3'"),
+    ("cpu_affinity", "x", "must be a CPU list such as '1' or '0,2-3'"),
 ])
-def test_bad_realtime_settings_fail_with_their_name(key: str, value: int, why: str) -> None:
-    with pytest.raises(SettingsError, match=re.escape(f"realtime.{key} = {value}: {why}")):
+def test_bad_realtime_settings_fail_with_their_name(key: str, value: object, why: str) -> None:
+    with pytest.raises(SettingsError, match=re.escape(f"realtime.{key} = {value!r}: {why}")):
         settings_from_dict({"realtime": {key: value}})
+
+
+def test_cpu_lists_read_as_the_kernel_writes_them() -> None:
+    assert parse_cpu_list("") == frozenset()
+    assert parse_cpu_list("1") == {1}
+    assert parse_cpu_list("0,2-3") == {0, 2, 3}
+    assert daemon.realtime_request(
+        settings_from_dict({"realtime": {"cpu_affinity": "0"}})).cpu_affinity == {0}
+
+
+def test_the_daemon_is_pinned_to_its_cpus_and_unpinned_after() -> None:
+    cpus = os.sched_getaffinity(0)
+    one = max(cpus)
+    with RealtimeHold(RealtimeRequest(cpu_affinity=frozenset({one}))) as hold:
+        assert os.sched_getaffinity(0) == {one}
+        assert hold.status.applied == [f"cpu_affinity={one}"]
+    assert os.sched_getaffinity(0) == cpus
+
+
+def test_pinning_to_a_cpu_the_host_lacks_is_refused_and_leaves_affinity_alone() -> None:
+    cpus = os.sched_getaffinity(0)
+    with RealtimeHold(RealtimeRequest(cpu_affinity=frozenset({4095}))) as hold:
+        assert "CPUs 4095: Invalid argument" in hold.status.refused["cpu_affinity"]
+        assert os.sched_getaffinity(0) == cpus
 
 
 @privileged
