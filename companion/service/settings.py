@@ -44,12 +44,21 @@ def _one_of(*choices: str) -> Check:
     return lambda v: v in choices
 
 
-def _connection(v: str) -> bool:
-    try:
-        parse_connection_string(v)
-    except ConnectionStringError:
-        return False
-    return True
+def _parses(parse: Callable[[str], object], error: type[Exception]) -> Check:
+    """A check that ``parse`` accepts the value (raises nothing of ``error``)."""
+
+    def check(v: str) -> bool:
+        try:
+            parse(v)
+        except error:
+            return False
+        return True
+
+    return check
+
+
+_connection = _parses(parse_connection_string, ConnectionStringError)
+_cpu_list = _parses(parse_cpu_list, ValueError)
 
 
 @dataclass(frozen=True, slots=True)
@@ -214,14 +223,6 @@ class LogSettings:
                            "structured log line format")
     level: str = _setting("info", "", _one_of("debug", "info", "warning", "error"),
                           "must be debug, info, warning or error", "log level")
-
-
-def _cpu_list(v: str) -> bool:
-    try:
-        parse_cpu_list(v)
-    except ValueError:
-        return False
-    return True
 
 
 @dataclass(frozen=True, slots=True)
