@@ -465,9 +465,7 @@ class Emulator:
     async def _run(self) -> None:
         try:
             await self._run_clock()
-        except asyncio.CancelledError:
-            raise
-        except Exception as exc:
+        except Exception as exc:  # CancelledError is a BaseException: it passes through
             # Waiters on the simulated clock must fail loudly, not hang.
             log.exception("simulation task failed")
             self.clock.fail(exc)

@@ -32,6 +32,15 @@ class VehicleState:
     mode: str = ""
     armed: bool = False
 
+    @property
+    def ground_velocity_ne_m_s(self) -> tuple[float, float]:
+        """Ground velocity (north, east): the reported one, else from course and groundspeed."""
+        vn, ve = self.vel_north_m_s, self.vel_east_m_s
+        if math.isfinite(vn) and math.isfinite(ve):
+            return vn, ve
+        return (self.groundspeed_m_s * math.cos(self.course_rad),
+                self.groundspeed_m_s * math.sin(self.course_rad))
+
     def is_finite(self) -> bool:
         return all(
             math.isfinite(v)

@@ -46,6 +46,7 @@ from companion.core.coordination import (
     improved_airspeed,
     paper_phase_accel,
     phase_rad,
+    phase_rate_rad_s,
     predictive_avoidance,
     ring_phase_errors_rad,
 )
@@ -219,10 +220,9 @@ def run(cfg: CoordinationConfig) -> CoordinationResult:
             cmd = make_command(t, a, ac.airspeed_m_s, cfg.limits, u.prev_bank, cfg.dt_s)
             u.prev_bank = cmd.bank_rad
             if k % BROADCAST_PERIOD_STEPS == 0:
-                dn, de = ac.north_m - seen.north_m, ac.east_m - seen.east_m
-                vrn = ac.vel_north_m_s - seen.vel_north_m_s
-                vre = ac.vel_east_m_s - seen.vel_east_m_s
-                rate = (dn * vre - de * vrn) / max(dn * dn + de * de, 1.0)
+                rate = phase_rate_rad_s(ac.north_m - seen.north_m, ac.east_m - seen.east_m,
+                                        ac.vel_north_m_s - seen.vel_north_m_s,
+                                        ac.vel_east_m_s - seen.vel_east_m_s)
                 vel = (ac.vel_north_m_s, ac.vel_east_m_s) if cfg.report_velocity \
                     else (math.nan, math.nan)
                 rep = PeerReport(u.uav_id, t, ph, rate, ac.north_m, ac.east_m, *vel)

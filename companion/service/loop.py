@@ -328,13 +328,7 @@ class TrackingService:
         offline evaluation feeds guidance the same way.
         """
         post = self.posterior
-        if post is None:
-            return None
-        k = gd.extrapolate_target(gd.target_from_estimate(post), max(t_s - post.t_s, 0.0))
-        speed = k.speed_m_s
-        heading = k.course_rad if speed > 0.0 else post.heading_rad
-        return TargetEstimate(t_s, np.array([k.north_m, k.east_m, heading, speed]),
-                              post.covariance, post.turn_rate_rad_s, post.turn_rate_var)
+        return None if post is None else gd.extrapolate_estimate(post, t_s)
 
     def _set_filter_state(self, state: Any | None) -> None:
         self.filter_state = state
@@ -400,7 +394,8 @@ class TrackingService:
             own = gd.own_from_vehicle_state(vs)
             if self.swarm is not None:  # a coordination law flies speed: ICLGL takes it out
                 own = replace(own, airspeed_rate_m_s2=self.swarm.airspeed_rate_m_s2(vs))
-            accel = self.law(own, gd.target_from_estimate(est), self.wind_ne_m_s(t_s))
+            wind = self.wind_ne_m_s(t_s)
+            accel = self.law(own, gd.target_from_estimate(est), wind)
         except (ValueError, ZeroDivisionError, OverflowError):
             return None, math.nan
         if not math.isfinite(accel):
@@ -411,7 +406,7 @@ class TrackingService:
         airspeed = self.settings.command.airspeed_m_s or None
         if self.swarm is not None:
             lim = limits.lateral_accel_limit_m_s2
-            co = self.swarm.coordinate(t_s, vs, est, lim, accel, self.wind_ne_m_s(t_s))
+            co = self.swarm.coordinate(t_s, vs, est, lim, accel, wind)
             accel = (1.0 - co.avoid_weight) * min(max(accel + co.extra_accel_m_s2, -lim), lim) \
                 + co.avoid_accel_m_s2
             if co.airspeed_m_s is not None:

@@ -55,10 +55,6 @@ class RealtimeRequest:
     lock_memory: bool = False
     cpu_affinity: frozenset[int] = frozenset()
 
-    def any(self) -> bool:
-        return (self.cpu_latency_us >= 0 or self.sched_priority > 0 or self.lock_memory
-                or bool(self.cpu_affinity))
-
 
 @dataclass(slots=True)
 class RealtimeStatus:

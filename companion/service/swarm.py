@@ -54,6 +54,7 @@ from companion.core.coordination import (
     improved_airspeed,
     paper_phase_accel,
     phase_rad,
+    phase_rate_rad_s,
     predictive_avoidance,
     separation_avoidance,
 )
@@ -165,15 +166,11 @@ def coordination_gains(settings: Settings) -> CoordinationGains:
         direction_sign=-1.0 if t.direction == "ccw" else 1.0)
 
 
-def phase_rate_rad_s(vs: VehicleState, est: TargetEstimate) -> float:
+def own_phase_rate_rad_s(vs: VehicleState, est: TargetEstimate) -> float:
     """Rate of the bearing from the target to the UAV (relative motion, paper eq. 17)."""
-    dn, de = vs.north_m - est.north_m, vs.east_m - est.east_m
-    vn, ve = vs.vel_north_m_s, vs.vel_east_m_s
-    if not (math.isfinite(vn) and math.isfinite(ve)):
-        vn = vs.groundspeed_m_s * math.cos(vs.course_rad)
-        ve = vs.groundspeed_m_s * math.sin(vs.course_rad)
-    vrn, vre = vn - est.vel_north_m_s, ve - est.vel_east_m_s
-    return (dn * vre - de * vrn) / max(dn * dn + de * de, 1.0)
+    vn, ve = vs.ground_velocity_ne_m_s
+    return phase_rate_rad_s(vs.north_m - est.north_m, vs.east_m - est.east_m,
+                            vn - est.vel_north_m_s, ve - est.vel_east_m_s)
 
 
 def estimate_from_payload(p: TargetEstimatePayload, origin: GeodeticOrigin, offset_s: float,
@@ -294,7 +291,8 @@ class SwarmLink:
         due = (t_s - self._fused_at_t_s >= FUSE_PERIOD_S
                or own_posterior_t_s != self._fused_own_t_s)
         if not due and self._fused is not None:
-            fused = _carry(self._fused, t_s)
+            fused = (gd.extrapolate_estimate(self._fused, t_s) if t_s > self._fused.t_s
+                     else self._fused)
             self.last_fused = fused
             return fused
         peers = self.peer_estimates(t_s)
@@ -349,10 +347,7 @@ class SwarmLink:
             out = paper_phase_accel(self.sysid, ph, peers, t_s, g)
             extra, alive = out.lateral_accel_m_s2, out.alive
         elif self.law == "improved":
-            vn, ve = vs.vel_north_m_s, vs.vel_east_m_s
-            if not (math.isfinite(vn) and math.isfinite(ve)):
-                vn = vs.groundspeed_m_s * math.cos(vs.course_rad)
-                ve = vs.groundspeed_m_s * math.sin(vs.course_rad)
+            vn, ve = vs.ground_velocity_ne_m_s
             if math.isfinite(guidance_accel_m_s2):
                 own_accel = GRAVITY_M_S2 * math.tan(vs.roll_rad) \
                     if math.isfinite(vs.roll_rad) and abs(vs.roll_rad) < 1.5 else math.nan
@@ -424,15 +419,12 @@ class SwarmLink:
         ph, rate, radius = 0.0, 0.0, self.gains.radius_m
         if est is not None and est.is_finite():
             ph = phase_rad(vs.north_m, vs.east_m, est.north_m, est.east_m)
-            rate = min(max(phase_rate_rad_s(vs, est), -10.0), 10.0)
+            rate = min(max(own_phase_rate_rad_s(vs, est), -10.0), 10.0)
             radius = min(max(math.hypot(vs.north_m - est.north_m, vs.east_m - est.east_m),
                              1.0), 100_000.0)
         else:
             tracking = False
-        vn, ve = vs.vel_north_m_s, vs.vel_east_m_s
-        if not (math.isfinite(vn) and math.isfinite(ve)):
-            vn = vs.groundspeed_m_s * math.cos(vs.course_rad)
-            ve = vs.groundspeed_m_s * math.sin(vs.course_rad)
+        vn, ve = vs.ground_velocity_ne_m_s
         vn, ve = min(max(vn, -200.0), 200.0), min(max(ve, -200.0), 200.0)
         shared = None
         if posterior is not None and posterior.is_finite():
@@ -494,17 +486,6 @@ class SwarmLink:
         self.stats.detections_in += 1
         if self._on_detection is not None:
             self._on_detection(result, arrival_s)
-
-
-def _carry(est: TargetEstimate, t_s: float) -> TargetEstimate:
-    """The mean moved to ``t_s`` on its constant turn (covariance kept, as the loop does)."""
-    dt = t_s - est.t_s
-    if dt <= 0.0:
-        return est
-    k = gd.extrapolate_target(gd.target_from_estimate(est), dt)
-    heading = k.course_rad if k.speed_m_s > 0.0 else est.heading_rad
-    return TargetEstimate(t_s, np.array([k.north_m, k.east_m, heading, k.speed_m_s]),
-                          est.covariance, est.turn_rate_rad_s, est.turn_rate_var)
 
 
 async def cancel_quietly(task: asyncio.Task[None]) -> None:

@@ -69,7 +69,7 @@ def test_an_aid_the_host_refuses_is_reported_not_raised(tmp_path: Path) -> None:
 
 def test_nothing_is_asked_by_default() -> None:
     r = daemon.realtime_request(settings_from_dict({}))
-    assert not r.any()
+    assert r == RealtimeRequest()
     with RealtimeHold(r) as hold:
         assert hold.status.applied == [] and hold.status.refused == {}
 

@@ -13,24 +13,12 @@ from __future__ import annotations
 
 import asyncio
 import math
-from collections.abc import Iterator
 
-import pytest
-
-from companion.adapters.mqtt.broker import BrokerUnavailableError, MosquittoBroker
-from companion.demo_swarm import SwarmRunConfig, broker_users, fly_swarm, metrics
+from companion.adapters.mqtt.broker import MosquittoBroker
+from companion.demo_swarm import SwarmRunConfig, fly_swarm, metrics
 
 SEED = 1
 
-
-@pytest.fixture
-def broker() -> Iterator[MosquittoBroker]:
-    try:
-        b = MosquittoBroker(broker_users(3))
-    except BrokerUnavailableError as exc:  # pragma: no cover - make test installs it
-        pytest.skip(str(exc))
-    with b:
-        yield b
 
 
 def _common(m: dict[str, object], run_services: list[object]) -> None:
@@ -55,10 +43,10 @@ def _print(name: str, m: dict[str, object]) -> None:
 
 
 def test_three_companions_space_evenly_and_survivors_re_space_when_one_is_killed(
-        broker: MosquittoBroker) -> None:
+        demo_broker: MosquittoBroker) -> None:
     # Killed as a crash: no goodbye, the broker's last will tells the others.
     cfg = SwarmRunConfig(duration_s=190.0, seed=SEED, drop_uav=(2, 120.0), drop_crash=True)
-    run = asyncio.run(fly_swarm(cfg, broker))
+    run = asyncio.run(fly_swarm(cfg, demo_broker))
     m = metrics(run)
     _print("drop", m)
     _common(m, run.services)
@@ -78,9 +66,9 @@ def test_three_companions_space_evenly_and_survivors_re_space_when_one_is_killed
 
 
 def test_broker_killed_mid_run_companions_fly_alone_reconnect_and_recover(
-        broker: MosquittoBroker) -> None:
+        demo_broker: MosquittoBroker) -> None:
     cfg = SwarmRunConfig(duration_s=175.0, seed=SEED, kill_broker=(85.0, 110.0))
-    run = asyncio.run(fly_swarm(cfg, broker))
+    run = asyncio.run(fly_swarm(cfg, demo_broker))
     m = metrics(run)
     _print("broker", m)
     _common(m, run.services)

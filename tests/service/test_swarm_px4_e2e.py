@@ -10,27 +10,14 @@ airframe's first-order airspeed lag. Bounds are the issue's acceptance figures.
 from __future__ import annotations
 
 import asyncio
-from collections.abc import Iterator
 
-import pytest
-
-from companion.adapters.mqtt.broker import BrokerUnavailableError, MosquittoBroker
-from companion.demo_swarm import SwarmRunConfig, broker_users, fly_swarm, metrics
+from companion.adapters.mqtt.broker import MosquittoBroker
+from companion.demo_swarm import SwarmRunConfig, fly_swarm, metrics
 
 
-@pytest.fixture
-def broker() -> Iterator[MosquittoBroker]:
-    try:
-        b = MosquittoBroker(broker_users(3))
-    except BrokerUnavailableError as exc:  # pragma: no cover - make test installs it
-        pytest.skip(str(exc))
-    with b:
-        yield b
-
-
-def test_three_px4_companions_space_evenly_through_thrust(broker: MosquittoBroker) -> None:
+def test_three_px4_companions_space_evenly_through_thrust(demo_broker: MosquittoBroker) -> None:
     cfg = SwarmRunConfig(duration_s=170.0, seed=1, personality="px4", law="improved")
-    run = asyncio.run(fly_swarm(cfg, broker))
+    run = asyncio.run(fly_swarm(cfg, demo_broker))
     m = metrics(run)
     print(f"\nswarm px4 e2e: settle {m['settle_time_s']} s, phase RMS "
           f"{m['phase_error_rms_deg']} deg, max {m['phase_error_max_deg']} deg, radial RMS "

@@ -168,6 +168,14 @@ def phase_rad(own_north_m: float, own_east_m: float, target_north_m: float,
     return math.atan2(own_east_m - target_east_m, own_north_m - target_north_m)
 
 
+def phase_rate_rad_s(rel_north_m: float, rel_east_m: float, rel_vel_north_m_s: float,
+                     rel_vel_east_m_s: float) -> float:
+    """Rate of the phase from the UAV's position and velocity relative to the target
+    (paper eq. 17), the range floored at 1 m so that it stays finite over the target."""
+    return (rel_north_m * rel_vel_east_m_s - rel_east_m * rel_vel_north_m_s) \
+        / max(rel_north_m * rel_north_m + rel_east_m * rel_east_m, 1.0)
+
+
 def fresh_peers(own_id: int, peers: Sequence[PeerReport], t_s: float,
                 timeout_s: float) -> list[PeerReport]:
     """Finite, not stale (age in [0, timeout]) reports of other UAVs, the latest per id."""

@@ -31,9 +31,7 @@ def wrap_pm_pi(a: FloatArray) -> FloatArray:
 
 def cubature_offsets(P: FloatArray) -> FloatArray:
     """Rows ``+- sqrt(n) L e_i`` (shape ``(2n, n)``); raises ``LinAlgError`` unless P is PD."""
-    n = P.shape[0]
-    Lt = math.sqrt(n) * np.linalg.cholesky(P).T
-    return np.concatenate((Lt, -Lt))
+    return cubature_offsets_from_factor(np.asarray(np.linalg.cholesky(P), dtype=np.float64))
 
 
 def cubature_offsets_from_factor(S: FloatArray) -> FloatArray:

@@ -108,12 +108,6 @@ def _wrapped_heading_bar(psi_bar: float, v_psi: float, b: float) -> float:
     return psi_bar + (wrap_angle(psi) - psi)
 
 
-def _wrapped_heading(xbar: FloatArray, V: FloatArray, b: float) -> FloatArray:
-    """:func:`_wrapped_heading_bar` on ``xbar``'s heading, in place."""
-    xbar[HEADING] = _wrapped_heading_bar(float(xbar[HEADING]), float(V[HEADING]), b)
-    return xbar
-
-
 # The filter's arithmetic runs on Python floats: at n = 4 (8 points, 2x2 innovation
 # blocks) a numpy call costs more than the work it does, and after the service has
 # been idle each distinct numpy entry point also pays its cache misses. Only the QR

@@ -14,6 +14,8 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
+import numpy as np
+
 from companion.core.geometry import wrap_angle
 from companion.core.types import TargetEstimate, VehicleState
 
@@ -109,10 +111,7 @@ class TargetKinematics:
 
 def own_from_vehicle_state(state: VehicleState) -> OwnKinematics:
     """Telemetry to the laws' input; ground velocity from course/groundspeed if absent."""
-    vn, ve = state.vel_north_m_s, state.vel_east_m_s
-    if not (math.isfinite(vn) and math.isfinite(ve)):
-        vn = state.groundspeed_m_s * math.cos(state.course_rad)
-        ve = state.groundspeed_m_s * math.sin(state.course_rad)
+    vn, ve = state.ground_velocity_ne_m_s
     return OwnKinematics(state.north_m, state.east_m, vn, ve, state.airspeed_m_s,
                          state.heading_rad)
 
@@ -178,3 +177,12 @@ def extrapolate_target(target: TargetKinematics, dt_s: float) -> TargetKinematic
         de = v * dt_s * math.sin(psi0)
     return TargetKinematics(target.north_m + dn, target.east_m + de, v * math.cos(psi1),
                             v * math.sin(psi1), w)
+
+
+def extrapolate_estimate(estimate: TargetEstimate, t_s: float) -> TargetEstimate:
+    """The estimate's mean moved to ``t_s`` along :func:`extrapolate_target`, the
+    covariance kept (not predicted); an earlier ``t_s`` leaves the mean where it is."""
+    k = extrapolate_target(target_from_estimate(estimate), max(t_s - estimate.t_s, 0.0))
+    heading = k.course_rad if k.speed_m_s > 0.0 else estimate.heading_rad
+    return TargetEstimate(t_s, np.array([k.north_m, k.east_m, heading, k.speed_m_s]),
+                          estimate.covariance, estimate.turn_rate_rad_s, estimate.turn_rate_var)

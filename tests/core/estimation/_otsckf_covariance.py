@@ -38,9 +38,15 @@ from companion.core.estimation.models import (
     reverse_speed,
     turn_rate_noise,
 )
-from companion.core.estimation.otsckf import _wrapped_heading
+from companion.core.estimation.otsckf import _wrapped_heading_bar
 from companion.core.geometry import FloatArray
 from companion.core.types import Detection, TargetEstimate
+
+
+def _wrapped_heading(xbar: FloatArray, V: FloatArray, b: float) -> FloatArray:
+    """The production filter's heading wrap (:func:`_wrapped_heading_bar`) on arrays, in place."""
+    xbar[HEADING] = _wrapped_heading_bar(float(xbar[HEADING]), float(V[HEADING]), b)
+    return xbar
 
 
 @dataclass(frozen=True, slots=True)
