@@ -30,6 +30,8 @@ from typing import Any
 
 import numpy as np
 
+from companion.adapters.aio import run_bounded
+
 RADIUS_M = 200.0
 
 
@@ -266,7 +268,7 @@ def main(args: argparse.Namespace) -> int:
         args.speedup = 20.0
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
-    result = asyncio.run(fly(args.personality, args.duration, args.seed, args.speedup, out,
+    result = run_bounded(fly(args.personality, args.duration, args.seed, args.speedup, out,
                              {"iclgl_inside": args.iclgl_inside,
                               "wind_estimate": not args.no_wind_estimate}, args.wind))
     summary = result["summary"]

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import contextlib
 import json
 import math
 import time
@@ -35,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from companion.adapters.aio import run_bounded, stop_tasks
 from companion.core.coordination import phase_rad, ring_phase_errors_rad
 
 RADIUS_M = 200.0
@@ -193,12 +193,7 @@ async def fly_swarm(cfg: SwarmRunConfig, broker: Any) -> SwarmRun:
                              ("own_est", oe), ("fused", fe), ("va", va), ("conn", conn),
                              ("peers", peers)):
                 rows[key].append(val)
-        for task in tasks:
-            if not task.done():
-                task.cancel()
-        for task in tasks:
-            with contextlib.suppress(asyncio.CancelledError):
-                await task
+        await stop_tasks(tasks, what="companion")
         if broker_down:
             broker.start()
     return SwarmRun(cfg, np.array(rows["t"]), np.array(rows["own"]), np.array(rows["tgt"]),
@@ -465,7 +460,7 @@ def main(args: argparse.Namespace) -> int:
                          drop_uav=args.drop_uav, drop_crash=args.crash)
     try:
         with MosquittoBroker(broker_users(cfg.uavs)) as broker:
-            run = asyncio.run(fly_swarm(cfg, broker))
+            run = run_bounded(fly_swarm(cfg, broker))
     except BrokerUnavailableError as exc:
         print(f"companion demo --uavs {cfg.uavs}: {exc}")
         return 1

@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from companion.adapters.aio import run_bounded
 from companion.service.clock import MonotonicClock
 from companion.service.logs import configure_logging, log_event
 from companion.service.realtime import (
@@ -153,4 +154,4 @@ def main(args: argparse.Namespace) -> int:
                     value = "***"  # never echo a secret
                 print(f"{section}.{key} = {value!r}")
         return 0
-    return asyncio.run(run_service(settings, args.duration, args.wait_for_link))
+    return run_bounded(run_service(settings, args.duration, args.wait_for_link))

@@ -28,6 +28,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from companion.adapters.aio import stop_tasks
 from companion.adapters.mavlink.commands import CommandSender
 from companion.adapters.mavlink.connection import (
     LinkStats,
@@ -55,7 +56,7 @@ from companion.service.supervisor import (
     State,
     SupervisorConfig,
 )
-from companion.service.swarm import SwarmLink, cancel_quietly
+from companion.service.swarm import SwarmLink
 from companion.service.track_init import velocity_prior
 from tracking_dialect import mavlink
 
@@ -621,7 +622,7 @@ class TrackingService:
                 await self.serve(duration_s, stop)
             finally:
                 if swarm_task is not None:
-                    await cancel_quietly(swarm_task)
+                    await stop_tasks([swarm_task], what="swarm")
         self.link = None
         return self.stats
 

@@ -34,8 +34,6 @@ Everything but :meth:`SwarmLink.run` is sans-io and takes time as an argument.
 
 from __future__ import annotations
 
-import asyncio
-import contextlib
 import logging
 import math
 from collections.abc import Callable
@@ -488,12 +486,6 @@ class SwarmLink:
             self._on_detection(result, arrival_s)
 
 
-async def cancel_quietly(task: asyncio.Task[None]) -> None:
-    task.cancel()
-    with contextlib.suppress(asyncio.CancelledError):
-        await task
-
-
-__all__ = ["CoordinationOutput", "OffsetClock", "SwarmLink", "SwarmStats", "cancel_quietly",
+__all__ = ["CoordinationOutput", "OffsetClock", "SwarmLink", "SwarmStats",
            "coordination_gains", "estimate_from_payload", "mqtt_settings",
            "payload_from_estimate", "phase_rate_rad_s", "read_password", "uav_id_of"]

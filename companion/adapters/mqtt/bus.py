@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 
 import aiomqtt
 
+from companion.adapters.aio import raise_if_cancelling, stop_tasks
 from companion.adapters.mqtt.payloads import (
     DetectionPayload,
     PayloadError,
@@ -204,11 +205,12 @@ class MqttBus:
         )
 
     async def _serve(self, client: aiomqtt.Client) -> None:
+        raise_if_cancelling()  # the connect, too, waits through asyncio.wait_for
         await client.publish(self.own_topic("status"), encode_status(self.settings.uav_id, True),
                              qos=1, retain=True)
-        await client.subscribe(f"{self._prefix}/+/state", qos=0)
-        await client.subscribe(f"{self._prefix}/+/status", qos=1)
-        await client.subscribe(f"{self._prefix}/+/detections", qos=0)
+        for kind, qos in (("state", 0), ("status", 1), ("detections", 0)):
+            await client.subscribe(f"{self._prefix}/+/{kind}", qos=qos)
+        raise_if_cancelling()
         self._connected.set()
         self._live = client
         log.info("mqtt event=connected uav=%s broker=%s:%d", self.settings.uav_id,
@@ -226,11 +228,7 @@ class MqttBus:
             raise
         finally:
             self._live = None
-            for task in tasks:
-                task.cancel()
-            for task in tasks:
-                with contextlib.suppress(asyncio.CancelledError):
-                    await task
+            await stop_tasks(tasks, what="mqtt_task")
         for task in done:
             task.result()  # re-raises the MqttError that ended the session
 
@@ -244,12 +242,18 @@ class MqttBus:
             self._wake.clear()
             while self._pending_detections:
                 payload = self._pending_detections.pop(0)
-                await client.publish(self.own_topic("detections"), payload, qos=0)
-                self.stats.published += 1
+                await self._publish(client, "detections", payload)
             if self._pending_state is not None:
                 payload, self._pending_state = self._pending_state, None
-                await client.publish(self.own_topic("state"), payload, qos=0)
-                self.stats.published += 1
+                await self._publish(client, "state", payload)
+
+    async def _publish(self, client: aiomqtt.Client, kind: str, payload: bytes) -> None:
+        await client.publish(self.own_topic(kind), payload, qos=0)
+        self.stats.published += 1
+        # aiomqtt waits for the socket write through asyncio.wait_for, which on
+        # Python 3.11 can drop a cancellation that lands as the write completes:
+        # without this the loop would go back to waiting for work, never to stop.
+        raise_if_cancelling()
 
     # -- incoming ---------------------------------------------------------------------
     def _dispatch(self, topic: str, raw: object) -> None:

@@ -174,3 +174,37 @@ def test_bus_reconnects_after_the_broker_is_killed_and_restarted(broker: Mosquit
             assert b1.stats.connects >= 2 and b1.stats.connection_failures >= 1
             assert b1.stats.superseded >= 3  # stale states dropped, not queued
     asyncio.run(main())
+
+
+def test_bus_stops_within_a_second_when_a_publish_swallows_the_cancellation(
+        broker: MosquittoBroker, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Python 3.11's asyncio.wait_for, which aiomqtt's publish waits through, can drop a
+    cancellation that lands as the write completes; the bus must stop all the same."""
+    real_publish = aiomqtt.Client.publish
+    swallowed: list[float] = []
+
+    async def racing_publish(self: aiomqtt.Client, topic: str, *args: object,
+                             **kwargs: object) -> None:
+        if topic.endswith("/state"):
+            try:
+                await asyncio.sleep(0.2)
+            except asyncio.CancelledError:
+                swallowed.append(time.monotonic())  # the write completed: no error raised
+        await real_publish(self, topic, *args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(aiomqtt.Client, "publish", racing_publish)
+
+    async def main() -> float:
+        bus = _bus(broker, "uav1")
+        task = asyncio.create_task(bus.run())
+        await _until(lambda: bus.connected)
+        bus.publish_state(_state("uav1", 1))
+        await asyncio.sleep(0.05)  # the send loop is inside the publish now
+        t0 = time.monotonic()
+        task.cancel()  # once, as a service stopping would
+        done, _ = await asyncio.wait([task], timeout=5.0)
+        assert done, "the bus did not stop"
+        assert swallowed, "the publish did not see the cancellation"
+        return time.monotonic() - t0
+
+    assert asyncio.run(main()) < 1.0
