@@ -46,19 +46,22 @@ def covariance_intersection(
         x_b[i] = x_a[i] + wrap_angle(float(x_b[i] - x_a[i]))
     ia, ib = _spd_inverse(np.asarray(p_a, dtype=np.float64)), _spd_inverse(
         np.asarray(p_b, dtype=np.float64))
+    # One generalised eigenproblem diagonalises both informations (V' ia V = I,
+    # V' ib V = diag(lam)), so trace(P(w)) = sum_i |v_i|^2 / (w + (1 - w) lam_i),
+    # convex in w: its minimum is where the derivative changes sign, found on floats.
+    lam, v = scipy.linalg.eigh(ib, ia)
+    terms = list(zip(np.sum(v * v, axis=0).tolist(), lam.tolist(), strict=True))
 
-    def trace_of(w: float) -> float:
-        return float(np.trace(_spd_inverse(w * ia + (1.0 - w) * ib)))
+    def slope(w: float) -> float:
+        return float(sum(c * (li - 1.0) / (w + (1.0 - w) * li) ** 2 for c, li in terms))
 
-    res = scipy.optimize.minimize_scalar(trace_of, bounds=(0.0, 1.0), method="bounded",
-                                         options={"xatol": 1e-4})
-    w = float(res.x)
-    # The bounded search never evaluates the end points; they may be best.
-    for end in (0.0, 1.0):
-        if trace_of(end) < trace_of(w):
-            w = end
-    info = w * ia + (1.0 - w) * ib
-    p = _spd_inverse(info)
+    if slope(0.0) >= 0.0:
+        w = 0.0
+    elif slope(1.0) <= 0.0:
+        w = 1.0
+    else:
+        w = float(scipy.optimize.brentq(slope, 0.0, 1.0, xtol=1e-12))
+    p = (v / (w + (1.0 - w) * lam)) @ v.T
     x = p @ (w * ia @ x_a + (1.0 - w) * ib @ x_b)
     for i in angle_indices:
         x[i] = wrap_angle(float(x[i]))

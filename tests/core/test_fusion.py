@@ -97,3 +97,24 @@ def test_predict_estimate_follows_the_turn_and_grows_the_covariance() -> None:
     assert predict_estimate(est, 10.0) is est
     with pytest.raises(ValueError):
         predict_estimate(est, 9.0)
+
+
+@given(st.integers(min_value=0, max_value=2**31))
+def test_intersection_matches_the_textbook_form_on_a_grid_of_weights(seed: int) -> None:
+    """Oracle: P^-1 = w Pa^-1 + (1-w) Pb^-1 with explicit inverses, w on a fine grid."""
+    rng = np.random.default_rng(seed)
+    pa, pb = _random_spd(rng, 4), _random_spd(rng, 4)
+    xa, xb = rng.normal(size=4), rng.normal(size=4)
+    xb[2] = xa[2] + 0.5  # the two headings close: no alignment across the wrap
+    ia, ib = np.linalg.inv(pa), np.linalg.inv(pb)
+    grid = np.linspace(0.0, 1.0, 2001)
+    traces = [np.trace(np.linalg.inv(w * ia + (1 - w) * ib)) for w in grid]
+    w_ref = float(grid[int(np.argmin(traces))])
+    xf, pf, w = covariance_intersection(xa, pa, xb, pb)
+    p_w = np.linalg.inv(w * ia + (1 - w) * ib)
+    np.testing.assert_allclose(pf, p_w, rtol=1e-9, atol=1e-12)
+    x_ref = p_w @ (w * ia @ xa + (1 - w) * ib @ xb)
+    x_ref[2] = math.remainder(x_ref[2], 2 * math.pi)  # the fused heading comes wrapped
+    np.testing.assert_allclose(xf, x_ref, rtol=1e-9, atol=1e-12)
+    assert np.trace(pf) <= min(traces) * (1 + 1e-6)
+    assert abs(w - w_ref) < 0.02 or np.trace(pf) <= min(traces) * (1 + 1e-9)
