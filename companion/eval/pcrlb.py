@@ -22,6 +22,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from companion.core.arc import half_turn_and_chord
 from companion.core.estimation.ckf import TurnRateStateModel
 from companion.core.estimation.models import constant_turn_bias_jacobian
 from companion.core.geometry import FloatArray
@@ -30,15 +31,14 @@ from companion.core.geometry import FloatArray
 def motion_jacobian(x: FloatArray, dt_s: float) -> FloatArray:
     """Jacobian of the exact constant-turn step of ``[n, e, psi, v, omega]``."""
     psi, v, w = float(x[2]), float(x[3]), float(x[4])
-    h = 0.5 * w * dt_s
-    s = math.sin(h) / h if abs(h) > 1e-8 else 1.0 - h * h / 6.0
+    h, chord_per_speed = half_turn_and_chord(w, dt_s)
     mid = psi + h
     F = np.eye(5)
-    chord = v * dt_s * s
+    chord = v * chord_per_speed
     F[0, 2] = -chord * math.sin(mid)
     F[1, 2] = chord * math.cos(mid)
-    F[0, 3] = dt_s * s * math.cos(mid)
-    F[1, 3] = dt_s * s * math.sin(mid)
+    F[0, 3] = chord_per_speed * math.cos(mid)
+    F[1, 3] = chord_per_speed * math.sin(mid)
     F[:4, 4] = constant_turn_bias_jacobian(x[:4], w, dt_s)
     return F
 

@@ -2,11 +2,13 @@ from __future__ import annotations
 
 import math
 
+import pymap3d
 from hypothesis import given
 from hypothesis import strategies as st
 
 from companion.core.geometry import GeodeticOrigin, bearing_rad, wrap_angle, wrap_angles
 
+EARTH_RADIUS_M = 6.371e6  # enough to express an angle error in metres
 finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False)
 
 
@@ -39,3 +41,19 @@ def test_geodetic_round_trip_and_axes() -> None:
     assert math.isclose(n, 500.0, abs_tol=1e-6)
     assert math.isclose(e, -300.0, abs_tol=1e-6)
     assert math.isclose(d, -100.0, abs_tol=1e-6)
+
+
+@given(lat0=st.floats(-1.4, 1.4), lon0=st.floats(-math.pi, math.pi), h0=st.floats(-100.0, 4000.0),
+       north=st.floats(-50_000.0, 50_000.0), east=st.floats(-50_000.0, 50_000.0),
+       down=st.floats(-5000.0, 200.0))
+def test_tangent_plane_matches_pymap3d_to_a_millimetre_over_50_km(
+        lat0: float, lon0: float, h0: float, north: float, east: float, down: float) -> None:
+    origin = GeodeticOrigin(lat0, lon0, h0)
+    lat, lon, h = origin.to_geodetic(north, east, down)
+    ref = pymap3d.ned2geodetic(north, east, down, lat0, lon0, h0, deg=False)
+    ref_lat, ref_lon, ref_h = (float(v) for v in ref)
+    assert abs(lat - ref_lat) * EARTH_RADIUS_M < 1e-3
+    assert abs(wrap_angle(lon - ref_lon)) * EARTH_RADIUS_M * math.cos(lat) < 1e-3
+    assert abs(h - ref_h) < 1e-3
+    n, e, d = origin.to_ned(ref_lat, ref_lon, ref_h)
+    assert math.dist((n, e, d), (north, east, down)) < 1e-3

@@ -6,7 +6,7 @@ ignore: roll from the quaternion, pitch and throttle left to TECS; body rates
 are never used by Plane). PX4 (OFFBOARD, fixed wing) takes the attitude
 quaternion plus thrust (``type_mask = 7``: body rates ignored) or, as the
 turn-rate setpoint, body rates plus thrust (``type_mask = 128``: attitude ignored).
-See MAVLINK.md for the facts these encodings follow.
+docs/mavlink.md ("Commanding bank") gives the contract these encodings follow.
 """
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ from typing import Any, Literal
 
 from companion.adapters.mavlink.modes import PLANE_GUIDED, PX4_OFFBOARD, Personality
 from companion.adapters.mavlink.tracker import ROLL_LIMIT_PARAMS
-from companion.core.geometry import GRAVITY_M_S2
 from tracking_dialect import mavlink
 
 MASK_PLANE_ROLL_ONLY = 198  # 128 | 64 | 4 | 2
@@ -146,8 +145,3 @@ class CommandSender:
             raise ValueError(f"NAMED_VALUE_FLOAT name {name!r} longer than 10 characters")
         return mavlink.MAVLink_named_value_float_message(
             int(time_boot_ms) & 0xFFFFFFFF, name.encode(), float(value))
-
-
-def turn_rate_from_bank(bank_rad: float, airspeed_m_s: float) -> float:
-    """Coordinated turn: psi' = g tan(phi) / V."""
-    return GRAVITY_M_S2 * math.tan(bank_rad) / max(airspeed_m_s, 1.0)

@@ -22,8 +22,10 @@ from companion.adapters.mavlink.modes import (
     mode_name,
     personality_of,
 )
-from companion.core.geometry import GeodeticOrigin
+from companion.core.arc import constant_turn_arc
+from companion.core.geometry import GeodeticOrigin, wrap_angle
 from companion.core.types import VehicleState
+from companion.core.wind import WindFromTelemetry
 from tracking_dialect import mavlink
 
 AUTOPILOT_COMPID = 1
@@ -64,59 +66,10 @@ class WindEstimate:
     t_s: float
 
 
-class WindFromTelemetry:
-    """Wind from the wind triangle, averaged: w = v_ground - V_air (cos psi, sin psi).
-
-    Each GLOBAL_POSITION_INT gives one sample with the latest VFR_HUD airspeed
-    and the ATTITUDE yaw moved to the fix's time along ATTITUDE's yaw rate (a
-    0.1 s old yaw on a 200 m orbit is 0.3 m/s of error across track). One
-    sample is noisy (airspeed and heading errors show as a wind that turns with
-    the aircraft) but on an orbit those errors point all around the circle and
-    average out, so the samples go through a first-order low-pass of time
-    constant ``time_constant_s``; the estimate is reported once samples have
-    covered one time constant.
-    """
-
-    MIN_AIRSPEED_M_S = 5.0  # below this the aircraft is not flying on its wing
-    MAX_AIRSPEED_AGE_S = 2.0  # VFR_HUD comes at ~2 Hz
-    MAX_ATTITUDE_AGE_S = 0.5
-
-    def __init__(self, time_constant_s: float = 20.0) -> None:
-        if not (math.isfinite(time_constant_s) and time_constant_s > 0.0):
-            raise ValueError("time_constant_s must be finite and > 0")
-        self.time_constant_s = time_constant_s
-        self.north_m_s = 0.0
-        self.east_m_s = 0.0
-        self.covered_s = 0.0
-        self.last_t_s = math.nan
-
-    @property
-    def ready(self) -> bool:
-        return self.covered_s >= self.time_constant_s
-
-    def sample(self, t_s: float, vel_north_m_s: float, vel_east_m_s: float,
-               airspeed_m_s: float, yaw_rad: float) -> bool:
-        """Take one triangle sample; False (ignored) if it is not usable."""
-        vals = (t_s, vel_north_m_s, vel_east_m_s, airspeed_m_s, yaw_rad)
-        if not all(math.isfinite(v) for v in vals) or airspeed_m_s < self.MIN_AIRSPEED_M_S:
-            return False
-        wn = vel_north_m_s - airspeed_m_s * math.cos(yaw_rad)
-        we = vel_east_m_s - airspeed_m_s * math.sin(yaw_rad)
-        if math.isnan(self.last_t_s):
-            self.north_m_s, self.east_m_s, self.last_t_s = wn, we, t_s
-            return True
-        dt = t_s - self.last_t_s
-        if dt <= 0.0:
-            return False
-        if dt > self.time_constant_s:  # a long gap: start again
-            self.north_m_s, self.east_m_s, self.covered_s = wn, we, 0.0
-        else:
-            alpha = -math.expm1(-dt / self.time_constant_s)
-            self.north_m_s += alpha * (wn - self.north_m_s)
-            self.east_m_s += alpha * (we - self.east_m_s)
-            self.covered_s += dt
-        self.last_t_s = t_s
-        return True
+# Triangle samples pair a fix with the latest VFR_HUD airspeed and ATTITUDE yaw
+# (companion.core.wind.WindFromTelemetry); older than this they are not paired.
+MAX_AIRSPEED_AGE_S = 2.0  # VFR_HUD comes at ~2 Hz
+MAX_ATTITUDE_AGE_S = 0.5
 
 
 class VehicleTracker:
@@ -233,9 +186,12 @@ class VehicleTracker:
         self._wind_sample(fix)
 
     def _wind_sample(self, fix: PositionFix) -> None:
+        """One wind triangle sample: the fix's ground velocity, the latest VFR_HUD airspeed
+        and the ATTITUDE yaw moved to the fix's time along ATTITUDE's yaw rate (a 0.1 s
+        old yaw on a 200 m orbit is 0.3 m/s of error across track)."""
         t = fix.t_s
-        if not (t - self.airspeed_t_s <= WindFromTelemetry.MAX_AIRSPEED_AGE_S
-                and t - self.attitude_t_s <= WindFromTelemetry.MAX_ATTITUDE_AGE_S):
+        if not (t - self.airspeed_t_s <= MAX_AIRSPEED_AGE_S
+                and t - self.attitude_t_s <= MAX_ATTITUDE_AGE_S):
             return  # NaN times (never received) fail the comparisons too
         rate = self.yaw_rate_rad_s if math.isfinite(self.yaw_rate_rad_s) else 0.0
         yaw = self.yaw_rad + rate * (t - self.attitude_t_s)
@@ -317,7 +273,7 @@ class VehicleTracker:
             return 0.0
         ca = math.atan2(a.vel_east_m_s, a.vel_north_m_s)
         cb = math.atan2(b.vel_east_m_s, b.vel_north_m_s)
-        return math.remainder(cb - ca, 2.0 * math.pi) / dt
+        return wrap_angle(cb - ca) / dt
 
     def state(self, t_s: float) -> VehicleState | None:
         """Own state propagated to ``t_s`` from the latest fix (None before the first).
@@ -334,11 +290,9 @@ class VehicleTracker:
         vn, ve = f.vel_north_m_s, f.vel_east_m_s
         gs = math.hypot(vn, ve)
         omega = self.course_rate_rad_s()
-        if abs(omega * dt) > 1e-9 and gs > 0.1:
-            c0 = math.atan2(ve, vn)
-            c1 = c0 + omega * dt
-            north = f.north_m + gs / omega * (math.sin(c1) - math.sin(c0))
-            east = f.east_m + gs / omega * (math.cos(c0) - math.cos(c1))
+        if gs > 0.1:
+            north, east, c1 = constant_turn_arc(f.north_m, f.east_m, math.atan2(ve, vn), gs,
+                                                omega, dt)
             vn, ve = gs * math.cos(c1), gs * math.sin(c1)
         else:
             north, east = f.north_m + vn * dt, f.east_m + ve * dt
@@ -346,7 +300,7 @@ class VehicleTracker:
             self.yaw_rad) else 0.0)
         yaw = self.yaw_rad
         if math.isfinite(yaw):
-            yaw = math.remainder(yaw + omega * (t_s - self.attitude_t_s), 2.0 * math.pi)
+            yaw = wrap_angle(yaw + omega * (t_s - self.attitude_t_s))
         # Before the first ATTITUDE / VFR_HUD: level and groundspeed; after, what they
         # said, NaN included, so that a non-finite input reaches the supervisor.
         airspeed = self.airspeed_m_s if self.vfr_seen else gs

@@ -1,13 +1,13 @@
-"""N-UAV phase separation: the paper's law (eqs. 35, 37) and a ring consensus through airspeed.
+"""N-UAV coordination: phase separation and lateral separation of UAVs on one orbit.
 
-See :mod:`companion.core.coordination.phase` for frames, equations, the
-handling of stale peers and the separation functions (``predictive_avoidance``,
+:mod:`companion.core.coordination.phase`: the paper's law (eqs. 35, 37), a ring
+consensus through airspeed, and the frames, equations and handling of stale
+peers. :mod:`companion.core.coordination.separation`: ``predictive_avoidance``,
 a look-ahead on the peers' reported velocities, and the reactive
-``separation_avoidance``).
+``separation_avoidance``.
 """
 
 from companion.core.coordination.phase import (
-    Avoidance,
     CoordinationGains,
     ImprovedPhaseOutput,
     PaperPhaseOutput,
@@ -18,9 +18,12 @@ from companion.core.coordination.phase import (
     paper_phase_accel,
     phase_rad,
     phase_rate_rad_s,
-    predictive_avoidance,
     ring_gaps,
     ring_phase_errors_rad,
+)
+from companion.core.coordination.separation import (
+    Avoidance,
+    predictive_avoidance,
     separation_avoidance,
 )
 

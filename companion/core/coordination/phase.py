@@ -26,13 +26,8 @@ Two laws, both pure functions of own phase, own id, the peers' last reports
   which converges to equal gaps (the ring Laplacian's null space) without
   touching the radius loop (ICLGL holds R at any speed). A separation guard
   sets the minimum airspeed while the nearest peer is closer than twice
-  ``min_separation_m`` and ahead in phase. Lateral separation:
-  ``predictive_avoidance`` (the one the evaluation flies) looks ``avoid_horizon_s``
-  ahead along the peers' reported velocities and, when guidance's predicted path
-  comes within the buffer, flies the constant turn that keeps the most distance;
-  ``separation_avoidance`` (reactive, no velocities needed; the fallback for
-  peers that report none) turns the UAV that has the nearest peer on its inner
-  side outwards. Both take over from guidance in proportion to how close it is.
+  ``min_separation_m`` and ahead in phase. Lateral separation is
+  :mod:`companion.core.coordination.separation`'s.
 
 Peers: a report older than ``peer_timeout_s`` is stale and drops out; a fresh
 one is extrapolated to now with its reported phase rate (message delay).
@@ -45,23 +40,12 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numpy as np
-
 from companion.core.geometry import TWO_PI, wrap_angle, wrap_two_pi
 
-# The separation guards act from this multiple of the minimum separation, so
-# that the airspeed loop's lag and the turn have time to work before the minimum.
+# The separation guards (this airspeed guard and separation.separation_avoidance)
+# act from this multiple of the minimum separation, so that the airspeed loop's
+# lag and the turn have time to work before the minimum.
 GUARD_FACTOR = 2.0
-# predictive_avoidance: prediction step, number of constant-turn candidates from
-# -limit to +limit, roll-in time constant (the autopilot's bank lag plus the
-# command's bank-rate limit, ~0.5 s + 45 deg / 60 deg/s / 2), and the price in
-# metres of predicted distance of a full-limit departure from guidance.
-AVOID_STEP_S = 0.25
-AVOID_CANDIDATES = 9
-ROLL_IN_TAU_S = 0.7
-DEVIATION_PENALTY_M = 5.0
-# Peer velocities above this are absurd and treated as unknown, m/s.
-MAX_PEER_SPEED_M_S = 150.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -279,59 +263,6 @@ def improved_airspeed(own_id: int, own_phase_rad: float, peers: Sequence[PeerRep
     return ImprovedPhaseOutput(v, ahead, behind, len(alive) + 1, guard)
 
 
-@dataclass(frozen=True, slots=True)
-class Avoidance:
-    """Separation manoeuvre: a lateral acceleration and the weight it takes over with.
-
-    Fly ``(1 - weight) * clamp(guidance) + lateral_accel_m_s2``: at weight 1 the
-    avoidance turn replaces guidance (a saturated capture turn would otherwise
-    swallow any added term).
-    """
-
-    lateral_accel_m_s2: float
-    weight: float
-    peer_id: int | None  # the nearest fresh peer, if any
-    distance_m: float  # to it
-
-
-def separation_avoidance(own_north_m: float, own_east_m: float, own_vel_north_m_s: float,
-                         own_vel_east_m_s: float, peers: Sequence[PeerReport], t_s: float,
-                         gains: CoordinationGains, accel_limit_m_s2: float) -> Avoidance:
-    """Turn outwards, away from the nearest peer when it is on the orbit's inner side.
-
-    Acts on the nearest fresh peer inside ``GUARD_FACTOR * min_separation_m``, with
-    a weight rising linearly to 1 at ``min_separation_m`` and closer, and only when
-    that peer is on the inner side (right for a clockwise orbit): only one of a
-    pair yields, so the two never swerve into each other, and turning out of the
-    circle is what ICLGL recovers from quickly. Measured alternatives that did
-    worse on paper-5.4: pushing both ways (a UAV parked tens of metres inside the
-    circle, where eq. 21 recovers with tau ~ eps k R / V), an added term without
-    the weight (a saturated capture turn swallows it), and a closest-point-of-
-    approach rule (conflicting turns at N >= 5). Peer positions are the reported
-    ones. Finite, |a| <= limit and weight in [0, 1] for any input.
-    """
-    none = Avoidance(0.0, 0.0, None, math.inf)
-    d_min = gains.min_separation_m
-    limit = abs(accel_limit_m_s2)
-    own = (own_north_m, own_east_m, own_vel_north_m_s, own_vel_east_m_s)
-    if not (d_min > 0.0 and math.isfinite(limit) and all(math.isfinite(v) for v in own)):
-        return none
-    best, side, who = math.inf, 0.0, None
-    for p in fresh_peers(-1, peers, t_s, gains.peer_timeout_s):
-        if not (math.isfinite(p.north_m) and math.isfinite(p.east_m)):
-            continue
-        dn, de = p.north_m - own_north_m, p.east_m - own_east_m
-        dist = math.hypot(dn, de)
-        if dist < best:
-            best, who = dist, p.uav_id
-            side = own_vel_north_m_s * de - own_vel_east_m_s * dn  # > 0: peer on the right
-    buffer = GUARD_FACTOR * d_min
-    if not best < buffer or side * gains.direction_sign <= 0.0:
-        return Avoidance(0.0, 0.0, who, best)
-    weight = min(max((buffer - best) / (buffer - d_min), 0.0), 1.0)
-    return Avoidance(-gains.direction_sign * limit * weight, weight, who, best)
-
-
 def paper_phase_accel(own_id: int, own_phase_rad: float, peers: Sequence[PeerReport],
                       t_s: float, gains: CoordinationGains) -> PaperPhaseOutput:
     """Eqs. 35/37 as a chain over ids (see the module docstring); add the result to ICLGL."""
@@ -367,110 +298,3 @@ def ring_phase_errors_rad(orbit_phases_rad: Sequence[float]) -> list[float]:
     gaps = [ordered[(i + 1) % n] - ordered[i] for i in range(n)]
     gaps[-1] += TWO_PI
     return [g - TWO_PI / n for g in gaps]
-
-
-
-def _candidate_paths(speed_m_s: float, course_rad: float, accels_m_s2: np.ndarray,
-                     accel_now_m_s2: float, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Own displacement (candidates x times) at constant speed under each lateral accel.
-
-    The acceleration reaches its candidate value through a first-order lag
-    (``ROLL_IN_TAU_S``) from ``accel_now_m_s2``: the heading is integrated in
-    closed form, ``psi(t) = psi0 + (a t + (a_now - a) tau (1 - exp(-t / tau))) / V``,
-    the position with midpoint steps.
-    """
-    dt = float(times_s[1] - times_s[0]) if times_s.size > 1 else float(times_s[0])
-    tm = times_s - 0.5 * dt
-    lag = ROLL_IN_TAU_S * (1.0 - np.exp(-tm / ROLL_IN_TAU_S))
-    a = accels_m_s2[:, None]
-    psi = course_rad + (a * tm[None, :] + (accel_now_m_s2 - a) * lag[None, :]) / speed_m_s
-    return (np.cumsum(speed_m_s * np.cos(psi) * dt, axis=1),
-            np.cumsum(speed_m_s * np.sin(psi) * dt, axis=1))
-
-
-def predictive_avoidance(own_id: int, own_north_m: float, own_east_m: float,
-                         own_vel_north_m_s: float, own_vel_east_m_s: float,
-                         guidance_accel_m_s2: float, peers: Sequence[PeerReport], t_s: float,
-                         gains: CoordinationGains, accel_limit_m_s2: float,
-                         own_accel_m_s2: float = math.nan) -> Avoidance:
-    """Look-ahead separation: keep guidance unless its predicted path comes too close.
-
-    Each fresh peer with a reported velocity is extrapolated at that velocity
-    from its report (over the message delay) across ``avoid_horizon_s``. Own
-    path is predicted for the guidance acceleration held constant and for
-    ``AVOID_CANDIDATES`` constant turns from -limit to +limit, each rolled into
-    from the current acceleration. If guidance's predicted closest approach d_g
-    is under the buffer ``B = avoid_buffer_factor * min_separation_m``, the
-    candidate with the largest ``min(d, B) - DEVIATION_PENALTY_M |a - a_g| /
-    limit`` is flown with the weight ``(B - d_g) / (B - d_min)`` clamped to
-    [0, 1] (fly ``(1 - w) clamp(guidance) + lateral_accel_m_s2``, as for
-    :class:`Avoidance`). Every UAV does this for every peer (reciprocal, a
-    sampled velocity-obstacle test in the spirit of collision-cone avoidance):
-    peers are predicted straight although they turn too (the prediction is
-    wrong in detail), and every tick predicts again from the newest reports,
-    which is what keeps it right enough. Peers without a (plausible) velocity
-    go to the reactive
-    :func:`separation_avoidance`; the stronger of the two wins.
-
-    Finite, ``|a| <= limit`` and weight in [0, 1] for any input; absurd peers
-    (far, non-finite, from the future, stale) drop out. Measured on paper-5.4
-    (README "Coordination"): 50 m held for N = 3..8 with and without 0.5 s delay
-    and 20 % loss, where the reactive rule alone came to 35 m for N >= 5.
-    """
-    none = Avoidance(0.0, 0.0, None, math.inf)
-    d_min = gains.min_separation_m
-    limit = abs(accel_limit_m_s2)
-    own = (own_north_m, own_east_m, own_vel_north_m_s, own_vel_east_m_s)
-    if not (d_min > 0.0 and math.isfinite(limit) and all(math.isfinite(v) for v in own)):
-        return none
-    speed = math.hypot(own_vel_north_m_s, own_vel_east_m_s)
-    if not 1.0 <= speed <= MAX_PEER_SPEED_M_S:
-        return none  # not flying, or a velocity no aircraft has: nothing to predict with
-    a_g = guidance_accel_m_s2 if math.isfinite(guidance_accel_m_s2) else 0.0
-    a_g = min(max(a_g, -limit), limit)
-    a_now = own_accel_m_s2 if math.isfinite(own_accel_m_s2) else a_g
-    a_now = min(max(a_now, -limit), limit)
-    horizon = gains.avoid_horizon_s
-    times = np.arange(1, math.ceil(horizon / AVOID_STEP_S) + 1) * AVOID_STEP_S
-    buffer = gains.avoid_buffer_factor * d_min
-    # Beyond this no two aircraft can close to the buffer within the horizon.
-    screen_m = buffer + 2.0 * MAX_PEER_SPEED_M_S * (horizon + gains.peer_timeout_s)
-    rel_n: list[np.ndarray] = []
-    rel_e: list[np.ndarray] = []
-    ids: list[int] = []
-    no_velocity: list[PeerReport] = []
-    for p in fresh_peers(own_id, peers, t_s, gains.peer_timeout_s):
-        dn, de = p.north_m - own_north_m, p.east_m - own_east_m
-        if not (math.isfinite(dn) and math.isfinite(de) and math.hypot(dn, de) < screen_m):
-            continue
-        vn, ve = p.vel_north_m_s, p.vel_east_m_s
-        if not (math.isfinite(vn) and math.isfinite(ve)
-                and math.hypot(vn, ve) <= MAX_PEER_SPEED_M_S):
-            no_velocity.append(p)
-            continue
-        age = t_s - p.t_s
-        rel_n.append(dn + vn * (age + times))
-        rel_e.append(de + ve * (age + times))
-        ids.append(p.uav_id)
-    reactive = (separation_avoidance(own_north_m, own_east_m, own_vel_north_m_s,
-                                     own_vel_east_m_s, no_velocity, t_s, gains, limit)
-                if no_velocity else none)
-    if not ids:
-        return reactive
-    pn, pe = np.array(rel_n), np.array(rel_e)
-    accels = np.concatenate(([a_g], np.linspace(-limit, limit, AVOID_CANDIDATES)))
-    on, oe = _candidate_paths(speed, math.atan2(own_vel_east_m_s, own_vel_north_m_s),
-                              accels, a_now, times)
-    dist = np.hypot(on[:, None, :] - pn[None, :, :], oe[:, None, :] - pe[None, :, :])
-    closest = dist.min(axis=(1, 2))
-    d_g = float(closest[0])
-    who = ids[int(np.argmin(dist[0].min(axis=1)))]
-    weight = min(max((buffer - d_g) / (buffer - d_min), 0.0), 1.0) if buffer > d_min \
-        else float(d_g < buffer)
-    if weight <= reactive.weight:
-        return reactive if reactive.weight > 0.0 else Avoidance(0.0, 0.0, who, d_g)
-    if limit == 0.0:
-        return Avoidance(0.0, weight, who, d_g)  # no turn allowed: nothing to choose from
-    score = np.minimum(closest, buffer) - DEVIATION_PENALTY_M * np.abs(accels - a_g) / limit
-    best = float(accels[int(np.argmax(score))])
-    return Avoidance(best * weight, weight, who, d_g)

@@ -27,7 +27,7 @@ from typing import Generic, Protocol, TypeVar
 
 import numpy as np
 
-from companion.core.geometry import FloatArray
+from companion.core.geometry import FloatArray, wrap_angle
 from companion.core.types import Detection, TargetEstimate
 
 
@@ -154,7 +154,7 @@ def detection_prior(detection: Detection, *, speed_m_s: float, heading_rad: floa
     P[2, 2] = heading_sigma_rad**2
     P[3, 3] = speed_sigma_m_s**2
     x = np.array([detection.observer_north_m + r * c, detection.observer_east_m + r * s,
-                  math.remainder(heading_rad, 2.0 * math.pi), speed_m_s])
+                  wrap_angle(heading_rad), speed_m_s])
     return x, P
 
 

@@ -7,7 +7,8 @@ centred, the heading is averaged circularly and its deviations wrapped, the
 bearing innovation and deviations are wrapped, covariances are symmetrised.
 
 * ``ckf_aug``: state ``[n, e, psi, v, omega]``, exact constant-turn step,
-  turn rate a random walk (``q_b``); the OTSCKF's oracle (ESTIMATION.md).
+  turn rate a random walk (``q_b``); the OTSCKF's oracle (docs/estimation.md,
+  "Peers behind the same interface").
 * ``ckf_cv``: state ``[n, e, psi, v]``, straight-line step, heading random walk:
   the no-bias filter the paper improves on.
 """
@@ -36,7 +37,6 @@ from companion.core.estimation.cubature import (
     inv_2x2,
     mean_and_deviations,
     symmetrise,
-    wrap_pm_pi,
 )
 from companion.core.estimation.models import (
     HEADING,
@@ -46,7 +46,7 @@ from companion.core.estimation.models import (
     speed_heading_noise,
     turn_rate_noise,
 )
-from companion.core.geometry import FloatArray, wrap_angle
+from companion.core.geometry import FloatArray, wrap_angle, wrap_deviation
 from companion.core.types import Detection, TargetEstimate
 
 
@@ -189,7 +189,7 @@ def measurement_stats(x: FloatArray, P: FloatArray | None, detection: Detection,
         return None
     Pzz_inv = inv_2x2(Pzz)
     nu = np.array([detection.range_m - z_hat[0], detection.bearing_rad - z_hat[1]])
-    nu[1] = wrap_pm_pi(nu[1:2])[0]
+    nu[1] = wrap_deviation(float(nu[1]))
     return MeasurementStats(nu, Pzz, Pzz_inv, offs.T @ Dz / m, float(nu @ Pzz_inv @ nu), Dz)
 
 

@@ -2,9 +2,9 @@
 
 ``n`` states give ``2 n`` points ``x +- sqrt(n) L e_i`` with ``P = L L^T`` and
 equal weights ``1 / (2 n)``; identical to a UKF with alpha = 1, beta = 0,
-kappa = 0 (ESTIMATION.md, "Cubature rule"). Means of angle components are
+kappa = 0 (docs/estimation.md, "The cubature rule"). Means of angle components are
 circular, covariances are centred sums of wrapped deviations, and every
-covariance is symmetrised (ESTIMATION.md, "Pitfalls").
+covariance is symmetrised (docs/estimation.md, "Measurement model: range and bearing").
 
 These helpers sit on the hot path of every filter step: at 4x4 and 5x5 the
 call overhead decides, so they use ``np.linalg`` (cheaper to call than
@@ -19,14 +19,7 @@ import math
 import numpy as np
 from scipy.linalg import lapack
 
-from companion.core.geometry import FloatArray
-
-_TWO_PI = 2.0 * math.pi
-
-
-def wrap_pm_pi(a: FloatArray) -> FloatArray:
-    """Wrap angle deviations to [-pi, pi) (vectorised; only differences are wrapped here)."""
-    return np.asarray(np.mod(a + math.pi, _TWO_PI) - math.pi, dtype=np.float64)
+from companion.core.geometry import FloatArray, circular_mean, wrap_deviations
 
 
 def cubature_offsets(P: FloatArray) -> FloatArray:
@@ -80,35 +73,19 @@ def solve_lower(L: list[list[float]], v: list[float]) -> list[float]:
     return w
 
 
-def circular_mean_rows(angles: FloatArray) -> float:
-    """Equal-weight circular mean ``atan2(mean sin, mean cos)`` of a column of angles."""
-    return math.atan2(float(np.sin(angles).sum()), float(np.cos(angles).sum()))
-
-
 def mean_and_deviations(Y: FloatArray, angle_col: int | None) -> tuple[FloatArray, FloatArray]:
     """Equal-weight mean of rows and the centred deviations (angle column circular, wrapped)."""
     mean = Y.mean(axis=0)
     if angle_col is not None:
-        mean[angle_col] = circular_mean_rows(Y[:, angle_col])
+        mean[angle_col] = circular_mean(Y[:, angle_col])
     D = Y - mean
     if angle_col is not None:
-        D[:, angle_col] = wrap_pm_pi(D[:, angle_col])
+        D[:, angle_col] = wrap_deviations(D[:, angle_col])
     return mean, D
 
 
 def symmetrise(P: FloatArray) -> FloatArray:
     return 0.5 * (P + P.T)
-
-
-def is_positive_definite(P: FloatArray) -> bool:
-    """True when ``P`` is finite and has a Cholesky factor."""
-    if not np.all(np.isfinite(P)):
-        return False
-    try:
-        np.linalg.cholesky(P)
-    except np.linalg.LinAlgError:
-        return False
-    return True
 
 
 def inv_2x2(M: FloatArray) -> FloatArray:

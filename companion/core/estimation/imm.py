@@ -42,7 +42,7 @@ from companion.core.estimation.ckf import (
 from companion.core.estimation.config import EstimatorConfig
 from companion.core.estimation.cubature import symmetrise
 from companion.core.estimation.models import HEADING, non_negative_speed
-from companion.core.geometry import FloatArray, wrap_angle
+from companion.core.geometry import FloatArray, wrap_angle, wrap_deviations
 from companion.core.types import Detection, TargetEstimate
 
 
@@ -61,7 +61,7 @@ def _combine(means: FloatArray, covs: FloatArray,
     """Moment-matched Gaussian of a mixture, heading deviations wrapped about mode 0's."""
     ref = means[int(np.argmax(w))]
     dev = means - ref
-    dev[:, HEADING] = np.mod(dev[:, HEADING] + math.pi, 2.0 * math.pi) - math.pi
+    dev[:, HEADING] = wrap_deviations(dev[:, HEADING])
     mean_dev = w @ dev
     x = ref + mean_dev
     d = dev - mean_dev

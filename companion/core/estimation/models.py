@@ -7,10 +7,11 @@ Continuous dynamics ``n' = v cos psi, e' = v sin psi, psi' = omega, v' = w_v``.
 
 All functions are vectorised over rows (cubature points): ``X`` has shape
 ``(m, n)``. The constant-turn step is integrated exactly over ``dt_s``
-(ESTIMATION.md, "Nonlinear recipe" step 3) in the form
-``dn = v T sinc(omega T / 2) cos(psi + omega T / 2)`` which is the exact
-expression ``(v / omega)(sin(psi + omega T) - sin psi)`` rewritten so that it
-has no branch and no cancellation at ``omega -> 0``.
+(docs/estimation.md, "Time update over `T`") along
+:func:`companion.core.arc.constant_turn_arc`, the chord
+``dn = v T sinc(omega T / 2) cos(psi + omega T / 2)``: the exact expression
+``(v / omega)(sin(psi + omega T) - sin psi)`` without a branch or a cancellation
+at ``omega -> 0``.
 """
 
 from __future__ import annotations
@@ -19,7 +20,8 @@ import math
 
 import numpy as np
 
-from companion.core.geometry import FloatArray
+from companion.core.arc import constant_turn_arc
+from companion.core.geometry import FloatArray, wrap_angle
 
 HEADING = 2  # index of the heading in every state vector here
 SPEED = 3  # index of the speed
@@ -43,38 +45,40 @@ def reverse_speed(x: FloatArray, P: FloatArray) -> tuple[FloatArray, FloatArray]
     """``(psi, v) -> (psi + pi, -v)`` on copies of ``x`` and ``P`` (see above)."""
     x = x.copy()
     x[SPEED] = -x[SPEED]
-    x[HEADING] = math.remainder(float(x[HEADING]) + math.pi, 2.0 * math.pi)
+    x[HEADING] = wrap_angle(float(x[HEADING]) + math.pi)
     P = P.copy()
     P[SPEED, :] *= -1.0
     P[:, SPEED] *= -1.0
     return x, P
 
 
-def _sinc(x: FloatArray) -> FloatArray:
-    """``sin(x) / x`` with the limit 1 at 0 (numpy's sinc is normalised by pi)."""
-    return np.asarray(np.sinc(x / math.pi), dtype=np.float64)
-
-
 def constant_turn(X: FloatArray, omega_rad_s: FloatArray | float, dt_s: float) -> FloatArray:
     """Propagate rows ``[n, e, psi, v, ...]`` over ``dt_s`` at turn rate ``omega`` (exact).
 
-    Columns after the fourth are copied unchanged (the turn rate itself, for the
-    augmented state). Heading is not wrapped here (callers wrap deviations).
+    ``omega_rad_s`` is one rate or one per row. Columns after the fourth are
+    copied unchanged (the turn rate itself, for the augmented state). Heading is
+    not wrapped here (callers wrap deviations). Row by row on floats: there are
+    2n cubature points, where a numpy call costs as much as a row's arithmetic.
     """
-    psi = X[:, 2]
-    v = X[:, 3]
-    half = 0.5 * np.asarray(omega_rad_s) * dt_s
-    chord = v * dt_s * _sinc(half)
-    mid = psi + half
+    rows = X[:, :4].tolist()
+    dt = float(dt_s)
+    if np.ndim(omega_rad_s) == 0:
+        w = float(omega_rad_s)
+        moved = [constant_turn_arc(n, e, psi, v, w, dt) for n, e, psi, v in rows]
+    else:
+        omegas = np.asarray(omega_rad_s, dtype=np.float64).tolist()
+        moved = [constant_turn_arc(n, e, psi, v, w, dt)
+                 for (n, e, psi, v), w in zip(rows, omegas, strict=True)]
     Y = X.copy()
-    Y[:, 0] += chord * np.cos(mid)
-    Y[:, 1] += chord * np.sin(mid)
-    Y[:, 2] = psi + 2.0 * half
+    if moved:
+        Y[:, :3] = moved
     return Y
 
 
 def constant_turn_bias_jacobian(x: FloatArray, omega_rad_s: float, dt_s: float) -> FloatArray:
-    """``B = d f / d omega`` of :func:`constant_turn` at one state (ESTIMATION.md step 3).
+    """``B = d f / d omega`` of :func:`constant_turn` at one state.
+
+    docs/estimation.md, "Time update over `T`".
 
     Differentiating ``v T s(wT/2) [cos, sin](psi + wT/2)`` with ``s = sinc``:
     ``dn/dw = v T (T/2) [s'(h) cos(mid) - s(h) sin(mid)]``, similarly ``de/dw``;

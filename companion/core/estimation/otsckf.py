@@ -5,7 +5,7 @@ Frame: local NED; bias-free state ``xbar`` over ``[n, e, psi, v]``, bias
 Hsieh & Chen's optimal two-stage estimator (IEEE TAC 44(1), 1999) with the
 terms the paper's eqs. 14-15 omit (``U``, the ``(Ubar - U) b`` input term and
 the modified process noise ``Qbar``), statistically linearised by cubature
-points exactly as ``ESTIMATION.md`` ("Nonlinear recipe") gives it:
+points exactly as ``docs/estimation.md`` ("Time update over `T`", "Measurement update") gives it:
 
 Time update over ``T``::
 
@@ -35,7 +35,7 @@ factor, so ``Pbar`` stays symmetric positive semi-definite by construction:
              [g_b; G_x] = [sqrt(Pb) [1; Ubar], sqrt(Q_[b,x])] being the factor of
              the joint [b, x] matrix whose Schur complement in the bias is Qbar
     Sbar   = Tria([Xc - Kbar Zc, Kbar sqrt(R)])     Xc, Zc: weighted deviations
-             as an equal 4 x 6 Tria (the 4 x 10 input's point pairs rotated; ``update``)
+             as an equal 4 x 6 Tria (the 4 x 10 input's point pairs rotated; ``_bias_free_update``)
 
 Nor does it solve with ``Pbar``: the points are ``x +- sqrt(n) Sbar e_k``, so the
 cross-covariance of the points with any deviations ``D`` is ``Sbar Delta / (2 sqrt n)``
@@ -54,6 +54,7 @@ from operator import mul, truediv
 
 import numpy as np
 
+from companion.core.arc import half_turn_and_chord
 from companion.core.estimation.base import (
     Rejection,
     RejectionReason,
@@ -72,7 +73,7 @@ from companion.core.estimation.models import (
     constant_turn_bias_jacobian_terms,
     turn_rate_noise,
 )
-from companion.core.geometry import FloatArray, wrap_angle
+from companion.core.geometry import FloatArray, circular_mean, wrap_angle, wrap_deviation
 from companion.core.types import Detection, TargetEstimate
 
 
@@ -123,14 +124,6 @@ _HALF_INV_SQRT_N = 0.5 / _SQRT_N
 _PM_SQRT_N = [_SQRT_N] * _N + [-_SQRT_N] * _N
 _SCALE_M = [_INV_SQRT_M] * _M
 _PI = math.pi
-_TWO_PI = 2.0 * math.pi
-
-
-def _wrap_dev(a: float) -> float:
-    """A deviation wrapped to [-pi, pi) (:func:`cubature.wrap_pm_pi` on one float)."""
-    if -_PI <= a < _PI:
-        return a
-    return (a + _PI) % _TWO_PI - _PI
 
 
 def _dot(a: Iterable[float], b: Iterable[float]) -> float:
@@ -150,9 +143,11 @@ def _plus_minus(w: list[float]) -> list[float]:
 
 
 def _wrapped_devs(angles: list[float], mean: float) -> list[float]:
+    """Deviations from ``mean`` wrapped to [-pi, pi) (no wrap at all in the usual case), as
+    :func:`cubature.mean_and_deviations` wraps them."""
     devs = [a - mean for a in angles]
     if min(devs) < -_PI or max(devs) >= _PI:
-        return list(map(_wrap_dev, devs))
+        return list(map(wrap_deviation, devs))
     return devs
 
 
@@ -202,7 +197,7 @@ def _range_bearing_moments(x: list[float], S: list[list[float]], d: Detection
     if min(rs) > 0.0:
         phi_hat = math.atan2(sum(map(truediv, de, rs)), sum(map(truediv, dn, rs)))
     else:
-        phi_hat = math.atan2(sum(map(math.sin, phis)), sum(map(math.cos, phis)))
+        phi_hat = circular_mean(np.array(phis))  # a point on the observer: r = 0
     r_hat = sum(rs) / _M
     Dr = [r - r_hat for r in rs]
     Dphi = _wrapped_devs(phis, phi_hat)
@@ -212,7 +207,7 @@ def _range_bearing_moments(x: list[float], S: list[list[float]], d: Detection
     det = p_rr * p_phiphi - p_rphi * p_rphi
     if not (math.isfinite(det) and det > 0.0 and p_rr > 0.0):
         return None
-    return (d.range_m - r_hat, _wrap_dev(d.bearing_rad - phi_hat), p_rr, p_rphi, p_phiphi,
+    return (d.range_m - r_hat, wrap_deviation(d.bearing_rad - phi_hat), p_rr, p_rphi, p_phiphi,
             Dr, Dphi)
 
 
@@ -227,6 +222,67 @@ def _tria_2x(a: list[float], b: list[float], sigma_a: float, sigma_b: float
     c_00 = math.sqrt(g_aa)
     c_10 = _dot(a, b) / c_00
     return c_00, c_10, math.sqrt(max(_dot(b, b) + sigma_b * sigma_b - c_10 * c_10, 0.0))
+
+
+def _gated(state: OTSCKFState, nis: float, gate: float, probability: float
+           ) -> UpdateResult[OTSCKFState]:
+    """The rejection of a detection whose NIS is beyond the gate."""
+    return UpdateResult(state, False, Rejection(
+        RejectionReason.GATED, f"NIS {nis:.1f} beyond the {probability:.3%} gate {gate:.1f}"),
+        nis)
+
+
+def _bias_free_update(xbar: list[float], U: list[float], S: list[list[float]],
+                      moments: tuple[float, float, float, float, float, list[float], list[float]],
+                      del_r: list[float], del_p: list[float], s_r: float, s_p: float, b: float,
+                      d: Detection) -> tuple[list[float], FloatArray]:
+    """The first stage's update: ``xbar += Kbar (nu + S b)`` (in place), ``V = U - Kbar S``
+    and the new ``Sbar``, with ``Kbar = Pxz Pzz^-1``; returns ``(V, Sbar)``.
+
+    ``Sbar = Tria([Xc - Kbar Zc, Kbar sqrt(R)])``, ``Xc = offs^T / sqrt(2n) = [Sbar, -Sbar] /
+    sqrt2``, ``Zc = Dz^T / sqrt(2n)``. Tria ignores an orthogonal map of the columns: rotating
+    each pair (k, n + k) by 45 degrees makes it ``Tria([-Kbar Sigma, Sbar - Kbar Delta,
+    Kbar sqrt(R)])`` with ``Sigma_k = (Dz_k + Dz_(n+k)) / (2 sqrt n)`` and ``Delta_k`` the
+    half difference (``del_r``, ``del_p``; see ``update``), and the two ``Kbar`` blocks merge
+    into ``Kbar C``, ``C = Tria([Sigma, sqrt(R)])`` (2 x 2, closed form): a 4 x 6 Tria.
+    """
+    nu_r, nu_p, p_rr, p_rp, p_pp, Dr, Dp = moments
+    det_p = p_rr * p_pp - p_rp * p_rp
+    i_rr, i_rp, i_pp = p_pp / det_p, -p_rp / det_p, p_rr / det_p
+    r_r, r_p = nu_r + s_r * b, nu_p + s_p * b
+    c_00, c_10, c_11 = _tria_2x(
+        [(p + q) * _HALF_INV_SQRT_N for p, q in zip(Dr[:_N], Dr[_N:], strict=True)],
+        [(p + q) * _HALF_INV_SQRT_N for p, q in zip(Dp[:_N], Dp[_N:], strict=True)],
+        d.sigma_range_m, d.sigma_bearing_rad)
+    V: list[float] = []
+    rows: list[list[float]] = []
+    for i, Si in enumerate(S):
+        x_r, x_p = sum(map(mul, Si, del_r)), sum(map(mul, Si, del_p))  # row i of Pxz
+        k_r, k_p = x_r * i_rr + x_p * i_rp, x_r * i_rp + x_p * i_pp  # row i of Kbar
+        xbar[i] += k_r * r_r + k_p * r_p
+        V.append(U[i] - k_r * s_r - k_p * s_p)
+        row = [a - k_r * e - k_p * f for a, e, f in zip(Si, del_r, del_p, strict=True)]
+        row += (k_r * c_00 + k_p * c_10, k_p * c_11)
+        rows.append(row)
+    return V, tria(np.array(rows))
+
+
+def _bias_update(b: float, Pb: float, nu_r: float, nu_p: float, s_r: float, s_p: float,
+                 c_rr: float, c_rp: float, c_pp: float, det_c: float) -> tuple[float, float]:
+    """The second stage's update: ``Kb = Pb- S^T C^-1``, ``b + Kb nu``, ``(1 - Kb S) Pb-``,
+    ``C = S Pb- S^T + Pzz`` (``c_rr, c_rp, c_pp``, determinant ``det_c``)."""
+    kb_r = Pb * (s_r * c_pp - s_p * c_rp) / det_c
+    kb_p = Pb * (s_p * c_rr - s_r * c_rp) / det_c
+    return b + kb_r * nu_r + kb_p * nu_p, (1.0 - (kb_r * s_r + kb_p * s_p)) * Pb
+
+
+def _reverse_speed(xbar: list[float], V: list[float], Sbar: FloatArray) -> None:
+    """:func:`models.non_negative_speed`'s reparametrisation on both stages, in place:
+    ``x = xbar + V b`` maps linearly, so ``xbar``, ``V`` and ``Sbar``'s speed row map alike."""
+    xbar[SPEED] = -xbar[SPEED]
+    xbar[HEADING] += math.pi
+    V[SPEED] = -V[SPEED]
+    Sbar[SPEED, :] *= -1.0
 
 
 def _singular(state: OTSCKFState) -> UpdateResult[OTSCKFState]:
@@ -249,7 +305,7 @@ class OTSCKF:
         """From a first detection (:func:`detection_prior`) and a turn-rate prior.
 
         Prior cross-covariance ``P_xb0 = 0``, so ``V0 = 0``, ``xbar0 = x0``,
-        ``Pbar0 = Px0`` (ESTIMATION.md, "Initialise").
+        ``Pbar0 = Px0`` (docs/estimation.md, "Initialisation").
         """
         check_initial(detection, self.config.min_range_m, speed_m_s=speed_m_s,
                       heading_rad=heading_rad, speed_sigma_m_s=speed_sigma_m_s,
@@ -270,8 +326,8 @@ class OTSCKF:
         S = state.Sbar.tolist()
         V = state.V.tolist()
         x = [xi + vi * b for xi, vi in zip(state.xbar.tolist(), V, strict=True)]
-        h = 0.5 * b * dt
-        m, D = _propagated_moments(x, S, h, dt * (math.sin(h) / h if h != 0.0 else 1.0))
+        h, chord_per_speed = half_turn_and_chord(b, dt)
+        m, D = _propagated_moments(x, S, h, chord_per_speed)
         # Ubar = A V + B with A = C_xf^T Pbar^-1 (see _plus_minus).
         w = _plus_minus(solve_lower(S, V))
         B = constant_turn_bias_jacobian_terms(x[SPEED], x[HEADING], b, dt)
@@ -336,43 +392,11 @@ class OTSCKF:
         nis = (nu_r * nu_r * c_pp - 2.0 * nu_r * nu_p * c_rp + nu_p * nu_p * c_rr) / det_c
         gate = gate_threshold(c.gate_probability)
         if nis > gate:
-            return UpdateResult(state, False, Rejection(
-                RejectionReason.GATED,
-                f"NIS {nis:.1f} beyond the {c.gate_probability:.3%} gate {gate:.1f}"), nis)
-        det_p = p_rr * p_pp - p_rp * p_rp
-        i_rr, i_rp, i_pp = p_pp / det_p, -p_rp / det_p, p_rr / det_p
-        r_r, r_p = nu_r + s_r * b, nu_p + s_p * b
-        # Sbar = Tria([Xc - Kbar Zc, Kbar sqrt(R)]), Xc = offs^T / sqrt(2n) = [Sbar, -Sbar] / sqrt2,
-        # Zc = Dz^T / sqrt(2n). Tria ignores an orthogonal map of the columns: rotating each pair
-        # (k, n + k) by 45 degrees makes it Tria([-Kbar Sigma, Sbar - Kbar Delta, Kbar sqrt(R)])
-        # with Sigma_k = (Dz_k + Dz_(n+k)) / (2 sqrt n), and the two Kbar blocks merge into
-        # Kbar C, C = Tria([Sigma, sqrt(R)]) (2 x 2, closed form): a 4 x 6 Tria.
-        c_00, c_10, c_11 = _tria_2x(
-            [(p + q) * _HALF_INV_SQRT_N for p, q in zip(Dr[:_N], Dr[_N:], strict=True)],
-            [(p + q) * _HALF_INV_SQRT_N for p, q in zip(Dp[:_N], Dp[_N:], strict=True)],
-            detection.sigma_range_m, detection.sigma_bearing_rad)
-        V: list[float] = []
-        rows: list[list[float]] = []
-        for i, Si in enumerate(S):
-            x_r, x_p = sum(map(mul, Si, del_r)), sum(map(mul, Si, del_p))  # row i of Pxz
-            k_r, k_p = x_r * i_rr + x_p * i_rp, x_r * i_rp + x_p * i_pp  # row i of Kbar
-            xbar[i] += k_r * r_r + k_p * r_p
-            V.append(U[i] - k_r * s_r - k_p * s_p)
-            row = [a - k_r * e - k_p * f for a, e, f in zip(Si, del_r, del_p, strict=True)]
-            row += (k_r * c_00 + k_p * c_10, k_p * c_11)
-            rows.append(row)
-        Sbar = tria(np.array(rows))
-        kb_r = Pb * (s_r * c_pp - s_p * c_rp) / det_c
-        kb_p = Pb * (s_p * c_rr - s_r * c_rp) / det_c
-        b_new = b + kb_r * nu_r + kb_p * nu_p
-        Pb_new = (1.0 - (kb_r * s_r + kb_p * s_p)) * Pb
+            return _gated(state, nis, gate, c.gate_probability)
+        V, Sbar = _bias_free_update(xbar, U, S, moments, del_r, del_p, s_r, s_p, b, detection)
+        b_new, Pb_new = _bias_update(b, Pb, nu_r, nu_p, s_r, s_p, c_rr, c_rp, c_pp, det_c)
         if xbar[SPEED] + V[SPEED] * b_new < 0.0:
-            # The reparametrisation of models.non_negative_speed, on both stages:
-            # x = xbar + V b maps linearly, so xbar, V and Sbar's speed row map alike.
-            xbar[SPEED] = -xbar[SPEED]
-            xbar[HEADING] += math.pi
-            V[SPEED] = -V[SPEED]
-            Sbar[SPEED, :] *= -1.0
+            _reverse_speed(xbar, V, Sbar)
         xbar[HEADING] = _wrapped_heading_bar(xbar[HEADING], V[HEADING], b_new)
         return UpdateResult(OTSCKFState(detection.t_s, np.array(xbar), Sbar, b_new, Pb_new,
                                         np.array(V)), True, None, nis)

@@ -1,7 +1,7 @@
 """Linear optimal two-stage Kalman filter (Hsieh & Chen, IEEE TAC 44(1), 1999).
 
-The exact reference for the OTSCKF's two-stage structure (ESTIMATION.md,
-"Linear OTSKF"): system ``x' = A x + B b + w_x``, ``b' = b + w_b`` with
+The exact reference for the OTSCKF's two-stage structure (docs/estimation.md,
+"The linear two-stage filter (`otskf.py`)"): system ``x' = A x + B b + w_x``, ``b' = b + w_b`` with
 ``cov(w_x, w_b) = [[Qx, Qxb], [Qxb^T, Qb]]``, measurement ``y = H x + D b + v``,
 ``cov(v) = R``. It equals the augmented-state Kalman filter exactly (to
 round-off) for any ``Qb`` and ``Qxb``; the paper's eqs. 14-15 without ``U``,

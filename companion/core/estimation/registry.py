@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Literal, get_args
 
 from companion.core.estimation.base import Estimator
 from companion.core.estimation.ckf import augmented_ckf, cv_ckf
@@ -11,13 +11,16 @@ from companion.core.estimation.config import EstimatorConfig
 from companion.core.estimation.imm import imm
 from companion.core.estimation.otsckf import otsckf
 
+EstimatorName = Literal["otsckf", "ckf_aug", "ckf_cv", "imm"]
+
 _BUILDERS: dict[str, Callable[[EstimatorConfig | None], Any]] = {
     "otsckf": otsckf,
     "ckf_aug": augmented_ckf,
     "ckf_cv": cv_ckf,
     "imm": imm,
 }
-ESTIMATOR_NAMES: tuple[str, ...] = tuple(_BUILDERS)
+ESTIMATOR_NAMES: tuple[EstimatorName, ...] = get_args(EstimatorName)
+assert set(ESTIMATOR_NAMES) == set(_BUILDERS)
 
 
 def make_estimator(name: str, config: EstimatorConfig | None = None) -> Estimator[Any]:

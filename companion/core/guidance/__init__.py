@@ -3,13 +3,12 @@
 Pure functions of own kinematics, a target estimate, a wind estimate and a
 frozen gains object, returning small output records; ``command`` turns a
 lateral acceleration into a limited :class:`~companion.core.types.GuidanceCommand`.
-Frame and sign conventions: ``kinematics`` and ``GUIDANCE.md``.
+Frame and sign conventions: ``kinematics`` and docs/guidance.md, "Conventions".
 """
 
 from companion.core.guidance.command import (
     CommandLimits,
     accel_to_bank_rad,
-    accel_to_turn_rate_rad_s,
     bank_to_turn_rate_rad_s,
     is_saturated,
     limit_bank_rate,
@@ -46,7 +45,6 @@ __all__ = [
     "RelativeMotion",
     "TargetKinematics",
     "accel_to_bank_rad",
-    "accel_to_turn_rate_rad_s",
     "bank_to_turn_rate_rad_s",
     "dubins_time_to_circle_s",
     "extrapolate_estimate",

@@ -1,7 +1,8 @@
 """Lateral acceleration to bank and turn-rate commands, with limits.
 
-Coordinated level turn (GUIDANCE.md): ``a = g tan(phi)`` and heading rate
-``psi' = a / Va``; bank positive right-wing-down, as MAVLink has it. The limits
+Coordinated level turn (docs/guidance.md, "Coordinated turn and command
+limits"): ``a = g tan(phi)`` and heading rate ``psi' = a / Va``; bank positive
+right-wing-down, as MAVLink has it. The limits
 are applied in this order: a non-finite demand becomes 0 (wings level: the
 safety supervisor, not this function, decides what to do about bad inputs),
 the bank angle is clamped to +-bank_limit, then the change from the previous
@@ -58,13 +59,6 @@ def bank_to_turn_rate_rad_s(bank_rad: float, airspeed_m_s: float, limits: Comman
     """Heading rate of a coordinated turn, g tan(phi) / Va (Va floored)."""
     va = airspeed_m_s if math.isfinite(airspeed_m_s) else limits.min_airspeed_m_s
     return GRAVITY_M_S2 * math.tan(bank_rad) / max(va, limits.min_airspeed_m_s)
-
-
-def accel_to_turn_rate_rad_s(lateral_accel_m_s2: float, airspeed_m_s: float,
-                             limits: CommandLimits) -> float:
-    """psi' = a / Va with a limited as the bank is."""
-    return bank_to_turn_rate_rad_s(accel_to_bank_rad(lateral_accel_m_s2, limits),
-                                   airspeed_m_s, limits)
 
 
 def limit_bank_rate(bank_cmd_rad: float, previous_bank_rad: float, dt_s: float,

@@ -1,6 +1,6 @@
 """Shortest time to reach the standoff circle tangentially at the bank limit.
 
-The physical reference for convergence times (GUIDANCE.md, metric set): a
+The physical reference for convergence times (docs/guidance.md, "Dubins capture bound"): a
 point-mass aircraft at constant speed V with a minimum turn radius
 ``rho = V^2 / (g tan(phi_max))`` and instantaneous bank. The candidate paths are
 turn-then-straight (Dubins CS): turn right or left at rho through any angle,

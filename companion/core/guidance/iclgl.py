@@ -4,7 +4,7 @@ Frame: local NED, angles from north clockwise; lateral acceleration ``a`` is
 positive to the right. The law as printed (eq. 21) orbits clockwise in this
 frame; the counter-clockwise orbit is its mirror image (negate chi and a).
 
-Moving target (eqs. 17-18, GUIDANCE.md): the same law runs on the relative
+Moving target (eqs. 17-18, docs/guidance.md, "ICLGL"): the same law runs on the relative
 motion (v_r = v - v_t, chi_r from the course psi_r of v_r), giving a_r; the
 normal component of dv_r/dt is ``a cos(psi - psi_r)`` (psi the air heading,
 which equals the course without wind), hence ``a = a_r / cos(psi - psi_r)``.

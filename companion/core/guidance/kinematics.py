@@ -2,7 +2,7 @@
 
 Frame: local NED, ``north_m``/``east_m``; course, heading and bearing from north,
 clockwise positive, wrapped to (-pi, pi]; lateral acceleration positive to the
-right (a clockwise turn seen from above). See ``GUIDANCE.md``.
+right (a clockwise turn seen from above). See docs/guidance.md, "Conventions".
 
 The laws see only these small value types, so the service (telemetry +
 estimator) and the offline evaluation (simulator truth) feed them the same way.
@@ -16,6 +16,7 @@ from typing import Literal
 
 import numpy as np
 
+from companion.core.arc import constant_turn_arc
 from companion.core.geometry import wrap_angle
 from companion.core.types import TargetEstimate, VehicleState
 
@@ -166,17 +167,10 @@ def extrapolate_target(target: TargetKinematics, dt_s: float) -> TargetKinematic
     without running the filter's prediction every tick.
     """
     v = target.speed_m_s
-    psi0 = target.course_rad
     w = target.turn_rate_rad_s
-    psi1 = psi0 + w * dt_s
-    if abs(w * dt_s) > 1e-9:
-        dn = v / w * (math.sin(psi1) - math.sin(psi0))
-        de = v / w * (math.cos(psi0) - math.cos(psi1))
-    else:
-        dn = v * dt_s * math.cos(psi0)
-        de = v * dt_s * math.sin(psi0)
-    return TargetKinematics(target.north_m + dn, target.east_m + de, v * math.cos(psi1),
-                            v * math.sin(psi1), w)
+    north, east, psi1 = constant_turn_arc(target.north_m, target.east_m, target.course_rad, v, w,
+                                          dt_s)
+    return TargetKinematics(north, east, v * math.cos(psi1), v * math.sin(psi1), w)
 
 
 def extrapolate_estimate(estimate: TargetEstimate, t_s: float) -> TargetEstimate:

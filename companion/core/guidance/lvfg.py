@@ -2,7 +2,7 @@
 
 Frame: local NED, angles from north clockwise, lateral acceleration positive to
 the right. With (n, e) the position relative to the target and rd = R, the
-clockwise field is (GUIDANCE.md)
+clockwise field is (docs/guidance.md, "LVFG (Lyapunov vector field)")
 
     f = -V0 / (r (r^2 + rd^2)) [n (r^2 - rd^2) + 2 r rd e,  e (r^2 - rd^2) - 2 r rd n]
 

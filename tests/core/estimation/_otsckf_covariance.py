@@ -1,7 +1,7 @@
 """Test oracle: the OTSCKF in covariance form (the production filter is square-root).
 
-The same recursion (ESTIMATION.md, "Nonlinear recipe") with ``Pbar`` itself in
-the state, a Cholesky factorisation per cubature draw and explicit
+The same recursion (docs/estimation.md, "Time update over `T`", "Measurement
+update") with ``Pbar`` itself in the state, a Cholesky factorisation per cubature draw and explicit
 ``Pbar- = P_f + Qbar``, ``Pbar = Pbar- - Kbar Pzz Kbar^T``.
 """
 
@@ -71,7 +71,7 @@ class CovOTSCKFState:
 
 @dataclass(frozen=True, slots=True)
 class CovarianceOTSCKF:
-    """The covariance-form recursion of ESTIMATION.md, step for step (test oracle)."""
+    """The covariance-form recursion of docs/estimation.md, step for step (test oracle)."""
 
     config: EstimatorConfig
     name: str = "otsckf_cov"
@@ -83,7 +83,7 @@ class CovarianceOTSCKF:
         """From a first detection (:func:`detection_prior`) and a turn-rate prior.
 
         Prior cross-covariance ``P_xb0 = 0``, so ``V0 = 0``, ``xbar0 = x0``,
-        ``Pbar0 = Px0`` (ESTIMATION.md, "Initialise").
+        ``Pbar0 = Px0`` (docs/estimation.md, "Initialisation").
         """
         check_initial(detection, self.config.min_range_m, speed_m_s=speed_m_s,
                       heading_rad=heading_rad, speed_sigma_m_s=speed_sigma_m_s,

@@ -16,8 +16,8 @@ from companion.core.estimation.cubature import (
     mean_and_deviations,
     solve_lower,
     tria,
-    wrap_pm_pi,
 )
+from companion.core.geometry import wrap_deviations
 
 finite = st.floats(-10.0, 10.0, allow_nan=False)
 
@@ -49,7 +49,7 @@ def test_circular_mean_and_wrapped_deviations_across_pi() -> None:
     assert abs(abs(mean[1]) - math.pi) < 1e-12
     assert mean[0] == 1.0
     assert np.allclose(np.sort(np.abs(D[:, 1])), [0.05, 0.05, 0.1, 0.1])
-    assert np.allclose(wrap_pm_pi(np.array([3 * math.pi, -3.5 * math.pi])),
+    assert np.allclose(wrap_deviations(np.array([3 * math.pi, -3.5 * math.pi])),
                        [-math.pi, 0.5 * math.pi])
 
 

@@ -17,7 +17,7 @@ from companion.core.guidance import (
     OwnKinematics,
     TargetKinematics,
     accel_to_bank_rad,
-    accel_to_turn_rate_rad_s,
+    bank_to_turn_rate_rad_s,
     iclgl,
     l1_loiter,
     limit_bank_rate,
@@ -79,7 +79,8 @@ def test_even_non_finite_demands_give_finite_commands(a: float, prev: float, dt:
 def test_bank_and_turn_rate_of_a_coordinated_turn(bank_deg: float) -> None:
     a = GRAVITY_M_S2 * math.tan(math.radians(bank_deg))
     assert accel_to_bank_rad(a, LIMITS) == pytest.approx(math.radians(bank_deg))
-    assert accel_to_turn_rate_rad_s(a, 25.0, LIMITS) == pytest.approx(a / 25.0)
+    assert bank_to_turn_rate_rad_s(accel_to_bank_rad(a, LIMITS), 25.0, LIMITS) \
+        == pytest.approx(a / 25.0)
 
 
 def test_bank_is_clamped_and_rate_limited() -> None:

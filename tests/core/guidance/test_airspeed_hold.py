@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from companion.service.airspeed_hold import AirspeedHold, AirspeedHoldGains
+from companion.core.guidance.airspeed_hold import AirspeedHold, AirspeedHoldGains
 
 V_MIN, V_TRIM, V_MAX, TRIM = 15.0, 25.0, 35.0, 0.6
 
