@@ -1,6 +1,6 @@
 """Emulator cost: CPU seconds per simulated second for N vehicles at default telemetry rates.
 
-Target (issue 5): 20 vehicles in real time on one core, i.e. < 1.0 CPU s per
+Target: 20 vehicles in real time on one core, i.e. < 1.0 CPU s per
 simulated s. The emulator runs in lockstep (as fast as it can), so
 ``time.process_time()`` over the run divided by the simulated time is its cost
 on one core. Telemetry goes out over real UDP (udpout) to a loopback socket

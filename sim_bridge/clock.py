@@ -29,12 +29,45 @@ import enum
 import heapq
 import itertools
 import math
+from dataclasses import dataclass
 
 
 class ClockMode(enum.Enum):
     REAL = "real"
     ACCELERATED = "accelerated"
     LOCKSTEP = "lockstep"
+
+
+WARN_PERIOD_WALL_S = 10.0  # at most one "falling behind" warning per this many wall seconds
+
+
+@dataclass
+class Pace:
+    """How an accelerated clock kept up: wall time given up, and the speed-up achieved."""
+
+    requested_speedup: float
+    slowed_wall_s: float = 0.0  # wall seconds by which simulated time was held back
+    slowdowns: int = 0  # times it fell more than the allowed lag behind
+    wall0_s: float = math.nan
+    sim0_s: float = 0.0
+    _warned_at_s: float = -math.inf
+
+    def start(self, wall_s: float, sim_s: float) -> None:
+        self.wall0_s, self.sim0_s = wall_s, sim_s
+
+    def fell_behind(self, lag_wall_s: float, wall_s: float) -> bool:
+        """Count a slowdown; True when it is time to tell the operator."""
+        self.slowed_wall_s += lag_wall_s
+        self.slowdowns += 1
+        if wall_s - self._warned_at_s >= WARN_PERIOD_WALL_S:
+            self._warned_at_s = wall_s
+            return True
+        return False
+
+    def achieved_speedup(self, wall_s: float, sim_s: float) -> float:
+        """Simulated seconds per wall second since the start (nan before it)."""
+        elapsed = wall_s - self.wall0_s
+        return (sim_s - self.sim0_s) / elapsed if elapsed > 0.0 else math.nan
 
 
 class SimClock:
@@ -51,6 +84,7 @@ class SimClock:
         self._sleepers: list[tuple[float, int, asyncio.Future[None]]] = []
         self._seq = itertools.count()
         self._failure: BaseException | None = None
+        self.pace = Pace(speedup)
 
     def now_s(self) -> float:
         """Current simulated time (s since the emulator started)."""

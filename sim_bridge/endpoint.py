@@ -38,68 +38,35 @@ import asyncio
 import contextlib
 import logging
 import math
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from sim_bridge.autopilot.core import Autopilot, Event, LoiterSpec, Personality
-from sim_bridge.autopilot.params import ParamTable
-from sim_bridge.autopilot.telemetry import DEFAULT_EPOCH_S
-from sim_bridge.autopilot.vehicle import SimVehicle, VehicleStats
 from sim_bridge.clock import ClockMode, SimClock
-from sim_bridge.dynamics.fixed_wing import AircraftState
-from sim_bridge.scenario import Scenario, VehicleSpec, load_scenario
-from sim_bridge.transport import Link, LinkSpec, LinkStats, Peer, Signing, open_link
-from sim_bridge.truth import TruthLog
-from sim_bridge.world.sensor import RangeBearingSensor
+from sim_bridge.config import EmulatorConfig
+from sim_bridge.fleet import EmulatedVehicle, make_vehicle, seed_for
+from sim_bridge.scenario import load_scenario
+from sim_bridge.transport import LinkSpec, Peer, Signing, open_link
+from sim_bridge.truth import (
+    TruthLog,
+    detection_record,
+    event_record,
+    header_record,
+    state_record,
+)
 from sim_bridge.world.target import TargetScript, TargetTruth, make_target
 from sim_bridge.world.wind import GustState, initial_gust, step_gust, wind_ne_m_s
 
+# Names other modules import from here.
+__all__ = ["EmulatedVehicle", "Emulator", "EmulatorConfig", "EmulatorStats"]
+
 log = logging.getLogger(__name__)
 
-
-@dataclass(frozen=True, slots=True)
-class EmulatorConfig:
-    """How to run the emulator (validated; units in the names)."""
-
-    scenario: Scenario | str = "loiter"
-    personality: Personality = "ardupilot"
-    vehicles: int | None = None  # None: the scenario's own count
-    speedup: float = 1.0  # simulated seconds per wall second (real time = 1)
-    lockstep: bool = False  # time moves only with ``await emulator.advance(dt_s)``
-    listen: str | None = "udpin://127.0.0.1:0"
-    connect: str | None = None
-    connect_same_port: bool = False
-    seed: int = 0
-    params: Mapping[str, float] = field(default_factory=dict)  # parameter overrides
-    truth_path: str | None = None
-    truth_rate_hz: float = 10.0
-    physics_rate_hz: float = 50.0
-    epoch_s: float = DEFAULT_EPOCH_S
-    stream_rates_hz: Mapping[int, float] | None = None  # default telemetry rates by msg id
-    legacy_params: bool = False  # ArduPlane before 4.5: LIM_ROLL_CD, no GUIDED_TIMEOUT (3 s)
-    signing_key: bytes | None = None  # 32 bytes: MAVLink 2 signing on every link
-
-    def __post_init__(self) -> None:
-        if self.personality not in ("ardupilot", "px4"):
-            raise ValueError(f"personality must be 'ardupilot' or 'px4', got {self.personality!r}")
-        if not (math.isfinite(self.speedup) and 0.0 < self.speedup <= 1000.0):
-            raise ValueError(f"speedup must be in (0, 1000], got {self.speedup}")
-        if self.vehicles is not None and not 1 <= self.vehicles <= 250:
-            raise ValueError("vehicles must be in 1..250")
-        if self.listen is None and self.connect is None:
-            raise ValueError("need a listen and/or a connect address")
-        for url in (self.listen, self.connect):
-            if url is not None:
-                LinkSpec.parse(url)
-        if not 1.0 <= self.physics_rate_hz <= 1000.0:
-            raise ValueError("physics_rate_hz must be in [1, 1000]")
-        if not 0.0 < self.truth_rate_hz <= self.physics_rate_hz:
-            raise ValueError("truth_rate_hz must be in (0, physics_rate_hz]")
-        if self.signing_key is not None and len(self.signing_key) != 32:
-            raise ValueError("signing_key must be 32 bytes")
+# How far (wall s) an accelerated run may fall behind its schedule before simulated
+# time is slowed instead of being run as a burst to catch up.
+MAX_LAG_WALL_S = 0.25
 
 
 @dataclass(frozen=True, slots=True)
@@ -123,70 +90,6 @@ class EmulatorStats:
     detections: dict[int, int]
 
 
-class EmulatedVehicle:
-    """A test's handle on one vehicle: truth, pilot actions, counters."""
-
-    def __init__(self, sim: SimVehicle, sensor: RangeBearingSensor | None,
-                 now_s: Callable[[], float]) -> None:
-        self.sim = sim
-        self.sensor = sensor
-        self.links: list[Link] = []
-        self._now_s = now_s
-        self.events_logged = 0
-
-    @property
-    def sysid(self) -> int:
-        return self.sim.sysid
-
-    @property
-    def mode_name(self) -> str:
-        return self.sim.mode_name
-
-    @property
-    def armed(self) -> bool:
-        return self.sim.autopilot.armed
-
-    @property
-    def state(self) -> AircraftState:
-        return self.sim.state
-
-    @property
-    def autopilot(self) -> Autopilot:
-        return self.sim.autopilot
-
-    @property
-    def params(self) -> ParamTable:
-        return self.sim.params
-
-    @property
-    def events(self) -> list[Event]:
-        return self.sim.autopilot.events
-
-    @property
-    def stats(self) -> VehicleStats:
-        return self.sim.stats
-
-    def set_mode(self, name: str) -> int:
-        """The pilot flips the mode switch (no MAVLink involved); returns a MAV_RESULT."""
-        return self.sim.set_mode(name, self._now_s())
-
-    def link_stats(self) -> list[LinkStats]:
-        return [link.stats for link in self.links]
-
-
-def _seed_for(seed: int, *keys: int) -> int:
-    return int(np.random.SeedSequence([seed, *keys]).generate_state(1)[0])
-
-
-def _initial_loiter(spec: VehicleSpec) -> LoiterSpec:
-    """A circle the vehicle is already on: centre one radius to the side it turns towards."""
-    direction = -1 if spec.loiter_ccw else 1
-    side = spec.heading_rad + direction * math.pi / 2
-    return LoiterSpec(spec.north_m + spec.loiter_radius_m * math.cos(side),
-                      spec.east_m + spec.loiter_radius_m * math.sin(side),
-                      spec.loiter_radius_m, direction, spec.alt_m)
-
-
 class Emulator:
     """The MAVLink server side: vehicles, links, world and the simulation task."""
 
@@ -206,66 +109,14 @@ class Emulator:
         self._script: TargetScript = make_target(scenario.target.preset,
                                                  **dict(scenario.target.params))
         self._target: TargetTruth = self._script.initial()
-        self._wind_rng = np.random.default_rng(_seed_for(config.seed, 0))
+        self._wind_rng = np.random.default_rng(seed_for(config.seed, 0))
         self._gust: GustState = initial_gust(scenario.wind, self._wind_rng)
         self.vehicles: dict[int, EmulatedVehicle] = {}
         for i, spec in enumerate(scenario.vehicles, start=1):
-            self.vehicles[i] = self._make_vehicle(i, spec)
+            self.vehicles[i] = make_vehicle(i, spec, config, scenario, self.clock.now_s)
         self.truth = TruthLog(None)  # opened by start(), so an unstarted emulator holds no file
         self._task: asyncio.Task[None] | None = None
         self._started = False
-
-    # --- construction -------------------------------------------------------------------------
-
-    def _make_vehicle(self, sysid: int, spec: VehicleSpec) -> EmulatedVehicle:
-        cfg, sc = self.config, self.scenario
-        # Starting on the loiter circle, the aircraft starts in its steady turn too.
-        bank = (math.atan(spec.airspeed_m_s**2 / (9.80665 * spec.loiter_radius_m))
-                * (-1.0 if spec.loiter_ccw else 1.0)) if spec.mode == "LOITER" else 0.0
-        state = AircraftState(0.0, spec.north_m, spec.east_m, spec.alt_m, spec.heading_rad,
-                              spec.airspeed_m_s, bank_rad=bank)
-        overrides: dict[str, float] = {}
-        if cfg.personality == "ardupilot":
-            overrides["WP_LOITER_RAD"] = -spec.loiter_radius_m if spec.loiter_ccw \
-                else spec.loiter_radius_m
-        else:
-            overrides["NAV_LOITER_RAD"] = spec.loiter_radius_m
-        overrides.update(cfg.params)
-        sim = SimVehicle(
-            sysid, cfg.personality, state, origin=sc.origin, epoch_s=cfg.epoch_s, mode=spec.mode,
-            initial_loiter=_initial_loiter(spec) if spec.mode == "LOITER" else None,
-            param_overrides=overrides, sensor_sigma_range_m=sc.sensor.sigma_range_m,
-            sensor_sigma_bearing_rad=sc.sensor.sigma_bearing_rad,
-            sensor_rate_hz=sc.sensor.rate_hz,
-            stream_rates_hz=dict(cfg.stream_rates_hz) if cfg.stream_rates_hz else None,
-            legacy_params=cfg.legacy_params)
-        handle = EmulatedVehicle(sim, None, self.clock.now_s)
-        handle.sensor = self._make_sensor(sim, 0.0)
-        def on_change(name: str, _value: float) -> None:
-            self._on_param(handle, name)
-
-        sim.params.on_change(on_change)
-        return handle
-
-    def _make_sensor(self, sim: SimVehicle, t0_s: float) -> RangeBearingSensor | None:
-        rate = sim.params["SIM_TGT_RATE"]
-        if rate <= 0.0:
-            return None
-        sc = self.scenario.sensor
-        return RangeBearingSensor(
-            sigma_range_m=sim.params["SIM_TGT_RNG_SD"],
-            sigma_bearing_rad=sim.params["SIM_TGT_BRG_SD"], rate_hz=rate,
-            max_range_m=sc.max_range_m, dropout_probability=sc.dropout_probability,
-            seed=_seed_for(self.config.seed, sim.sysid), t0_s=t0_s, sensor_id=sim.sysid)
-
-    def _on_param(self, handle: EmulatedVehicle, name: str) -> None:
-        if not name.startswith("SIM_TGT_"):
-            return
-        old = handle.sensor
-        new = self._make_sensor(handle.sim, self.clock.now_s())
-        if old is not None and new is not None:
-            new.rng = old.rng  # one noise stream per sensor for the whole run
-        handle.sensor = new
 
     # --- lifecycle ----------------------------------------------------------------------------
 
@@ -282,14 +133,8 @@ class Emulator:
         self._started = True
         cfg = self.config
         self.truth = TruthLog(cfg.truth_path)
-        self.truth.write({
-            "kind": "header", "t_s": 0.0, "format": 1, "scenario": self.scenario.name,
-            "personality": cfg.personality, "epoch_s": cfg.epoch_s,
-            "origin": {"lat_deg": self.scenario.origin.lat_deg,
-                       "lon_deg": self.scenario.origin.lon_deg,
-                       "alt_m": self.scenario.origin.alt_m},
-            "vehicles": len(self.vehicles), "target_id": self.scenario.target.target_id,
-        })
+        self.truth.write(header_record(self.scenario, cfg.personality, cfg.epoch_s,
+                                       len(self.vehicles)))
         self._write_state()
         try:
             for sysid, handle in self.vehicles.items():
@@ -393,25 +238,9 @@ class Emulator:
         self._ticks += 1
         t1 = self._ticks * dt
         self.clock.advance_to(max(t1, self.clock.now_s()))
-        down_target = 0.0  # the ground target is on the origin's level
         for handle in self.vehicles.values():
             out = handle.sim.due(t1)
-            sensor = handle.sensor
-            if sensor is not None:
-                st = handle.sim.state
-                det = sensor.measure(t1, st.north_m, st.east_m, self._target)
-                if det is not None:
-                    out.append(handle.sim.detection_message(
-                        det, down_target + st.alt_m, self.scenario.sensor.sigma_down_m,
-                        self.scenario.target.target_id))
-                    if self.truth.enabled:
-                        self.truth.write({
-                            "kind": "detection", "t_s": t1, "sysid": handle.sysid,
-                            "range_m": det.range_m, "bearing_rad": det.bearing_rad,
-                            "sigma_range_m": det.sigma_range_m,
-                            "sigma_bearing_rad": det.sigma_bearing_rad,
-                            "observer_north_m": det.observer_north_m,
-                            "observer_east_m": det.observer_east_m})
+            out.extend(self._detections(handle, t1))
             if out:
                 for link in handle.links:
                     link.broadcast(out)
@@ -419,36 +248,34 @@ class Emulator:
         if self._ticks % self._truth_every == 0:
             self._write_state()
 
+    def _detections(self, handle: EmulatedVehicle, t_s: float) -> list[Any]:
+        """The TARGET_RELATIVE the vehicle's sensor sends at ``t_s`` (none, or one)."""
+        sensor = handle.sensor
+        if sensor is None:
+            return []
+        st = handle.sim.state
+        det = sensor.measure(t_s, st.north_m, st.east_m, self._target)
+        if det is None:
+            return []
+        down_target = 0.0  # the ground target is on the origin's level
+        msg = handle.sim.detection_message(det, down_target + st.alt_m,
+                                           self.scenario.sensor.sigma_down_m,
+                                           self.scenario.target.target_id)
+        if self.truth.enabled:
+            self.truth.write(detection_record(t_s, handle.sysid, det))
+        return [msg]
+
     def _log_events(self, handle: EmulatedVehicle) -> None:
         events = handle.sim.autopilot.events
         while handle.events_logged < len(events):
-            ev = events[handle.events_logged]
+            event = events[handle.events_logged]
             handle.events_logged += 1
-            self.truth.write({"kind": "event", "t_s": ev.t_s, "sysid": handle.sysid,
-                              "event": ev.kind, "detail": ev.detail})
+            self.truth.write(event_record(handle.sysid, event))
 
     def _write_state(self) -> None:
-        if not self.truth.enabled:
-            return
-        tgt = self._target
-        vehicles = []
-        for handle in self.vehicles.values():
-            s = handle.sim.state
-            lat, lon, alt = handle.sim.telemetry.geodetic(s)
-            vehicles.append({
-                "sysid": handle.sysid, "north_m": s.north_m, "east_m": s.east_m,
-                "alt_m": s.alt_m, "lat_deg": lat, "lon_deg": lon, "alt_amsl_m": alt,
-                "heading_rad": s.heading_rad, "course_rad": s.course_rad,
-                "airspeed_m_s": s.airspeed_m_s, "groundspeed_m_s": s.groundspeed_m_s,
-                "roll_rad": s.bank_rad, "pitch_rad": handle.sim.telemetry.pitch_rad(s),
-                "climb_rate_m_s": s.climb_rate_m_s, "mode": handle.mode_name,
-                "armed": handle.armed})
-        self.truth.write({
-            "kind": "state", "t_s": self._ticks * self._dt_s,
-            "target": {"north_m": tgt.north_m, "east_m": tgt.east_m,
-                       "heading_rad": tgt.heading_rad, "speed_m_s": tgt.speed_m_s,
-                       "turn_rate_rad_s": tgt.turn_rate_rad_s},
-            "vehicles": vehicles})
+        if self.truth.enabled:
+            self.truth.write(state_record(self._ticks * self._dt_s, self._target,
+                                          self.vehicles.values()))
 
     def _step_event(self, t_limit_s: float) -> bool:
         """Advance to the next event (physics tick or sleeper deadline) not after ``t_limit_s``."""
@@ -476,15 +303,28 @@ class Emulator:
         speedup = self.clock.speedup
         wall0 = loop.time()
         sim0 = self.clock.now_s()
+        self.clock.pace.start(wall0, sim0)
         while True:
             t_phys = (self._ticks + 1) * self._dt_s
             t_event = min(t_phys, self.clock.next_deadline_s())
-            delay = wall0 + (t_event - sim0) / speedup - loop.time()
+            now = loop.time()
+            delay = wall0 + (t_event - sim0) / speedup - now
             if delay > 0:
                 await asyncio.sleep(delay)
-            elif delay < -0.25:
-                # Overloaded: let simulated time fall behind rather than run a burst.
-                wall0 -= delay
+            else:
+                if delay < -MAX_LAG_WALL_S:
+                    # Overloaded: simulated time slows down rather than run a burst.
+                    wall0 -= delay
+                    if self.clock.pace.fell_behind(-delay, now):
+                        log.warning(
+                            "event=clock_behind speedup=%.1f achieved=%.2f slowed_wall_s=%.1f "
+                            "(the process cannot keep up; simulated time slows down)",
+                            speedup, self.clock.pace.achieved_speedup(now, self.clock.now_s()),
+                            self.clock.pace.slowed_wall_s)
+                # Behind schedule there is no wall sleep between events: let what the
+                # last one woke run first (sleepers, their sends, the replies to them),
+                # as lockstep does, so the order of events does not depend on the load.
+                await asyncio.sleep(0)
             self._step_event(t_event)
             await asyncio.sleep(0)
 

@@ -12,6 +12,9 @@ fallback after an attitude-target timeout, and PX4 Hold: a capture phase
 ``L1 = zeta * period * V / pi`` (Park, Deyst & How 2004; ArduPilot
 ``AP_L1_Control.cpp``). The emulator keeps it separate from companion's own
 L1/RPG implementation: ``sim_bridge`` never imports ``companion``.
+
+:class:`LoiterSpec` is the circle an autopilot mode flies (centre, radius,
+direction, altitude above home).
 """
 
 from __future__ import annotations
@@ -20,9 +23,26 @@ import math
 from dataclasses import dataclass
 
 from sim_bridge.angles import wrap_angle
+from sim_bridge.dynamics.fixed_wing import GRAVITY_M_S2
 
-GRAVITY_M_S2 = 9.80665
 _NU_INDECISION_RAD = 0.9 * math.pi
+
+
+@dataclass(frozen=True, slots=True)
+class LoiterSpec:
+    """A loiter circle: centre (NED), radius, direction (+1 CW, -1 CCW), altitude above home."""
+
+    centre_north_m: float
+    centre_east_m: float
+    radius_m: float
+    direction: int
+    alt_m: float
+
+    def __post_init__(self) -> None:
+        if self.direction not in (1, -1):
+            raise ValueError("direction must be +1 (CW) or -1 (CCW)")
+        if not (math.isfinite(self.radius_m) and self.radius_m > 0.0):
+            raise ValueError(f"radius_m must be > 0, got {self.radius_m}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -55,45 +75,19 @@ def l1_loiter(
     if direction not in (1, -1):
         raise ValueError(f"direction must be +1 or -1, got {direction}")
     radius_m = abs(radius_m)
-    omega = 2.0 * math.pi / period_s
-    kx = omega * omega
-    kv = 2.0 * damping * omega
-    k_l1 = 4.0 * damping * damping
     gs_n, gs_e = vel_north_m_s, vel_east_m_s
-    ground_speed = max(math.hypot(gs_n, gs_e), 1.0)
-    l1_dist = damping * period_s * ground_speed / math.pi
-
     a_n, a_e = north_m - centre_north_m, east_m - centre_east_m
     dist = math.hypot(a_n, a_e)
-    if dist > 0.1:
-        u_n, u_e = a_n / dist, a_e / dist
-    elif math.hypot(gs_n, gs_e) < 0.1:
-        u_n, u_e = math.cos(heading_rad), math.sin(heading_rad)
-    else:
-        gsl = math.hypot(gs_n, gs_e)
-        u_n, u_e = gs_n / gsl, gs_e / gsl
-
+    u_n, u_e = _radial_unit(a_n, a_e, dist, gs_n, gs_e, heading_rad)
     xtrack_vel_cap = u_n * gs_e - u_e * gs_n  # across the radial line
     ltrack_vel_cap = -(gs_n * u_n + gs_e * u_e)  # radially inbound
-    nu = math.atan2(xtrack_vel_cap, ltrack_vel_cap)
-    # _prevent_indecision: flying away from the centre, do not flip the turn direction.
     bearing_to_centre = math.atan2(-u_e, -u_n)
-    if (abs(nu) > _NU_INDECISION_RAD and abs(last_nu_rad) > _NU_INDECISION_RAD
-            and abs(wrap_angle(bearing_to_centre - heading_rad)) > math.radians(120.0)
-            and nu * last_nu_rad < 0.0):
-        nu = last_nu_rad
-    nu_used = min(max(nu, -math.pi / 2), math.pi / 2)
-    lat_cap = k_l1 * ground_speed * ground_speed / l1_dist * math.sin(nu_used)
-
-    xtrack_vel_circ = -ltrack_vel_cap
+    nu = _prevent_indecision(math.atan2(xtrack_vel_cap, ltrack_vel_cap), last_nu_rad,
+                             bearing_to_centre, heading_rad)
+    lat_cap = _capture_accel(nu, max(math.hypot(gs_n, gs_e), 1.0), period_s, damping)
     xtrack_err_circ = dist - radius_m
-    lat_pd = xtrack_err_circ * kx + xtrack_vel_circ * kv
-    vel_tangent = xtrack_vel_cap * direction
-    if ltrack_vel_cap < 0.0 and vel_tangent < 0.0:
-        lat_pd = max(lat_pd, 0.0)
-    lat_ctr = vel_tangent * vel_tangent / max(0.5 * radius_m, radius_m + xtrack_err_circ, 1e-3)
-    lat_circ = direction * (lat_pd + lat_ctr)
-
+    lat_circ = _circle_accel(xtrack_err_circ, xtrack_vel_cap, ltrack_vel_cap, radius_m,
+                             direction, period_s, damping)
     if xtrack_err_circ > 0.0 and direction * lat_cap < direction * lat_circ:
         lat, circling = lat_cap, False
     else:
@@ -106,6 +100,57 @@ def l1_loiter(
         distance_to_centre_m=dist,
         circling=circling,
     )
+
+
+def _radial_unit(a_n: float, a_e: float, dist: float, gs_n: float, gs_e: float,
+                 heading_rad: float) -> tuple[float, float]:
+    """Unit vector from the centre out to the aircraft.
+
+    At the centre itself there is no radial line: the ground velocity stands in
+    for it, and the heading when there is no ground velocity either.
+    """
+    if dist > 0.1:
+        return a_n / dist, a_e / dist
+    if math.hypot(gs_n, gs_e) < 0.1:
+        return math.cos(heading_rad), math.sin(heading_rad)
+    gsl = math.hypot(gs_n, gs_e)
+    return gs_n / gsl, gs_e / gsl
+
+
+def _prevent_indecision(nu_rad: float, last_nu_rad: float, bearing_to_centre_rad: float,
+                        heading_rad: float) -> float:
+    """ArduPilot's ``_prevent_indecision``: flying away from the centre, with the capture
+    angle near +-180 deg, keep the last turn direction instead of flipping it."""
+    if (abs(nu_rad) > _NU_INDECISION_RAD and abs(last_nu_rad) > _NU_INDECISION_RAD
+            and abs(wrap_angle(bearing_to_centre_rad - heading_rad)) > math.radians(120.0)
+            and nu_rad * last_nu_rad < 0.0):
+        return last_nu_rad
+    return nu_rad
+
+
+def _capture_accel(nu_rad: float, ground_speed_m_s: float, period_s: float,
+                   damping: float) -> float:
+    """The capture phase: the L1 law towards the centre, ``K_L1 = 4 zeta^2``."""
+    k_l1 = 4.0 * damping * damping
+    l1_dist = damping * period_s * ground_speed_m_s / math.pi
+    nu_used = min(max(nu_rad, -math.pi / 2), math.pi / 2)
+    return k_l1 * ground_speed_m_s * ground_speed_m_s / l1_dist * math.sin(nu_used)
+
+
+def _circle_accel(xtrack_err_m: float, xtrack_vel_cap_m_s: float, ltrack_vel_cap_m_s: float,
+                  radius_m: float, direction: int, period_s: float, damping: float) -> float:
+    """The circle phase: PD on radial error and radial speed plus the centripetal term."""
+    omega = 2.0 * math.pi / period_s
+    kx = omega * omega
+    kv = 2.0 * damping * omega
+    xtrack_vel_circ = -ltrack_vel_cap_m_s
+    lat_pd = xtrack_err_m * kx + xtrack_vel_circ * kv
+    vel_tangent = xtrack_vel_cap_m_s * direction
+    if ltrack_vel_cap_m_s < 0.0 and vel_tangent < 0.0:
+        # Flying the wrong way round: keep the PD term from turning further the wrong way.
+        lat_pd = max(lat_pd, 0.0)
+    lat_ctr = vel_tangent * vel_tangent / max(0.5 * radius_m, radius_m + xtrack_err_m, 1e-3)
+    return direction * (lat_pd + lat_ctr)
 
 
 def heading_hold_accel(course_rad: float, desired_course_rad: float, speed_m_s: float,

@@ -12,13 +12,31 @@ LOITER 3, MISSION 4, RTL 5, LAND 6), ACRO 5, OFFBOARD 6, STABILIZED 7.
 
 Mode names are pymavlink's (``mavutil.mode_mapping_apm`` and ``px4_map``), so
 ``mavutil.mode_string_v10(heartbeat)`` names the mode the emulator flies.
+
+Each firmware's :class:`ModeTable` also says what each flyable mode flies (its
+:class:`ControlLaw`, one controller of :mod:`sim_bridge.autopilot.core` each);
+the modes not flown (VTOL, autotune, takeoff, ...) are refused.
 """
 
 from __future__ import annotations
 
+import enum
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 from tracking_dialect import mavlink
+
+
+class ControlLaw(enum.Enum):
+    """What a flight mode flies: one controller of the autopilot core each."""
+
+    HOLD = "hold"  # the loiter circle where the mode was entered (or a repositioned one)
+    RETURN = "return"  # the loiter circle over home at the return altitude
+    GUIDED = "guided"  # ArduPlane GUIDED: attitude targets over heading hold / guided loiter
+    OFFBOARD = "offboard"  # PX4 OFFBOARD: the attitude or body-rate set-point
+    CIRCLE = "circle"  # a fixed bank of a third of the roll limit (ArduPlane CIRCLE)
+    COURSE_HOLD = "course_hold"  # the course at entry, sticks centred (PX4 POSCTL)
+    WINGS_LEVEL = "wings_level"  # sticks centred: wings level, altitude and airspeed held
 
 ARDUPLANE_MODES: dict[str, int] = {
     "MANUAL": 0,
@@ -48,11 +66,14 @@ ARDUPLANE_MODES: dict[str, int] = {
 }
 ARDUPLANE_MODE_NAMES: dict[int, str] = {v: k for k, v in ARDUPLANE_MODES.items()}
 
-# Modes the emulated plane can fly; the rest (VTOL, autotune, takeoff, ...) are refused.
-ARDUPLANE_FLYABLE = frozenset(
-    {"MANUAL", "CIRCLE", "STABILIZE", "TRAINING", "ACRO", "FBWA", "FBWB", "CRUISE", "AUTO",
-     "RTL", "LOITER", "GUIDED"}
-)
+_LAW = ControlLaw
+# The modes the emulated plane can fly. AUTO has no mission on board: it flies the RTL loiter.
+ARDUPLANE_LAWS: dict[str, ControlLaw] = {
+    "MANUAL": _LAW.WINGS_LEVEL, "CIRCLE": _LAW.CIRCLE, "STABILIZE": _LAW.WINGS_LEVEL,
+    "TRAINING": _LAW.WINGS_LEVEL, "ACRO": _LAW.WINGS_LEVEL, "FBWA": _LAW.WINGS_LEVEL,
+    "FBWB": _LAW.WINGS_LEVEL, "CRUISE": _LAW.WINGS_LEVEL, "AUTO": _LAW.RETURN,
+    "RTL": _LAW.RETURN, "LOITER": _LAW.HOLD, "GUIDED": _LAW.GUIDED,
+}
 _ARDUPLANE_MANUAL = frozenset({"MANUAL", "TRAINING", "ACRO"})
 _ARDUPLANE_NAV = frozenset(
     {"AUTO", "RTL", "LOITER", "THERMAL", "AVOID_ADSB", "GUIDED", "CIRCLE", "TAKEOFF", "QRTL",
@@ -87,10 +108,13 @@ PX4_MODES: dict[str, tuple[int, int]] = {
     "STABILIZED": (PX4_MAIN_STABILIZED, 0),
 }
 PX4_MODE_NAMES: dict[tuple[int, int], str] = {v: k for k, v in PX4_MODES.items()}
-PX4_FLYABLE = frozenset(
-    {"MANUAL", "ALTCTL", "POSCTL", "LOITER", "MISSION", "RTL", "LAND", "ACRO", "OFFBOARD",
-     "STABILIZED"}
-)
+# LAND is emulated as a loiter over home. MISSION is refused at the switch (no mission on
+# board); a vehicle started in it holds wings level.
+PX4_LAWS: dict[str, ControlLaw] = {
+    "MANUAL": _LAW.WINGS_LEVEL, "ALTCTL": _LAW.WINGS_LEVEL, "POSCTL": _LAW.COURSE_HOLD,
+    "LOITER": _LAW.HOLD, "MISSION": _LAW.WINGS_LEVEL, "RTL": _LAW.RETURN, "LAND": _LAW.RETURN,
+    "ACRO": _LAW.WINGS_LEVEL, "OFFBOARD": _LAW.OFFBOARD, "STABILIZED": _LAW.WINGS_LEVEL,
+}
 _PX4_MANUAL = frozenset({"MANUAL", "ACRO", "STABILIZED", "ALTCTL", "POSCTL"})
 
 F_CUSTOM = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
@@ -140,6 +164,16 @@ def arduplane_heartbeat(mode: str, armed: bool) -> HeartbeatFields:
     )
 
 
+def arduplane_mode_from_command(custom: int, _sub: int) -> str | None:
+    """ArduPlane mode name for DO_SET_MODE's param2 (Plane has no sub-modes)."""
+    return ARDUPLANE_MODE_NAMES.get(custom)
+
+
+def arduplane_decode_custom_mode(custom_mode: int) -> tuple[int, int]:
+    """(mode number, sub-mode) of a SET_MODE custom_mode: Plane's is the mode number itself."""
+    return custom_mode, 0
+
+
 def px4_custom_mode(mode: str) -> int:
     main, sub = PX4_MODES[mode]
     return (main << 16) | (sub << 24)
@@ -178,3 +212,30 @@ def px4_mode_from_command(main: int, sub: int) -> str | None:
     if main != PX4_MAIN_AUTO:
         sub = 0
     return PX4_MODE_NAMES.get((main, sub))
+
+
+@dataclass(frozen=True, slots=True)
+class ModeTable:
+    """One firmware's flight modes: names, what each flies, and their MAVLink encoding."""
+
+    known: frozenset[str]  # every mode the firmware has (others are UNSUPPORTED)
+    laws: Mapping[str, ControlLaw]  # the modes the emulator flies (the rest are FAILED)
+    unavailable: frozenset[str]  # flyable, but the switch is refused (TEMPORARILY_REJECTED)
+    attitude_target_mode: str  # the mode that flies SET_ATTITUDE_TARGET
+    reposition_mode: str  # the mode that flies the point of a DO_REPOSITION
+    heartbeat: Callable[[str, bool], HeartbeatFields]  # (mode, armed)
+    from_command: Callable[[int, int], str | None]  # DO_SET_MODE's (custom, sub) -> name
+    decode_custom_mode: Callable[[int], tuple[int, int]]  # SET_MODE custom_mode -> (custom, sub)
+
+    def has(self, law: ControlLaw) -> bool:
+        return law in self.laws.values()
+
+
+ARDUPLANE_MODE_TABLE = ModeTable(
+    known=frozenset(ARDUPLANE_MODES), laws=ARDUPLANE_LAWS, unavailable=frozenset(),
+    attitude_target_mode="GUIDED", reposition_mode="GUIDED", heartbeat=arduplane_heartbeat,
+    from_command=arduplane_mode_from_command, decode_custom_mode=arduplane_decode_custom_mode)
+PX4_MODE_TABLE = ModeTable(
+    known=frozenset(PX4_MODES), laws=PX4_LAWS, unavailable=frozenset({"MISSION"}),
+    attitude_target_mode="OFFBOARD", reposition_mode="LOITER", heartbeat=px4_heartbeat,
+    from_command=px4_mode_from_command, decode_custom_mode=px4_decode_custom_mode)

@@ -8,6 +8,10 @@ wind (``SIM_*``, as ArduPilot SITL names its simulation parameters).
 :func:`arduplane_legacy_params` is the table of builds before 4.5 (``LIM_ROLL_CD``
 and friends, no ``GUIDED_TIMEOUT``).
 
+:class:`ParamNames` says where each table keeps the quantities the autopilot
+flies by (``ARDUPLANE_NAMES``, ``ARDUPLANE_LEGACY_NAMES``, ``PX4_NAMES``), and
+:class:`FlightParams` reads them in SI units and radians.
+
 Wire encoding of ``param_value`` (a float field): ArduPilot casts the value to
 float (``MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST``); PX4 copies the integer
 bytes into the float (``..._PARAM_ENCODE_BYTEWISE``). :func:`encode_value` and
@@ -19,8 +23,9 @@ from __future__ import annotations
 import math
 import struct
 from collections.abc import Callable, Iterator, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
+from sim_bridge.autopilot.attitude import AttitudeLimits
 from tracking_dialect import mavlink
 
 REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
@@ -53,6 +58,11 @@ class ParamDef:
             raise ValueError(f"parameter name {self.name!r} must be 1..16 chars")
         if not self.min_value <= self.default <= self.max_value:
             raise ValueError(f"{self.name}: default {self.default} outside range")
+
+
+# A table's definitions from (sysid, cruise_airspeed_m_s, sensor_sigma_range_m,
+# sensor_sigma_bearing_rad, sensor_rate_hz).
+ParamDefs = Callable[[int, float, float, float, float], list[ParamDef]]
 
 
 def encode_value(value: float, param_type: int, bytewise: bool) -> float:
@@ -240,3 +250,113 @@ def px4_params(
         ParamDef("FW_L1_DAMPING", REAL32, 0.75, 0.6, 0.9, "L1 damping"),
         *_sim_params(sensor_sigma_range_m, sensor_sigma_bearing_rad, sensor_rate_hz),
     ]
+
+
+@dataclass(frozen=True, slots=True)
+class Scaled:
+    """A parameter read in the unit of the quantity it sets: ``table[name] / per_unit``."""
+
+    name: str
+    per_unit: float = 1.0  # table units per quantity unit: 100 for centidegrees as degrees
+
+    def read(self, params: ParamTable) -> float:
+        return params[self.name] / self.per_unit
+
+
+@dataclass(frozen=True, slots=True)
+class ParamNames:
+    """Where one parameter table keeps the quantities the autopilot flies by."""
+
+    roll_limit_deg: Scaled
+    pitch_min_deg: Scaled
+    pitch_max_deg: Scaled
+    cruise_airspeed_m_s: Scaled
+    airspeed_min_m_s: Scaled
+    airspeed_max_m_s: Scaled
+    trim_throttle: Scaled  # fraction 0..1 of full throttle
+    loiter_radius_m: str
+    loiter_radius_signed: bool  # a negative radius loiters counter-clockwise (ArduPlane)
+    l1_period_s: str
+    l1_damping: str
+
+    def fits(self, params: ParamTable) -> bool:
+        """Whether ``params`` has every parameter named here."""
+        scaled = (self.roll_limit_deg, self.pitch_min_deg, self.pitch_max_deg,
+                  self.cruise_airspeed_m_s, self.airspeed_min_m_s, self.airspeed_max_m_s,
+                  self.trim_throttle)
+        names = [s.name for s in scaled] + [self.loiter_radius_m, self.l1_period_s,
+                                            self.l1_damping]
+        return all(name in params for name in names)
+
+    def loiter_radius_value(self, radius_m: float, ccw: bool) -> float:
+        """The loiter radius parameter's value for a circle (CW only where it is unsigned)."""
+        return -radius_m if ccw and self.loiter_radius_signed else radius_m
+
+
+ARDUPLANE_NAMES = ParamNames(
+    roll_limit_deg=Scaled("ROLL_LIMIT_DEG"), pitch_min_deg=Scaled("PTCH_LIM_MIN_DEG"),
+    pitch_max_deg=Scaled("PTCH_LIM_MAX_DEG"), cruise_airspeed_m_s=Scaled("AIRSPEED_CRUISE"),
+    airspeed_min_m_s=Scaled("AIRSPEED_MIN"), airspeed_max_m_s=Scaled("AIRSPEED_MAX"),
+    trim_throttle=Scaled("TRIM_THROTTLE", 100.0), loiter_radius_m="WP_LOITER_RAD",
+    loiter_radius_signed=True, l1_period_s="NAVL1_PERIOD", l1_damping="NAVL1_DAMPING")
+ARDUPLANE_LEGACY_NAMES = replace(
+    ARDUPLANE_NAMES, roll_limit_deg=Scaled("LIM_ROLL_CD", 100.0),
+    pitch_min_deg=Scaled("LIM_PITCH_MIN", 100.0), pitch_max_deg=Scaled("LIM_PITCH_MAX", 100.0),
+    cruise_airspeed_m_s=Scaled("TRIM_ARSPD_CM", 100.0), airspeed_min_m_s=Scaled("ARSPD_FBW_MIN"),
+    airspeed_max_m_s=Scaled("ARSPD_FBW_MAX"))
+PX4_NAMES = ParamNames(
+    roll_limit_deg=Scaled("FW_R_LIM"), pitch_min_deg=Scaled("FW_P_LIM_MIN"),
+    pitch_max_deg=Scaled("FW_P_LIM_MAX"), cruise_airspeed_m_s=Scaled("FW_AIRSPD_TRIM"),
+    airspeed_min_m_s=Scaled("FW_AIRSPD_MIN"), airspeed_max_m_s=Scaled("FW_AIRSPD_MAX"),
+    trim_throttle=Scaled("FW_THR_TRIM"), loiter_radius_m="NAV_LOITER_RAD",
+    loiter_radius_signed=False, l1_period_s="FW_L1_PERIOD", l1_damping="FW_L1_DAMPING")
+
+
+class FlightParams:
+    """What a parameter table sets, in the autopilot's units (SI, radians), read live.
+
+    PARAM_SET changes parameters in flight, so nothing here is cached.
+    """
+
+    def __init__(self, params: ParamTable, names: ParamNames) -> None:
+        self._params = params
+        self._names = names
+
+    @property
+    def roll_limit_rad(self) -> float:
+        return math.radians(self._names.roll_limit_deg.read(self._params))
+
+    def pitch_limits_rad(self) -> tuple[float, float]:
+        return (math.radians(self._names.pitch_min_deg.read(self._params)),
+                math.radians(self._names.pitch_max_deg.read(self._params)))
+
+    def attitude_limits(self) -> AttitudeLimits:
+        return AttitudeLimits(self.roll_limit_rad, *self.pitch_limits_rad())
+
+    @property
+    def cruise_airspeed_m_s(self) -> float:
+        return self._names.cruise_airspeed_m_s.read(self._params)
+
+    def airspeed_range_m_s(self) -> tuple[float, float]:
+        return (self._names.airspeed_min_m_s.read(self._params),
+                self._names.airspeed_max_m_s.read(self._params))
+
+    def throttle_to_airspeed(self, throttle: float) -> float:
+        """Steady-state airspeed of a throttle (0..1): piecewise linear through trim."""
+        lo, hi = self.airspeed_range_m_s()
+        trim_v = self.cruise_airspeed_m_s
+        trim_t = min(max(self._names.trim_throttle.read(self._params), 0.05), 0.95)
+        if throttle <= trim_t:
+            return lo + (trim_v - lo) * throttle / trim_t
+        return trim_v + (hi - trim_v) * (throttle - trim_t) / (1.0 - trim_t)
+
+    def loiter_circle(self) -> tuple[float, int]:
+        """(radius_m, direction: +1 CW, -1 CCW) of the loiter radius parameter."""
+        radius = self._params[self._names.loiter_radius_m]
+        if not self._names.loiter_radius_signed:
+            return radius, 1
+        return max(abs(radius), 1.0), (-1 if radius < 0 else 1)
+
+    def l1_tuning(self) -> tuple[float, float]:
+        """(period_s, damping) of the L1 loiter."""
+        return self._params[self._names.l1_period_s], self._params[self._names.l1_damping]

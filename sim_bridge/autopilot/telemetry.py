@@ -21,7 +21,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
-from sim_bridge.autopilot.core import Autopilot, euler_to_quaternion
+from sim_bridge.autopilot.core import Autopilot
 from sim_bridge.autopilot.geo import GeoOrigin
 from sim_bridge.dynamics.fixed_wing import AircraftState
 from tracking_dialect import mavlink
@@ -97,9 +97,6 @@ class StreamTable:
         self._streams: dict[int, _Stream] = {}
         for msg_id, hz in self.defaults_hz.items():
             self._streams[msg_id] = _Stream(1.0 / hz if hz > 0 else 0.0, 0.0)
-
-    def supports(self, msg_id: int) -> bool:
-        return msg_id in self.defaults_hz
 
     def set_interval_us(self, msg_id: int, interval_us: float, t_s: float) -> bool:
         """SET_MESSAGE_INTERVAL semantics: -1 stop, 0 default, else microseconds."""
@@ -278,18 +275,8 @@ class TelemetryBuilder:
                 | MSG.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
                 | MSG.MAV_PROTOCOL_CAPABILITY_MISSION_INT
                 | MSG.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT)
-        if self.autopilot.personality == "ardupilot":
-            caps |= MSG.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
-            # ArduPlane 4.6.0 official: major<<24 | minor<<16 | patch<<8 | FIRMWARE_VERSION_TYPE
-            sw = (4 << 24) | (6 << 16) | (0 << 8) | MSG.FIRMWARE_VERSION_TYPE_OFFICIAL
-            vendor, product = 0x1209, 0x5740
-        else:
-            caps |= MSG.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
-            sw = (1 << 24) | (15 << 16) | (0 << 8) | MSG.FIRMWARE_VERSION_TYPE_OFFICIAL
-            vendor, product = 0x26AC, 0x0011
+        ident = self.autopilot.policy.identity
         uid = 0x5349_4D00_0000_0000 | self.sysid
-        return self._enc.autopilot_version_encode(caps, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
-                                                  vendor, product, uid, [0] * 18)
-
-    def euler_q(self, state: AircraftState) -> list[float]:
-        return euler_to_quaternion(state.bank_rad, self.pitch_rad(state), state.heading_rad)
+        return self._enc.autopilot_version_encode(
+            caps | ident.param_encoding, ident.sw_version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
+            ident.vendor_id, ident.product_id, uid, [0] * 18)

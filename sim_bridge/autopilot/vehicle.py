@@ -34,16 +34,11 @@ import math
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from sim_bridge.autopilot.core import Autopilot, LoiterSpec, Personality, float_to_int
+from sim_bridge.autopilot.core import FORCE_ARM_MAGIC, Autopilot, float_to_int
 from sim_bridge.autopilot.geo import GeoOrigin
-from sim_bridge.autopilot.params import (
-    ParamTable,
-    arduplane_legacy_params,
-    arduplane_params,
-    decode_value,
-    encode_value,
-    px4_params,
-)
+from sim_bridge.autopilot.l1 import LoiterSpec
+from sim_bridge.autopilot.params import ParamTable, decode_value, encode_value
+from sim_bridge.autopilot.personality import Personality, personality_policy
 from sim_bridge.autopilot.telemetry import (
     DATA_STREAM_GROUPS,
     DEFAULT_EPOCH_S,
@@ -100,14 +95,12 @@ class SimVehicle:
             raise ValueError(f"sysid {sysid} outside 1..250")
         self.sysid = sysid
         self.personality: Personality = personality
+        self.policy = personality_policy(personality)
         self.airframe = airframe or AirframeParams(bank_limit_rad=math.radians(65.0))
         self.origin = origin or GeoOrigin()
-        if personality == "px4":
-            table = px4_params
-        else:
-            table = arduplane_legacy_params if legacy_params else arduplane_params
-        defs = table(sysid, state.airspeed_m_s, sensor_sigma_range_m, sensor_sigma_bearing_rad,
-                     sensor_rate_hz)
+        defs = self.policy.generation(legacy_params).defs(
+            sysid, state.airspeed_m_s, sensor_sigma_range_m, sensor_sigma_bearing_rad,
+            sensor_rate_hz)
         self.params = ParamTable(defs, param_overrides)
         self.state = state
         self.autopilot = Autopilot(personality, sysid, self.params, state, mode=mode,
@@ -118,7 +111,7 @@ class SimVehicle:
         self._cam = mavlink.MAVLink(None, sysid, SENSOR_COMPID)
         self._cam_next_hb_s = 0.0
         self.stats = VehicleStats()
-        self._bytewise = personality == "px4"
+        self._bytewise = self.policy.bytewise_params
 
     # --- pilot and truth ----------------------------------------------------------------------
 
@@ -213,14 +206,10 @@ class SimVehicle:
         return []
 
     def _on_set_mode(self, msg: Any, t_s: float) -> list[Outgoing]:
-        custom = int(msg.custom_mode)
-        main = custom if self.personality == "ardupilot" else (custom >> 16) & 0xFF
-        sub = (msg.custom_mode >> 24) & 0xFF
-        result = self.autopilot.do_set_mode(msg.base_mode, main, sub, t_s, self.state)
+        custom, sub = self.policy.modes.decode_custom_mode(int(msg.custom_mode))
+        result = self.autopilot.do_set_mode(msg.base_mode, custom, sub, t_s, self.state)
         # ArduPilot acknowledges SET_MODE with the message id; PX4 with MAV_CMD_DO_SET_MODE.
-        cmd = mavlink.MAVLINK_MSG_ID_SET_MODE if self.personality == "ardupilot" \
-            else mavlink.MAV_CMD_DO_SET_MODE
-        return [self._ack(cmd, result, msg)]
+        return [self._ack(self.policy.set_mode_ack_command, result, msg)]
 
     def _on_command(self, msg: Any, t_s: float) -> list[Outgoing]:
         self.stats.commands += 1
@@ -240,7 +229,7 @@ class SimVehicle:
                  t_s: float) -> tuple[int, list[Outgoing]]:
         ap, st, C = self.autopilot, self.state, mavlink
         if cmd == C.MAV_CMD_COMPONENT_ARM_DISARM:
-            return ap.arm(p[0] >= 0.5, p[1] == 21196.0, t_s, st), []
+            return ap.arm(p[0] >= 0.5, p[1] == FORCE_ARM_MAGIC, t_s, st), []
         if cmd == C.MAV_CMD_DO_SET_MODE:
             return ap.do_set_mode(p[0], p[1], p[2], t_s, st), []
         if cmd == C.MAV_CMD_NAV_RETURN_TO_LAUNCH:
@@ -255,8 +244,7 @@ class SimVehicle:
             msg_id = float_to_int(p[0])
             if self.telemetry.can_build(msg_id):
                 return C.MAV_RESULT_ACCEPTED, self._now(msg_id, t_s)
-            return (C.MAV_RESULT_FAILED if self.personality == "ardupilot"
-                    else C.MAV_RESULT_UNSUPPORTED), []
+            return self.policy.unknown_message, []
         if cmd == C.MAV_CMD_SET_MESSAGE_INTERVAL:
             msg_id = float_to_int(p[0])
             ok = self.streams.set_interval_us(msg_id, p[1], t_s)
@@ -304,7 +292,7 @@ class SimVehicle:
         return [(AUTOPILOT_COMPID, self.telemetry.build(msg_id, self.state, t_s))]
 
     def _on_request_data_stream(self, msg: Any, t_s: float) -> list[Outgoing]:
-        if self.personality != "ardupilot":
+        if not self.policy.data_stream_requests:
             return []  # PX4 ignores the deprecated stream requests
         ids = DATA_STREAM_GROUPS.get(int(msg.req_stream_id), ())
         rate = float(msg.req_message_rate) if msg.start_stop else 0.0

@@ -109,47 +109,21 @@ def step(
     """
     if dt_s <= 0.0:
         raise ValueError(f"dt_s must be > 0, got {dt_s}")
-    bank_cmd = min(max(controls.bank_rad, -params.bank_limit_rad), params.bank_limit_rad)
-    if not math.isfinite(bank_cmd):
-        bank_cmd = state.bank_rad
-    roll_rate = (bank_cmd - state.bank_rad) / params.bank_time_constant_s
-    roll_rate = min(max(roll_rate, -params.roll_rate_limit_rad_s), params.roll_rate_limit_rad_s)
-    bank = state.bank_rad + roll_rate * dt_s
-    # Never overshoot the command through the discrete step.
-    if (bank - bank_cmd) * (state.bank_rad - bank_cmd) < 0.0:
-        bank = bank_cmd
-    bank = min(max(bank, -params.bank_limit_rad), params.bank_limit_rad)
-
-    va_cmd = min(max(controls.airspeed_m_s, params.airspeed_min_m_s), params.airspeed_max_m_s)
-    if not math.isfinite(va_cmd):
-        va_cmd = state.airspeed_m_s
-    alpha_v = 1.0 - math.exp(-dt_s / params.airspeed_time_constant_s)
-    va = state.airspeed_m_s + alpha_v * (va_cmd - state.airspeed_m_s)
-
-    alt_cmd = controls.alt_m if math.isfinite(controls.alt_m) else state.alt_m
-    climb = (alt_cmd - state.alt_m) / params.altitude_time_constant_s
-    climb = min(max(climb, -params.climb_rate_limit_m_s), params.climb_rate_limit_m_s)
-    alt = state.alt_m + climb * dt_s
-
-    # Exact integration of a constant-rate turn over the step at the mean airspeed.
+    bank = _bank_after(state.bank_rad, controls.bank_rad, dt_s, params)
+    va = _airspeed_after(state.airspeed_m_s, controls.airspeed_m_s, dt_s, params)
+    climb = _climb_rate(state.alt_m, controls.alt_m, params)
+    # The turn over the step at the mean airspeed and mean bank.
     va_mid = 0.5 * (va + state.airspeed_m_s)
     omega = GRAVITY_M_S2 * math.tan(0.5 * (bank + state.bank_rad)) / max(va_mid, 1.0)
-    psi0 = state.heading_rad
-    psi1 = psi0 + omega * dt_s
-    if abs(omega * dt_s) > 1e-9:
-        dn_air = va_mid / omega * (math.sin(psi1) - math.sin(psi0))
-        de_air = va_mid / omega * (math.cos(psi0) - math.cos(psi1))
-    else:
-        dn_air = va_mid * dt_s * math.cos(psi0)
-        de_air = va_mid * dt_s * math.sin(psi0)
+    dn_air, de_air = _arc_displacement(va_mid, omega, state.heading_rad, dt_s)
     wn, we = wind_ne_m_s
     return replace(
         state,
         t_s=state.t_s + dt_s,
         north_m=state.north_m + dn_air + wn * dt_s,
         east_m=state.east_m + de_air + we * dt_s,
-        alt_m=alt,
-        heading_rad=wrap_angle(psi1),
+        alt_m=state.alt_m + climb * dt_s,
+        heading_rad=wrap_angle(state.heading_rad + omega * dt_s),
         airspeed_m_s=va,
         bank_rad=bank,
         climb_rate_m_s=climb,
@@ -157,3 +131,47 @@ def step(
         wind_north_m_s=wn,
         wind_east_m_s=we,
     )
+
+
+def _bank_after(bank_rad: float, bank_cmd_rad: float, dt_s: float,
+                params: AirframeParams) -> float:
+    """Bank after the rate-limited first-order lag towards the clamped command."""
+    bank_cmd = min(max(bank_cmd_rad, -params.bank_limit_rad), params.bank_limit_rad)
+    if not math.isfinite(bank_cmd):
+        bank_cmd = bank_rad
+    roll_rate = (bank_cmd - bank_rad) / params.bank_time_constant_s
+    roll_rate = min(max(roll_rate, -params.roll_rate_limit_rad_s), params.roll_rate_limit_rad_s)
+    bank = bank_rad + roll_rate * dt_s
+    # Never overshoot the command through the discrete step.
+    if (bank - bank_cmd) * (bank_rad - bank_cmd) < 0.0:
+        bank = bank_cmd
+    return min(max(bank, -params.bank_limit_rad), params.bank_limit_rad)
+
+
+def _airspeed_after(airspeed_m_s: float, airspeed_cmd_m_s: float, dt_s: float,
+                    params: AirframeParams) -> float:
+    """Airspeed after the first-order lag (exact over the step) towards the clamped command."""
+    va_cmd = min(max(airspeed_cmd_m_s, params.airspeed_min_m_s), params.airspeed_max_m_s)
+    if not math.isfinite(va_cmd):
+        va_cmd = airspeed_m_s
+    alpha_v = 1.0 - math.exp(-dt_s / params.airspeed_time_constant_s)
+    return airspeed_m_s + alpha_v * (va_cmd - airspeed_m_s)
+
+
+def _climb_rate(alt_m: float, alt_cmd_m: float, params: AirframeParams) -> float:
+    """Climb rate of the altitude loop (first order, rate-limited)."""
+    alt_cmd = alt_cmd_m if math.isfinite(alt_cmd_m) else alt_m
+    climb = (alt_cmd - alt_m) / params.altitude_time_constant_s
+    return min(max(climb, -params.climb_rate_limit_m_s), params.climb_rate_limit_m_s)
+
+
+def _arc_displacement(airspeed_m_s: float, turn_rate_rad_s: float, heading_rad: float,
+                      dt_s: float) -> tuple[float, float]:
+    """(north, east) air-relative displacement of a constant-rate turn, integrated exactly."""
+    psi0 = heading_rad
+    psi1 = psi0 + turn_rate_rad_s * dt_s
+    if abs(turn_rate_rad_s * dt_s) > 1e-9:
+        return (airspeed_m_s / turn_rate_rad_s * (math.sin(psi1) - math.sin(psi0)),
+                airspeed_m_s / turn_rate_rad_s * (math.cos(psi0) - math.cos(psi1)))
+    # Straight flight: the arc formula divides by a vanishing turn rate.
+    return airspeed_m_s * dt_s * math.cos(psi0), airspeed_m_s * dt_s * math.sin(psi0)

@@ -5,7 +5,7 @@
 paper-5.3 target, the seeded range-bearing sensor) on a fixed 20 ms grid and
 delivers the vehicle's MAVLink frames to the service through a real
 :class:`MavlinkLink` parser; what the service sends is packed by a real codec
-and decoded here. Autopilot behaviour follows MAVLINK.md in the parts the
+and decoded here. Autopilot behaviour follows docs/mavlink.md in the parts the
 service relies on: SET_ATTITUDE_TARGET honoured only in GUIDED (Plane custom
 mode 15) / OFFBOARD (PX4 main mode 6), Plane's 3 s guided timeout back to the
 guided loiter, PX4's OFFBOARD only while setpoints stream, mode requests and
