@@ -98,6 +98,30 @@ def radial_metrics(t_s: np.ndarray, range_m: np.ndarray) -> dict[str, float | No
             "radial_error_max_after_convergence_m": max_conv}
 
 
+def _sample(emu: Any, svc: Any) -> tuple[float, ...]:
+    """t, own north/east, target north/east (truth), the estimate's, bank (deg)."""
+    st, tg, est = emu.vehicles[1].state, emu.target_truth, svc.last_estimate
+    return (emu.clock.now_s(), st.north_m, st.east_m, tg.north_m, tg.east_m,
+            est.north_m if est is not None else math.nan,
+            est.east_m if est is not None else math.nan, math.degrees(st.bank_rad))
+
+
+def _flight_figures(a: np.ndarray, winds: list[tuple[float, float]],
+                    engaged_s: float | None) -> dict[str, Any]:
+    """Radial figures after engagement, the estimate's error and the wind estimate's."""
+    rng = np.hypot(a[:, 1] - a[:, 3], a[:, 2] - a[:, 4])
+    est_err = np.hypot(a[:, 5] - a[:, 3], a[:, 6] - a[:, 4])
+    est_err = est_err[np.isfinite(est_err)]
+    werr = np.hypot(*np.array(winds[len(winds) // 2:]).T) if winds else np.array([])
+    engaged = a[:, 0] >= engaged_s if engaged_s is not None else np.ones(len(a), dtype=bool)
+    return {
+        "wind_error_rms_m_s_last_half": float(np.sqrt(np.mean(werr**2))) if werr.size else None,
+        "engaged_s": None if engaged_s is None else engaged_s - a[0, 0],
+        **radial_metrics(a[engaged, 0], rng[engaged]),
+        "estimate_error_rms_m": float(np.sqrt(np.mean(est_err**2))) if est_err.size else None,
+    }
+
+
 async def fly(personality: str, duration_s: float, seed: int, speedup: float,
               out: Path, tracking: dict[str, Any] | None = None,
               wind_ne_m_s: tuple[float, float] = (0.0, 0.0)) -> dict[str, Any]:
@@ -127,43 +151,29 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
             task = asyncio.create_task(svc.run(duration_s))
             while not task.done():
                 await emu.clock.sleep(0.1)
-                st, tg = emu.vehicles[1].state, emu.target_truth
-                est = svc.last_estimate
                 if engaged_s is None and svc.supervisor.state.value == "tracking":
                     engaged_s = emu.clock.now_s()
-                w = svc.wind_ne_m_s(emu.clock.now_s())
+                w = svc.shaper.wind_ne_m_s(emu.clock.now_s())
                 winds.append((w[0] - emu.wind_ne_m_s[0], w[1] - emu.wind_ne_m_s[1]))
-                series.append((emu.clock.now_s(), st.north_m, st.east_m, tg.north_m, tg.east_m,
-                               est.north_m if est is not None else math.nan,
-                               est.east_m if est is not None else math.nan,
-                               math.degrees(st.bank_rad)))
+                series.append(_sample(emu, svc))
             stats = await task
         await emu.clock.sleep(0.2)  # the emulator reads the last datagrams in flight
         emu_stats = emu.stats
         mode = emu.vehicles[1].mode_name
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     a = np.array(series)
-    rng = np.hypot(a[:, 1] - a[:, 3], a[:, 2] - a[:, 4])
-    est_err = np.hypot(a[:, 5] - a[:, 3], a[:, 6] - a[:, 4])
-    est_err = est_err[np.isfinite(est_err)]
-    werr = np.hypot(*np.array(winds[len(winds) // 2:]).T) if winds else np.array([])
-    wind_err = float(np.sqrt(np.mean(werr**2))) if werr.size else None
-    engaged = a[:, 0] >= engaged_s if engaged_s is not None else np.ones(len(a), dtype=bool)
     summary: dict[str, Any] = {
         "scenario": "paper-5.3", "personality": personality, "seed": seed,
         "duration_s": duration_s, "speedup": speedup, "radius_m": RADIUS_M,
         "iclgl_inside": settings.tracking.iclgl_inside,
         "wind_ne_m_s": list(wind_ne_m_s), "wind_estimate": settings.tracking.wind_estimate,
-        "wind_error_rms_m_s_last_half": wind_err,
-        "engaged_s": None if engaged_s is None else engaged_s - a[0, 0],
-        **radial_metrics(a[engaged, 0], rng[engaged]),
+        **_flight_figures(a, winds, engaged_s),
         "commands_sent": stats.commands_sent,
         "commands_received_by_autopilot": emu_stats.set_attitude_target[1],
         "commands_used_by_autopilot": emu_stats.set_attitude_target_used[1],
         "detections_sent": emu_stats.detections[1],
         "detections_used": stats.detections_used,
         "detections_rejected": stats.detections_rejected,
-        "estimate_error_rms_m": float(np.sqrt(np.mean(est_err**2))) if est_err.size else None,
         "final_mode": mode, "supervisor_state": svc.supervisor.state.value,
         "wall_s": wall, "cpu_s": cpu,
     }

@@ -35,10 +35,9 @@ from typing import Any
 import numpy as np
 
 from companion.adapters.aio import run_bounded, stop_tasks
-from companion.core.coordination import phase_rad, ring_phase_errors_rad
+from companion.core.coordination import phase_rad
+from companion.demo_swarm_metrics import RADIUS_M, SETTLE_BAND_DEG, metrics, ring_errors
 
-RADIUS_M = 200.0
-SETTLE_BAND_DEG = 10.0
 SAMPLE_PERIOD_S = 0.5
 # Deliberately different clocks per aircraft (s): a shared epoch is not assumed.
 CLOCK_OFFSETS_S = (0.0, 1_000.25, -37.5, 512.0, -2_048.75, 77.7, -9.9, 3_600.0)
@@ -90,6 +89,8 @@ class SwarmRun:
     events: list[tuple[float, str]] = field(default_factory=list)
     wall_s: float = 0.0
     cpu_s: float = 0.0
+    achieved_speedup: float = math.nan  # simulated s per wall s (below the requested: slowed)
+    clock_slowed_wall_s: float = 0.0  # wall s by which the emulator held simulated time back
 
 
 def _settings(cfg: SwarmRunConfig, sysid: int, host: str, port: int, broker: Any
@@ -116,6 +117,61 @@ def broker_users(uavs: int) -> dict[str, str]:
     return {f"uav{i}": f"demo-pw-{i}" for i in range(1, uavs + 1)}
 
 
+@dataclass
+class _Faults:
+    """The scripted faults of one run (``--kill-broker``, ``--drop-uav``), applied per sample."""
+
+    cfg: SwarmRunConfig
+    broker: Any
+    events: list[tuple[float, str]] = field(default_factory=list)
+    broker_down: bool = False
+    crashed: bool = False
+
+    def apply(self, rel_s: float, tasks: list[asyncio.Task[Any]], services: list[Any]) -> None:
+        cfg = self.cfg
+        if cfg.kill_broker is not None:
+            if not self.broker_down and cfg.kill_broker[0] <= rel_s < cfg.kill_broker[1]:
+                self.broker.kill()
+                self.broker_down = True
+                self.events.append((rel_s, "broker killed"))
+            elif self.broker_down and rel_s >= cfg.kill_broker[1]:
+                self.broker.start()
+                self.broker_down = False
+                self.events.append((rel_s, "broker restarted"))
+        if cfg.drop_uav is not None and rel_s >= cfg.drop_uav[1]:
+            self._drop(rel_s, cfg.drop_uav[0], tasks[cfg.drop_uav[0] - 1],
+                       services[cfg.drop_uav[0] - 1].swarm)
+
+    def _drop(self, rel_s: float, sysid: int, task: asyncio.Task[Any], sw: Any) -> None:
+        if self.cfg.drop_crash and sw is not None and not sw.bus.stopped:
+            if not self.crashed:
+                # Its MQTT connection dies first, without a goodbye; the rest of the
+                # companion once the bus has noticed (next sample).
+                sw.bus.abort()
+                self.crashed = True
+                self.events.append((rel_s, f"companion uav{sysid} crashed (last will)"))
+        elif not task.done():
+            task.cancel()
+            if not self.cfg.drop_crash:
+                self.events.append((rel_s, f"companion uav{sysid} stopped"))
+
+
+_NAN2 = (math.nan, math.nan)
+
+
+def _sample_uav(state: Any, svc: Any, up: bool) -> dict[str, Any]:
+    """One UAV at one sample: truth, whether it commands, its estimates and its links."""
+    dec, e, sw = svc.last_decision, svc.last_estimate, svc.swarm
+    f = sw.last_fused if sw is not None else None
+    co = sw.last_output if sw is not None else None
+    return {"own": (state.north_m, state.east_m), "va": state.airspeed_m_s, "alive": up,
+            "tracking": up and dec is not None and dec.send,
+            "own_est": (e.north_m, e.east_m) if e is not None else _NAN2,
+            "fused": (f.north_m, f.east_m) if f is not None else _NAN2,
+            "conn": sw is not None and sw.connected,
+            "peers": len(co.peers) if co is not None and up else 0}
+
+
 async def fly_swarm(cfg: SwarmRunConfig, broker: Any) -> SwarmRun:
     """Fly the team against ``broker`` (a started MosquittoBroker with broker_users)."""
     from companion.service.loop import TrackingService
@@ -124,211 +180,43 @@ async def fly_swarm(cfg: SwarmRunConfig, broker: Any) -> SwarmRun:
 
     emu_cfg = EmulatorConfig(scenario="paper-5.4", personality=cfg.personality,  # type: ignore[arg-type]
                              vehicles=cfg.uavs, speedup=cfg.speedup, seed=cfg.seed)
-    n = cfg.uavs
     rows: dict[str, list[Any]] = {k: [] for k in (
         "t", "own", "tgt", "alive", "tracking", "own_est", "fused", "va", "conn", "peers")}
-    events: list[tuple[float, str]] = []
+    faults = _Faults(cfg, broker)
     wall0, cpu0 = time.perf_counter(), time.process_time()
     async with Emulator(emu_cfg) as emu:
         services: list[TrackingService] = []
         tasks: list[asyncio.Task[Any]] = []
-        for sysid in range(1, n + 1):
+        for sysid in range(1, cfg.uavs + 1):
             host, port = emu.address(sysid)
             clock = OffsetClock(emu.clock, cfg.clock_offsets_s[sysid - 1])
-            svc = TrackingService(_settings(cfg, sysid, host, port, broker), clock)
-            services.append(svc)
-            tasks.append(asyncio.create_task(svc.run(cfg.duration_s)))
+            services.append(TrackingService(_settings(cfg, sysid, host, port, broker), clock))
+            tasks.append(asyncio.create_task(services[-1].run(cfg.duration_s)))
         t0 = emu.clock.now_s()
-        end = t0 + cfg.duration_s
-        broker_down = False
-        crashed = False
-        while emu.clock.now_s() < end and not all(t.done() for t in tasks):
+        while emu.clock.now_s() < t0 + cfg.duration_s and not all(t.done() for t in tasks):
             await emu.clock.sleep(SAMPLE_PERIOD_S)
-            now = emu.clock.now_s()
-            rel = now - t0
-            if cfg.kill_broker is not None:
-                if not broker_down and cfg.kill_broker[0] <= rel < cfg.kill_broker[1]:
-                    broker.kill()
-                    broker_down = True
-                    events.append((rel, "broker killed"))
-                elif broker_down and rel >= cfg.kill_broker[1]:
-                    broker.start()
-                    broker_down = False
-                    events.append((rel, "broker restarted"))
-            if cfg.drop_uav is not None and rel >= cfg.drop_uav[1]:
-                sysid = cfg.drop_uav[0]
-                task, sw = tasks[sysid - 1], services[sysid - 1].swarm
-                if cfg.drop_crash and sw is not None and not sw.bus.stopped:
-                    if not crashed:
-                        # Its MQTT connection dies first, without a goodbye; the rest of
-                        # the companion once the bus has noticed (next sample).
-                        sw.bus.abort()
-                        crashed = True
-                        events.append((rel, f"companion uav{sysid} crashed (last will)"))
-                elif not task.done():
-                    task.cancel()
-                    if not cfg.drop_crash:
-                        events.append((rel, f"companion uav{sysid} stopped"))
+            rel = emu.clock.now_s() - t0
+            faults.apply(rel, tasks, services)
             tg = emu.target_truth
             rows["t"].append(rel)
             rows["tgt"].append((tg.north_m, tg.east_m))
-            own, alive, trk, oe, fe, va, conn, peers = [], [], [], [], [], [], [], []
-            for i, svc in enumerate(services):
-                st = emu.vehicles[i + 1].state
-                own.append((st.north_m, st.east_m))
-                va.append(st.airspeed_m_s)
-                up = not tasks[i].done()
-                alive.append(up)
-                dec = svc.last_decision
-                trk.append(up and dec is not None and dec.send)
-                e = svc.last_estimate
-                oe.append((e.north_m, e.east_m) if e is not None else (math.nan, math.nan))
-                sw = svc.swarm
-                f = sw.last_fused if sw is not None else None
-                fe.append((f.north_m, f.east_m) if f is not None else (math.nan, math.nan))
-                conn.append(sw is not None and sw.connected)
-                co = sw.last_output if sw is not None else None
-                peers.append(len(co.peers) if co is not None and up else 0)
-            for key, val in (("own", own), ("alive", alive), ("tracking", trk),
-                             ("own_est", oe), ("fused", fe), ("va", va), ("conn", conn),
-                             ("peers", peers)):
-                rows[key].append(val)
+            uavs = [_sample_uav(emu.vehicles[i + 1].state, svc, not tasks[i].done())
+                    for i, svc in enumerate(services)]
+            for key in ("own", "alive", "tracking", "own_est", "fused", "va", "conn", "peers"):
+                rows[key].append([u[key] for u in uavs])
         await stop_tasks(tasks, what="companion")
-        if broker_down:
+        if faults.broker_down:
             broker.start()
+        pace = emu.clock.pace
+        achieved = pace.achieved_speedup(asyncio.get_running_loop().time(), emu.clock.now_s())
+        events = faults.events
     return SwarmRun(cfg, np.array(rows["t"]), np.array(rows["own"]), np.array(rows["tgt"]),
                     np.array(rows["alive"], dtype=bool), np.array(rows["tracking"], dtype=bool),
                     np.array(rows["own_est"], dtype=float), np.array(rows["fused"], dtype=float),
                     np.array(rows["va"]), np.array(rows["conn"], dtype=bool),
                     np.array(rows["peers"]), services, events,
-                    time.perf_counter() - wall0, time.process_time() - cpu0)
-
-
-def ring_errors(run: SwarmRun) -> tuple[np.ndarray, list[list[float]]]:
-    """Largest |ring phase error| (rad) of the UAVs alive and tracking, per sample."""
-    worst = np.full(len(run.t_s), np.nan)
-    all_errs: list[list[float]] = []
-    for k in range(len(run.t_s)):
-        tn, te = run.target_ne_m[k]
-        members = [j for j in range(run.config.uavs) if run.alive[k, j]]
-        phases = [phase_rad(run.own_ne_m[k, j, 0], run.own_ne_m[k, j, 1], tn, te)
-                  for j in members]
-        e = ring_phase_errors_rad(phases)
-        all_errs.append(e)
-        worst[k] = max((abs(x) for x in e), default=0.0)
-    return worst, all_errs
-
-
-def settle_index(err: np.ndarray, start: int, stop: int, band_rad: float) -> int | None:
-    """Index from which err[start:stop] stays within the band; None if it ends outside."""
-    seg = err[start:stop]
-    outside = np.flatnonzero(seg > band_rad)
-    if outside.size == 0:
-        return start
-    last = int(outside[-1]) + start
-    return None if last >= stop - 1 else last + 1
-
-
-def _rms(x: np.ndarray) -> float | None:
-    x = x[np.isfinite(x)]
-    return float(np.sqrt(np.mean(x**2))) if x.size else None
-
-
-def metrics(run: SwarmRun) -> dict[str, Any]:
-    """Phase, radial and estimation figures (see the module docstring)."""
-    cfg, t = run.config, run.t_s
-    n_s = len(t)
-    band = math.radians(SETTLE_BAND_DEG)
-    worst, errs = ring_errors(run)
-    first_event = min([e[0] for e in run.events], default=math.inf)
-    stop = int(np.searchsorted(t, first_event)) if math.isfinite(first_event) else n_s
-    settle = settle_index(worst, 0, stop, band)
-    window = np.zeros(n_s, dtype=bool)
-    if settle is not None:
-        window[settle:stop] = True
-    else:  # never settled: the second half before any fault, as `companion eval` does
-        window[min(n_s // 2, stop):stop] = True
-    recover = None
-    if run.events:
-        # After the faults: the time to be back within the band (re-spacing, reconnection).
-        after = settle_index(worst, int(np.searchsorted(t, run.events[-1][0])), n_s, band)
-        if after is not None:
-            window[after:] = True
-            recover = after
-    ring = [x for k in np.flatnonzero(window) for x in errs[k]]
-    rng = np.hypot(run.own_ne_m[:, :, 0] - run.target_ne_m[:, None, 0],
-                   run.own_ne_m[:, :, 1] - run.target_ne_m[:, None, 1])
-    radial: list[float | None] = []
-    for j in range(cfg.uavs):
-        sel = window & run.alive[:, j]
-        radial.append(_rms(rng[sel, j] - RADIUS_M))
-    own_err = np.hypot(run.own_est_ne_m[..., 0] - run.target_ne_m[:, None, 0],
-                       run.own_est_ne_m[..., 1] - run.target_ne_m[:, None, 1])
-    fused_err = np.hypot(run.fused_est_ne_m[..., 0] - run.target_ne_m[:, None, 0],
-                         run.fused_est_ne_m[..., 1] - run.target_ne_m[:, None, 1])
-    # Same samples for both: where a fused estimate existed (peers heard) after 30 s.
-    both = np.isfinite(own_err) & np.isfinite(fused_err) & (t[:, None] >= 30.0) & run.alive
-    svc_stats = []
-    for svc in run.services:
-        sw = svc.swarm
-        bus = sw.bus.stats if sw is not None else None
-        svc_stats.append({
-            "uav_id": sw.uav_id if sw is not None else None,
-            "commands_sent": svc.stats.commands_sent, "non_finite": svc.stats.non_finite,
-            "detections_used": svc.stats.detections_used,
-            "mqtt_connects": bus.connects if bus else 0,
-            "mqtt_connection_failures": bus.connection_failures if bus else 0,
-            "mqtt_rejected": dict(bus.rejected) if bus else {},
-            "states_published": sw.stats.states_published if sw is not None else 0,
-            "fusions": sw.stats.fusions if sw is not None else 0,
-            "airspeed_commands": sw.stats.airspeed_commands if sw is not None else 0,
-            "clock_offset_estimates_s": {
-                f"uav{i}": sw.peers.offset_s(f"uav{i}") for i in range(1, cfg.uavs + 1)
-                if sw is not None and f"uav{i}" != sw.uav_id},
-        })
-    sep = math.inf
-    for k in range(n_s):
-        idx = [j for j in range(cfg.uavs) if run.alive[k, j] and run.tracking[k, j]]
-        for a in idx:
-            for b in idx:
-                if a < b:
-                    sep = min(sep, float(np.hypot(*(run.own_ne_m[k, a] - run.own_ne_m[k, b]))))
-    outage: dict[str, Any] | None = None
-    if cfg.kill_broker is not None:
-        # While the broker is down: each companion on its own ICLGL orbit.
-        sel = (t >= cfg.kill_broker[0]) & (t < cfg.kill_broker[1])
-        outage = {
-            "radial_error_rms_m": [_rms(rng[sel, j] - RADIUS_M) for j in range(cfg.uavs)],
-            "radial_error_max_m": [float(np.max(np.abs(rng[sel, j] - RADIUS_M)))
-                                   if sel.any() else None for j in range(cfg.uavs)],
-            "tracking_fraction": [float(np.mean(run.tracking[sel, j])) if sel.any() else None
-                                  for j in range(cfg.uavs)],
-            "connected_fraction": float(np.mean(run.connected[sel])) if sel.any() else None,
-            "phase_error_max_deg": float(np.degrees(np.max(worst[sel]))) if sel.any()
-            else None,
-        }
-    return {
-        "scenario": "paper-5.4", "uavs": cfg.uavs, "law": cfg.law, "seed": cfg.seed,
-        "duration_s": cfg.duration_s, "speedup": cfg.speedup, "personality": cfg.personality,
-        "radius_m": RADIUS_M, "events": run.events,
-        "settled": settle is not None,
-        "settle_time_s": float(t[settle]) if settle is not None else None,
-        "recover_time_s": (float(t[recover]) - run.events[-1][0]
-                           if recover is not None else None),
-        "phase_error_rms_deg": float(np.degrees(np.sqrt(np.mean(np.square(ring)))))
-        if ring else None,
-        "phase_error_max_deg": float(np.degrees(np.max(worst[window]))) if window.any()
-        else None,
-        "radial_error_rms_m": radial,
-        "min_separation_m": sep if math.isfinite(sep) else None,
-        "airspeed_min_m_s": float(np.min(run.airspeed_m_s)),
-        "airspeed_max_m_s": float(np.max(run.airspeed_m_s)),
-        "estimate_rmse_own_m": [_rms(own_err[both[:, j], j]) for j in range(cfg.uavs)],
-        "estimate_rmse_fused_m": [_rms(fused_err[both[:, j], j]) for j in range(cfg.uavs)],
-        "broker_outage": outage,
-        "companions": svc_stats,
-        "wall_s": run.wall_s, "cpu_s": run.cpu_s,
-    }
+                    time.perf_counter() - wall0, time.process_time() - cpu0,
+                    achieved, pace.slowed_wall_s)
 
 
 def _fmt(v: Any) -> str:
@@ -368,12 +256,17 @@ def phase_table(run: SwarmRun, m: dict[str, Any]) -> str:
                        ("recovery after the last fault (s)", "recover_time_s"),
                        ("min separation while tracking (m)", "min_separation_m"),
                        ("airspeed range flown (m/s)", "airspeed_min_m_s"),
-                       ("wall / CPU seconds", "wall_s")):
+                       ("wall / CPU seconds", "wall_s"),
+                       ("simulated clock: speed-up achieved / requested", "achieved_speedup")):
         v = _fmt(m.get(key))
         if key == "airspeed_min_m_s":
             v += f" - {m['airspeed_max_m_s']:.1f}"
         elif key == "wall_s":
             v += f" / {m['cpu_s']:.1f}"
+        elif key == "achieved_speedup":
+            v += f" / {m['speedup']:g}"
+            if m["clock_slowed_wall_s"] > 0.0:
+                v += " (slowed: the process could not keep up)"
         lines.append(f"| {label} | {v} |")
     for t, what in run.events:
         lines.append(f"| event at {t:.1f} s | {what} |")

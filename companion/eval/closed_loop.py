@@ -22,7 +22,7 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
-from companion.core.geometry import FloatArray
+from companion.core.geometry import GRAVITY_M_S2, FloatArray
 from companion.core.guidance import (
     CommandLimits,
     IclglGains,
@@ -31,14 +31,12 @@ from companion.core.guidance import (
     OwnKinematics,
     TargetKinematics,
     extrapolate_target,
-    iclgl,
     is_saturated,
-    l1_loiter,
-    lvfg,
     make_command,
     target_from_estimate,
 )
-from companion.core.types import Detection
+from companion.core.step import StepConfig, StepInputs, StepMemory, decide
+from companion.core.types import Detection, GuidanceCommand
 from sim_bridge.dynamics.fixed_wing import AircraftState, AirframeParams, Controls, step
 from sim_bridge.world.sensor import RangeBearingSensor, SensorDetection
 from sim_bridge.world.target import TargetScript, TargetTruth
@@ -103,10 +101,17 @@ class ClosedLoopConfig:
             raise ValueError("dt_s and duration_s must be > 0")
 
     @property
+    def step_config(self) -> StepConfig:
+        """The law as the service flies it (``iclgl_sym``: ICLGL, symmetric inside branch)."""
+        iclgl = (replace(self.iclgl_gains, inside="symmetric") if self.law == "iclgl_sym"
+                 else self.iclgl_gains)
+        return StepConfig(guidance="iclgl" if self.law == "iclgl_sym" else self.law,
+                          iclgl=iclgl, lvfg=self.lvfg_gains, l1=self.l1_gains,
+                          limits=self.limits)
+
+    @property
     def radius_m(self) -> float:
-        return {"iclgl": self.iclgl_gains.radius_m, "iclgl_sym": self.iclgl_gains.radius_m,
-                "lvfg": self.lvfg_gains.radius_m,
-                "l1": self.l1_gains.radius_m}[self.law]
+        return self.step_config.radius_m
 
 
 @dataclass(frozen=True)
@@ -185,6 +190,30 @@ class EstimatorLoop:
         return extrapolate_target(self.posterior, t_s - float(self.state.t_s))
 
 
+def _sensor(s: SensorConfig, seed: int, t0_s: float) -> RangeBearingSensor:
+    return RangeBearingSensor(sigma_range_m=s.sigma_range_m,
+                              sigma_bearing_rad=s.sigma_bearing_rad, rate_hz=s.rate_hz,
+                              max_range_m=s.max_range_m,
+                              dropout_probability=s.dropout_probability, seed=seed, t0_s=t0_s)
+
+
+def _command(cfg: ClosedLoopConfig, step_cfg: StepConfig, t_s: float, ac: AircraftState,
+             seen: TargetKinematics | None, wind_est: tuple[float, float], prev_bank: float,
+             memory: StepMemory) -> tuple[GuidanceCommand, float, StepMemory]:
+    """The service's step on the simulator's truth (own) and what guidance sees (target)."""
+    if seen is None:  # no track yet: wings level
+        return make_command(t_s, 0.0, ac.airspeed_m_s, cfg.limits, prev_bank, cfg.dt_s), \
+            0.0, memory
+    own = OwnKinematics(ac.north_m, ac.east_m, ac.vel_north_m_s, ac.vel_east_m_s,
+                        ac.airspeed_m_s, ac.heading_rad)
+    out = decide(step_cfg, StepInputs(t_s, own, seen, wind_est, ac.bank_rad, prev_bank,
+                                      cfg.dt_s), memory)
+    # A non-finite demand: the service would send nothing; here wings level.
+    cmd = out.command or make_command(t_s, out.accel_m_s2, ac.airspeed_m_s, cfg.limits,
+                                      prev_bank, cfg.dt_s)
+    return cmd, out.accel_m_s2, out.memory
+
+
 def run(config: ClosedLoopConfig) -> ClosedLoopResult:
     """Fly one closed-loop run and return its time series."""
     cfg = config
@@ -201,20 +230,13 @@ def run(config: ClosedLoopConfig) -> ClosedLoopResult:
                        wind_east_m_s=wind_ne_m_s(cfg.wind, gust)[1])
     estimator = None if cfg.estimator == "truth" else EstimatorLoop(
         cfg.estimator, cfg.track_init, init_rng, cfg.estimator_config)
-    sensor = None
-    if estimator is not None:
-        s = cfg.sensor
-        sensor = RangeBearingSensor(sigma_range_m=s.sigma_range_m,
-                                    sigma_bearing_rad=s.sigma_bearing_rad, rate_hz=s.rate_hz,
-                                    max_range_m=s.max_range_m,
-                                    dropout_probability=s.dropout_probability,
-                                    seed=sensor_seed, t0_s=t0)
+    sensor = _sensor(cfg.sensor, sensor_seed, t0) if estimator is not None else None
     n = round(cfg.duration_s / cfg.dt_s)
     cols = np.empty((n, 12))
     sat = np.zeros(n, dtype=bool)
     prev_bank = math.nan
-    last_nu = 0.0
-    sym_gains = replace(cfg.iclgl_gains, inside="symmetric")
+    step_cfg = cfg.step_config
+    memory = StepMemory()
     controls_speed, controls_alt = cfg.airspeed_m_s, cfg.alt_m
     for i in range(n):
         t = t0 + i * cfg.dt_s
@@ -225,24 +247,8 @@ def run(config: ClosedLoopConfig) -> ClosedLoopResult:
             seen = estimator.kinematics_at(t)
         else:
             seen = _truth_kinematics(truth)
-        own = OwnKinematics(ac.north_m, ac.east_m, ac.vel_north_m_s, ac.vel_east_m_s,
-                            ac.airspeed_m_s, ac.heading_rad)
-        if seen is None:
-            demand = 0.0  # no track yet: wings level
-            seen_ne = (math.nan, math.nan)
-        else:
-            seen_ne = (seen.north_m, seen.east_m)
-            if cfg.law == "iclgl":
-                demand = iclgl(own, seen, wind_est, cfg.iclgl_gains).lateral_accel_m_s2
-            elif cfg.law == "iclgl_sym":
-                demand = iclgl(own, seen, wind_est, sym_gains).lateral_accel_m_s2
-            elif cfg.law == "lvfg":
-                demand = lvfg(own, seen, wind_est, cfg.lvfg_gains).lateral_accel_m_s2
-            else:
-                out = l1_loiter(own, seen, wind_est, cfg.l1_gains, last_nu)
-                last_nu = out.nu_rad
-                demand = out.lateral_accel_m_s2
-        cmd = make_command(t, demand, ac.airspeed_m_s, cfg.limits, prev_bank, cfg.dt_s)
+        cmd, demand, memory = _command(cfg, step_cfg, t, ac, seen, wind_est, prev_bank, memory)
+        seen_ne = (seen.north_m, seen.east_m) if seen is not None else (math.nan, math.nan)
         prev_bank = cmd.bank_rad
         sat[i] = is_saturated(demand, cfg.limits)
         gust = step_gust(cfg.wind, gust, cfg.dt_s, gust_rng)
@@ -282,7 +288,7 @@ def capture_time_s(t_s: FloatArray, range_m: FloatArray, radius_m: float,
 
 
 def metrics(result: ClosedLoopResult, band: float = 0.05) -> dict[str, float | bool | None]:
-    """The metric set of GUIDANCE.md for one run.
+    """The guidance metrics of one run.
 
     Radial errors (r - R, true range) are taken after convergence (from which
     |r - R| stays within the band; so their max is at most band * R by
@@ -304,7 +310,7 @@ def metrics(result: ClosedLoopResult, band: float = 0.05) -> dict[str, float | b
     bank_deg = np.degrees(result.bank_cmd_rad)
     roll_deg_s = np.degrees(np.abs(result.roll_rate_rad_s))
     dt = result.config.dt_s
-    accel_cmd = 9.80665 * np.tan(result.bank_cmd_rad)
+    accel_cmd = GRAVITY_M_S2 * np.tan(result.bank_cmd_rad)
     return {
         "converged": tc is not None,
         "converge_time_s": tc,

@@ -43,29 +43,27 @@ import numpy as np
 from companion.core.coordination import (
     CoordinationGains,
     PeerReport,
-    improved_airspeed,
-    paper_phase_accel,
     phase_rad,
     phase_rate_rad_s,
-    predictive_avoidance,
     ring_phase_errors_rad,
 )
-from companion.core.geometry import GRAVITY_M_S2
 from companion.core.guidance import (
     CommandLimits,
     IclglGains,
     OwnKinematics,
     TargetKinematics,
-    iclgl,
     make_command,
 )
+from companion.core.step import CoordinationName, StepConfig, StepInputs, decide
 from companion.eval.closed_loop import EstimatorLoop, SensorConfig, to_detection
+from companion.eval.coordination_report import SETTLE_BAND_DEG, plot, report_markdown
+from companion.eval.metrics import settle_index
 from sim_bridge.dynamics.fixed_wing import AircraftState, AirframeParams, Controls, step
 from sim_bridge.world.sensor import RangeBearingSensor
 from sim_bridge.world.target import TargetTruth, straight_target
 
-COORD_LAWS = ("paper", "improved", "none")
-SETTLE_BAND_DEG = 10.0
+COORD_LAWS: tuple[CoordinationName, ...] = ("paper", "improved", "none")
+
 BROADCAST_PERIOD_STEPS = 5  # 10 Hz at the 50 Hz step
 
 
@@ -73,7 +71,7 @@ BROADCAST_PERIOD_STEPS = 5  # 10 Hz at the 50 Hz step
 class CoordinationConfig:
     """One multi-UAV run."""
 
-    law: str = "improved"
+    law: CoordinationName = "improved"
     uavs: int = 3
     duration_s: float = 300.0
     dt_s: float = 0.02
@@ -100,6 +98,14 @@ class CoordinationConfig:
             raise ValueError("delay_s must be >= 0")
         if self.drop is not None and not 0 <= self.drop[0] < self.uavs:
             raise ValueError(f"drop-uav index {self.drop[0]} not in 0..{self.uavs - 1}")
+
+    def step_config(self, uav_id: int) -> StepConfig:
+        """One UAV's step as the service flies it: the improved law on the symmetric-inside
+        ICLGL (this project's), the paper's law and ``none`` on the paper's eq. 21."""
+        gains = (replace(self.iclgl_gains, inside="symmetric") if self.law == "improved"
+                 else self.iclgl_gains)
+        return StepConfig(guidance="iclgl", iclgl=gains, limits=self.limits,
+                          coordination=self.law, coordination_gains=self.gains, uav_id=uav_id)
 
 
 def start_east_m(i: int) -> float:
@@ -135,18 +141,12 @@ class CoordinationResult:
     min_separation_m: np.ndarray  # (steps,)
 
 
-def run(cfg: CoordinationConfig) -> CoordinationResult:
-    """Fly the team; deterministic for a given seed."""
-    rng = np.random.default_rng(cfg.seed)
-    link_rng = np.random.default_rng(rng.integers(2**63))
-    script = straight_target(200.0, 200.0, math.pi / 2, cfg.target_speed_m_s)
-    truth: TargetTruth = script.initial()
-    t0 = truth.t_s
+def _team(cfg: CoordinationConfig, rng: np.random.Generator, t0: float) -> list[_Uav]:
+    """The UAVs at their start, each with its own sensor and estimator when not on truth."""
     sc = SensorConfig()
     team: list[_Uav] = []
     for i in range(cfg.uavs):
-        ac = AircraftState(t0, 0.0, start_east_m(i), 1000.0, 0.0, 25.0)
-        u = _Uav(i, ac)
+        u = _Uav(i, AircraftState(t0, 0.0, start_east_m(i), 1000.0, 0.0, 25.0))
         if cfg.estimator != "truth":
             u.estimator = EstimatorLoop(cfg.estimator, "cued",
                                         np.random.default_rng(rng.integers(2**63)))
@@ -155,116 +155,135 @@ def run(cfg: CoordinationConfig) -> CoordinationResult:
                                           rate_hz=sc.rate_hz, seed=int(rng.integers(2**63)),
                                           sensor_id=i, t0_s=t0)
         team.append(u)
-    inbox: list[list[PeerReport]] = [[] for _ in range(cfg.uavs)]
-    in_flight: list[tuple[float, int, PeerReport]] = []
+    return team
+
+
+class _PeerLink:
+    """The peer link: each report to each peer lost with ``loss``, delivered ``delay_s`` later."""
+
+    def __init__(self, cfg: CoordinationConfig, rng: np.random.Generator) -> None:
+        self.cfg = cfg
+        self.rng = rng
+        self.inbox: list[list[PeerReport]] = [[] for _ in range(cfg.uavs)]
+        self.in_flight: list[tuple[float, int, PeerReport]] = []
+
+    def deliver(self, t_s: float, team: list[_Uav]) -> None:
+        """Hand over the reports due by ``t_s`` (latest wins in the receiver's table)."""
+        due = [m for m in self.in_flight if m[0] <= t_s + 1e-9]
+        self.in_flight = [m for m in self.in_flight if m[0] > t_s + 1e-9]
+        for _, rx, rep in due:
+            if team[rx].alive:
+                box = [p for p in self.inbox[rx] if p.uav_id != rep.uav_id]
+                self.inbox[rx] = [*box, rep]
+
+    def broadcast(self, u: _Uav, t_s: float, seen: TargetKinematics) -> None:
+        ac, cfg = u.ac, self.cfg
+        ph = phase_rad(ac.north_m, ac.east_m, seen.north_m, seen.east_m)
+        rate = phase_rate_rad_s(ac.north_m - seen.north_m, ac.east_m - seen.east_m,
+                                ac.vel_north_m_s - seen.vel_north_m_s,
+                                ac.vel_east_m_s - seen.vel_east_m_s)
+        vel = (ac.vel_north_m_s, ac.vel_east_m_s) if cfg.report_velocity \
+            else (math.nan, math.nan)
+        rep = PeerReport(u.uav_id, t_s, ph, rate, ac.north_m, ac.east_m, *vel)
+        for rx in range(cfg.uavs):
+            if rx != u.uav_id and self.rng.random() >= cfg.loss:
+                self.in_flight.append((t_s + cfg.delay_s, rx, rep))
+
+
+def _seen(u: _Uav, t_s: float, truth: TargetTruth, truth_kin: TargetKinematics
+          ) -> TargetKinematics:
+    """What the UAV's guidance sees of the target: its own estimate, or truth."""
+    if u.estimator is None or u.sensor is None:
+        return truth_kin
+    det = u.sensor.measure(t_s, u.ac.north_m, u.ac.east_m, truth)
+    if det is not None:
+        u.estimator.feed(to_detection(det), truth)
+    seen = u.estimator.kinematics_at(t_s)
+    return seen if seen is not None else truth_kin  # cued: the first detection comes at t0
+
+
+def _fly(u: _Uav, cfg: CoordinationConfig, step_cfg: StepConfig, t_s: float,
+         seen: TargetKinematics, peers: list[PeerReport]) -> float:
+    """One step of one UAV through the service's step; returns the bank commanded."""
+    ac = u.ac
+    own = OwnKinematics(ac.north_m, ac.east_m, ac.vel_north_m_s, ac.vel_east_m_s,
+                        ac.airspeed_m_s, ac.heading_rad, u.airspeed_rate_m_s2)
+    out = decide(step_cfg, StepInputs(t_s, own, seen, (0.0, 0.0), ac.bank_rad, u.prev_bank,
+                                      cfg.dt_s, peers))
+    cmd = out.command or make_command(t_s, out.accel_m_s2, ac.airspeed_m_s, cfg.limits,
+                                      u.prev_bank, cfg.dt_s)
+    u.prev_bank = cmd.bank_rad
+    v_cmd = cmd.airspeed_m_s or cfg.gains.nominal_airspeed_m_s
+    u.ac = step(ac, Controls(cmd.bank_rad, v_cmd, 1000.0), (0.0, 0.0), cfg.dt_s, cfg.airframe)
+    # What an IMU gives: the along-track acceleration over the last step.
+    u.airspeed_rate_m_s2 = (u.ac.airspeed_m_s - ac.airspeed_m_s) / cfg.dt_s
+    return cmd.bank_rad
+
+
+class _Series:
+    """The run's time series, one row per step (after the step)."""
+
+    def __init__(self, n: int, uavs: int) -> None:
+        self.t = np.empty(n)
+        self.pos = np.full((n, uavs, 2), np.nan)
+        self.tgt = np.empty((n, 2))
+        self.rng = np.full((n, uavs), np.nan)
+        self.bank = np.full((n, uavs), np.nan)
+        self.va = np.full((n, uavs), np.nan)
+        self.err_max = np.empty(n)
+        self.errs: list[list[float]] = []
+        self.sep = np.full(n, np.inf)
+
+    def record(self, k: int, t_s: float, truth: TargetTruth, team: list[_Uav],
+               sign: float) -> None:
+        self.t[k] = t_s
+        self.tgt[k] = (truth.north_m, truth.east_m)
+        alive = [u for u in team if u.alive]
+        for u in alive:
+            self.pos[k, u.uav_id] = (u.ac.north_m, u.ac.east_m)
+            self.rng[k, u.uav_id] = math.hypot(u.ac.north_m - truth.north_m,
+                                               u.ac.east_m - truth.east_m)
+            self.va[k, u.uav_id] = u.ac.airspeed_m_s
+        e = ring_phase_errors_rad([sign * phase_rad(u.ac.north_m, u.ac.east_m, truth.north_m,
+                                                    truth.east_m) for u in alive])
+        self.errs.append(e)
+        self.err_max[k] = max((abs(x) for x in e), default=0.0)
+        for i, a_ in enumerate(alive):
+            for b_ in alive[i + 1:]:
+                self.sep[k] = min(self.sep[k], math.hypot(a_.ac.north_m - b_.ac.north_m,
+                                                          a_.ac.east_m - b_.ac.east_m))
+
+
+def run(cfg: CoordinationConfig) -> CoordinationResult:
+    """Fly the team; deterministic for a given seed."""
+    rng = np.random.default_rng(cfg.seed)
+    link = _PeerLink(cfg, np.random.default_rng(rng.integers(2**63)))
+    script = straight_target(200.0, 200.0, math.pi / 2, cfg.target_speed_m_s)
+    truth: TargetTruth = script.initial()
+    t0 = truth.t_s
+    team = _team(cfg, rng, t0)
     n = round(cfg.duration_s / cfg.dt_s)
-    t_out = np.empty(n)
-    pos = np.full((n, cfg.uavs, 2), np.nan)
-    tgt = np.empty((n, 2))
-    rng_m = np.full((n, cfg.uavs), np.nan)
-    bank = np.full((n, cfg.uavs), np.nan)
-    va = np.full((n, cfg.uavs), np.nan)
-    err_max = np.empty(n)
-    errs: list[list[float]] = []
-    sep = np.full(n, np.inf)
-    wind = (0.0, 0.0)
-    sym_gains = replace(cfg.iclgl_gains, inside="symmetric")
+    out = _Series(n, cfg.uavs)
+    step_cfgs = [cfg.step_config(i) for i in range(cfg.uavs)]
     for k in range(n):
         t = t0 + k * cfg.dt_s
         if cfg.drop is not None and t >= cfg.drop[1] and team[cfg.drop[0]].alive:
             team[cfg.drop[0]].alive = False
-        # Deliver due messages (latest wins in the receiver's table).
-        due = [m for m in in_flight if m[0] <= t + 1e-9]
-        in_flight = [m for m in in_flight if m[0] > t + 1e-9]
-        for _, rx, rep in due:
-            if team[rx].alive:
-                box = [p for p in inbox[rx] if p.uav_id != rep.uav_id]
-                inbox[rx] = [*box, rep]
+        link.deliver(t, team)
         truth_kin = TargetKinematics(truth.north_m, truth.east_m, truth.vel_north_m_s,
                                      truth.vel_east_m_s, truth.turn_rate_rad_s)
         for u in team:
             if not u.alive:
                 continue
-            ac = u.ac
-            if u.estimator is not None and u.sensor is not None:
-                det = u.sensor.measure(t, ac.north_m, ac.east_m, truth)
-                if det is not None:
-                    u.estimator.feed(to_detection(det), truth)
-                seen = u.estimator.kinematics_at(t)
-            else:
-                seen = truth_kin
-            if seen is None:
-                seen = truth_kin  # cued start: the first detection arrives at t0 anyway
-            own = OwnKinematics(ac.north_m, ac.east_m, ac.vel_north_m_s, ac.vel_east_m_s,
-                                ac.airspeed_m_s, ac.heading_rad, u.airspeed_rate_m_s2)
-            ph = phase_rad(ac.north_m, ac.east_m, seen.north_m, seen.east_m)
-            # The improved law flies the symmetric-inside ICLGL (this project's), the
-            # paper's law and "none" the paper's eq. 21.
-            gains_l = sym_gains if cfg.law == "improved" else cfg.iclgl_gains
-            a = iclgl(own, seen, wind, gains_l).lateral_accel_m_s2
-            v_cmd = cfg.gains.nominal_airspeed_m_s
-            if cfg.law == "paper":
-                a += paper_phase_accel(u.uav_id, ph, inbox[u.uav_id], t, cfg.gains) \
-                    .lateral_accel_m_s2
-            elif cfg.law == "improved":
-                lim = cfg.limits.lateral_accel_limit_m_s2
-                avoid = predictive_avoidance(u.uav_id, ac.north_m, ac.east_m,
-                                             ac.vel_north_m_s, ac.vel_east_m_s, a,
-                                             inbox[u.uav_id], t, cfg.gains, lim,
-                                             GRAVITY_M_S2 * math.tan(ac.bank_rad))
-                a = (1.0 - avoid.weight) * min(max(a, -lim), lim) + avoid.lateral_accel_m_s2
-                v_cmd = improved_airspeed(u.uav_id, ph, inbox[u.uav_id], t, cfg.gains,
-                                          ac.north_m, ac.east_m,
-                                          (seen.vel_north_m_s, seen.vel_east_m_s),
-                                          wind).airspeed_m_s
-            cmd = make_command(t, a, ac.airspeed_m_s, cfg.limits, u.prev_bank, cfg.dt_s)
-            u.prev_bank = cmd.bank_rad
+            seen = _seen(u, t, truth, truth_kin)
             if k % BROADCAST_PERIOD_STEPS == 0:
-                rate = phase_rate_rad_s(ac.north_m - seen.north_m, ac.east_m - seen.east_m,
-                                        ac.vel_north_m_s - seen.vel_north_m_s,
-                                        ac.vel_east_m_s - seen.vel_east_m_s)
-                vel = (ac.vel_north_m_s, ac.vel_east_m_s) if cfg.report_velocity \
-                    else (math.nan, math.nan)
-                rep = PeerReport(u.uav_id, t, ph, rate, ac.north_m, ac.east_m, *vel)
-                for rx in range(cfg.uavs):
-                    if rx != u.uav_id and link_rng.random() >= cfg.loss:
-                        in_flight.append((t + cfg.delay_s, rx, rep))
-            u.ac = step(ac, Controls(cmd.bank_rad, v_cmd, 1000.0), wind, cfg.dt_s,
-                        cfg.airframe)
-            # What an IMU gives: the along-track acceleration over the last step.
-            u.airspeed_rate_m_s2 = (u.ac.airspeed_m_s - ac.airspeed_m_s) / cfg.dt_s
-            bank[k, u.uav_id] = cmd.bank_rad
+                link.broadcast(u, t, seen)
+            out.bank[k, u.uav_id] = _fly(u, cfg, step_cfgs[u.uav_id], t, seen,
+                                         link.inbox[u.uav_id])
         truth = script.advance(truth, cfg.dt_s)
-        t_out[k] = t + cfg.dt_s
-        tgt[k] = (truth.north_m, truth.east_m)
-        alive = [u for u in team if u.alive]
-        for u in alive:
-            pos[k, u.uav_id] = (u.ac.north_m, u.ac.east_m)
-            rng_m[k, u.uav_id] = math.hypot(u.ac.north_m - truth.north_m,
-                                            u.ac.east_m - truth.east_m)
-            va[k, u.uav_id] = u.ac.airspeed_m_s
-        phases = [cfg.gains.direction_sign * phase_rad(u.ac.north_m, u.ac.east_m,
-                                                       truth.north_m, truth.east_m)
-                  for u in alive]
-        e = ring_phase_errors_rad(phases)
-        errs.append(e)
-        err_max[k] = max((abs(x) for x in e), default=0.0)
-        for i, a_ in enumerate(alive):
-            for b_ in alive[i + 1:]:
-                sep[k] = min(sep[k], math.hypot(a_.ac.north_m - b_.ac.north_m,
-                                                a_.ac.east_m - b_.ac.east_m))
-    return CoordinationResult(cfg, t_out, pos, tgt, rng_m, bank, va, err_max, errs, sep)
-
-
-def _settle(t: np.ndarray, err: np.ndarray, start: int, stop: int, band_rad: float
-            ) -> int | None:
-    """Index from which err[start:stop] stays within the band; None if it ends outside."""
-    seg = err[start:stop]
-    outside = np.flatnonzero(seg > band_rad)
-    if outside.size == 0:
-        return start
-    last = int(outside[-1]) + start
-    return None if last >= stop - 1 else last + 1
+        out.record(k, t + cfg.dt_s, truth, team, cfg.gains.direction_sign)
+    return CoordinationResult(cfg, out.t, out.pos, out.tgt, out.rng, out.bank, out.va,
+                              out.err_max, out.errs, out.sep)
 
 
 def metrics(res: CoordinationResult) -> dict[str, Any]:
@@ -273,10 +292,10 @@ def metrics(res: CoordinationResult) -> dict[str, Any]:
     n = len(t)
     band = math.radians(SETTLE_BAND_DEG)
     drop_idx = n if cfg.drop is None else int(np.searchsorted(t, cfg.drop[1]))
-    settle = _settle(t, res.phase_error_rad, 0, drop_idx, band)
+    settle = settle_index(res.phase_error_rad, 0, drop_idx, band)
     respace = None
     if cfg.drop is not None and drop_idx < n:
-        respace = _settle(t, res.phase_error_rad, drop_idx, n, band)
+        respace = settle_index(res.phase_error_rad, drop_idx, n, band)
     window = np.zeros(n, dtype=bool)
     if settle is not None:
         window[settle:drop_idx] = True
@@ -351,7 +370,7 @@ def _mean(vals: list[Any]) -> Any:
     return float(np.mean(nums)) if nums else None
 
 
-def evaluate(base: CoordinationConfig, laws: tuple[str, ...], runs: int, seed: int
+def evaluate(base: CoordinationConfig, laws: tuple[CoordinationName, ...], runs: int, seed: int
              ) -> tuple[dict[str, Any], dict[str, CoordinationResult]]:
     seeds = np.random.SeedSequence(seed).generate_state(runs)
     out: dict[str, Any] = {}
@@ -372,60 +391,6 @@ def evaluate(base: CoordinationConfig, laws: tuple[str, ...], runs: int, seed: i
                                                          for m in ms),
                               "min_separation_m": min(m["min_separation_m"] for m in ms)}}
     return out, first
-
-
-def report_markdown(summary: dict[str, Any]) -> str:
-    lines = [f"### {summary['scenario']}: {summary['uavs']} UAVs, estimator "
-             f"{summary['estimator']}, delay {summary['delay_s']} s, loss {summary['loss']}, "
-             f"drop {summary['drop_uav']}, {summary['runs']} run(s), seed {summary['seed']}", "",
-             "| law | settled | settle s | respace s | phase err max deg | phase err rms deg "
-             "| radial rms m (per UAV) | min sep m | bank max deg | airspeed m/s |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
-
-    def f(v: Any) -> str:
-        return "-" if v is None else f"{v:.3g}"
-
-    for law, m in summary["laws"].items():
-        radial = ", ".join(f(x) for x in m["radial_error_rms_m"])
-        lines.append(f"| {law} | {m['settled_runs']}/{m['runs']} | {f(m['settle_time_s'])} | "
-                     f"{f(m['respace_time_s'])} | {f(m['phase_error_max_deg'])} | "
-                     f"{f(m['phase_error_rms_deg'])} | {radial} | {f(m['min_separation_m'])} | "
-                     f"{f(m['bank_max_deg'])} | {f(m['airspeed_min_m_s'])}-"
-                     f"{f(m['airspeed_max_m_s'])} |")
-    lines += ["", f"Phase error: gap between phase-adjacent UAVs minus 2 pi / N, after "
-              f"settling (within {SETTLE_BAND_DEG:g} deg for good; second half of the run if "
-              "never); means over runs."]
-    return "\n".join(lines) + "\n"
-
-
-def plot(results: dict[str, CoordinationResult], path: Path, title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(len(results), 3, figsize=(16, 4.5 * len(results)), squeeze=False)
-    for row, (law, res) in enumerate(results.items()):
-        ax = axes[row]
-        for j in range(res.config.uavs):
-            ax[0].plot(res.own_ne_m[:, j, 1], res.own_ne_m[:, j, 0], lw=0.7, label=f"UAV {j}")
-            ax[1].plot(res.t_s, res.range_m[:, j], lw=0.7, label=f"UAV {j}")
-        ax[0].plot(res.target_ne_m[:, 1], res.target_ne_m[:, 0], "k--", lw=1.0, label="target")
-        ax[1].axhline(res.config.gains.radius_m, color="k", lw=0.8)
-        ax[2].plot(res.t_s, np.degrees(res.phase_error_rad), lw=0.8)
-        ax[2].axhline(SETTLE_BAND_DEG, color="k", lw=0.8, ls=":")
-        ax[0].set(xlabel="east m", ylabel="north m", title=f"{law}: paths", aspect="equal")
-        ax[1].set(xlabel="t s", ylabel="distance to target m", title=f"{law}: distances")
-        ax[2].set(xlabel="t s", ylabel="largest |gap - 2pi/N| deg",
-                  title=f"{law}: phase error")
-        for a in ax:
-            a.grid(True, alpha=0.3)
-        ax[0].legend(fontsize=7)
-    fig.suptitle(title)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
 
 
 def main(args: argparse.Namespace) -> int:

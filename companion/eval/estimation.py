@@ -245,6 +245,40 @@ class _Accumulator:
         if sum(track.rejected.values()) > 0.1 * len(track.mean):
             self.lost_runs += 1
 
+    def summary(self, runs: int, keep: npt.NDArray[np.bool_],
+                band: tuple[float, float]) -> dict[str, Any]:
+        """One filter's figures over the runs (after ``skip_s``: ``keep``)."""
+        mean_nees = self.nees / runs
+        return {
+            "position_rmse_m": math.sqrt(float(np.sum(self.pos_sq[keep])) / self.count),
+            "speed_rmse_m_s": math.sqrt(self.speed_sq / self.count),
+            "heading_rmse_rad": math.sqrt(self.heading_sq / self.count),
+            "turn_rate_rmse_rad_s": math.sqrt(self.turn_sq / self.count),
+            "anees": float(np.mean(mean_nees[keep])),
+            "nees_in_band_fraction": float(np.mean(
+                (mean_nees[keep] >= band[0]) & (mean_nees[keep] <= band[1]))),
+            "rejected": int(sum(self.rejected.values())),
+            "rejected_by_reason": dict(sorted(self.rejected.items())),
+            "position_rmse_median_run_m": float(np.median(self.run_rmse)),
+            "position_rmse_worst_run_m": float(np.max(self.run_rmse)),
+            "lost_runs": self.lost_runs,
+        }
+
+
+def _bound(sc: EstimationScenario, truth: Truth, track0: Track,
+           config: EstimatorConfig | None) -> np.ndarray:
+    """The position PCRLB along the truth, from the first filter's initial covariance."""
+    cfg = config or EstimatorConfig()
+    model = TurnRateStateModel(cfg.position_noise_m2_s, cfg.speed_noise_m2_s3,
+                               cfg.turn_rate_noise_rad2_s3)
+    prior_cov = np.zeros((5, 5))
+    prior_cov[:4, :4] = track0.cov[0]
+    prior_cov[4, 4] = sc.prior_turn_rate_sigma_rad_s**2
+    # The truth is one deterministic trajectory in every run, so the Monte Carlo
+    # expectation over true trajectories is the value along it.
+    return pcrlb_position([truth.state], [truth.observer_ne_m], truth.t_s, model, prior_cov,
+                          sc.sigma_range_m, sc.sigma_bearing_rad)
+
 
 def evaluate(sc: EstimationScenario, filters: Sequence[str], runs: int, seed: int,
              config: EstimatorConfig | None = None, progress: bool = True
@@ -267,17 +301,7 @@ def evaluate(sc: EstimationScenario, filters: Sequence[str], runs: int, seed: in
         for f in filters:
             acc[f].add(res.tracks[f], truth, keep)
     assert first is not None
-    cfg = config or EstimatorConfig()
-    model = TurnRateStateModel(cfg.position_noise_m2_s, cfg.speed_noise_m2_s3,
-                               cfg.turn_rate_noise_rad2_s3)
-    prior_cov = np.zeros((5, 5))
-    track0 = first.tracks[filters[0]]
-    prior_cov[:4, :4] = track0.cov[0]
-    prior_cov[4, 4] = sc.prior_turn_rate_sigma_rad_s**2
-    # The truth is one deterministic trajectory in every run, so the Monte Carlo
-    # expectation over true trajectories is the value along it.
-    bound = pcrlb_position([truth.state], [truth.observer_ne_m], truth.t_s, model, prior_cov,
-                           sc.sigma_range_m, sc.sigma_bearing_rad)
+    bound = _bound(sc, truth, first.tracks[filters[0]], config)
     band = anees_band(4, runs)
     summary: dict[str, Any] = {
         "scenario": sc.name,
@@ -291,24 +315,9 @@ def evaluate(sc: EstimationScenario, filters: Sequence[str], runs: int, seed: in
     series: dict[str, Any] = {"t_s": truth.t_s, "pcrlb_m": bound, "truth": truth,
                               "first": first, "position_rms_m": {}, "nees_mean": {}}
     for f in filters:
-        a = acc[f]
-        mean_nees = a.nees / runs
-        summary["filters"][f] = {
-            "position_rmse_m": math.sqrt(float(np.sum(a.pos_sq[keep])) / a.count),
-            "speed_rmse_m_s": math.sqrt(a.speed_sq / a.count),
-            "heading_rmse_rad": math.sqrt(a.heading_sq / a.count),
-            "turn_rate_rmse_rad_s": math.sqrt(a.turn_sq / a.count),
-            "anees": float(np.mean(mean_nees[keep])),
-            "nees_in_band_fraction": float(np.mean(
-                (mean_nees[keep] >= band[0]) & (mean_nees[keep] <= band[1]))),
-            "rejected": int(sum(a.rejected.values())),
-            "rejected_by_reason": dict(sorted(a.rejected.items())),
-            "position_rmse_median_run_m": float(np.median(a.run_rmse)),
-            "position_rmse_worst_run_m": float(np.max(a.run_rmse)),
-            "lost_runs": a.lost_runs,
-        }
-        series["position_rms_m"][f] = np.sqrt(a.pos_sq / runs)
-        series["nees_mean"][f] = mean_nees
+        summary["filters"][f] = acc[f].summary(runs, keep, band)
+        series["position_rms_m"][f] = np.sqrt(acc[f].pos_sq / runs)
+        series["nees_mean"][f] = acc[f].nees / runs
     return summary, series
 
 

@@ -1,4 +1,4 @@
-"""Estimation metrics shared by the evaluations: errors, RMSE, NEES and its chi-square band.
+"""Metrics shared by the evaluations: errors, RMSE, NEES and its chi-square band, settling.
 
 Frame: local NED; estimate and truth vectors ``[n, e, psi, v]`` (heading errors
 wrapped). NEES follows Bar-Shalom, Li & Kirubarajan (2001), section 5.4: with
@@ -40,3 +40,12 @@ def anees_band(dof: int, runs: int, probability: float = 0.95) -> tuple[float, f
     """Two-sided band of the run-averaged NEES of a consistent filter."""
     lo, hi = chi2.ppf([(1.0 - probability) / 2.0, (1.0 + probability) / 2.0], dof * runs)
     return float(lo) / runs, float(hi) / runs
+
+
+def settle_index(err: np.ndarray, start: int, stop: int, band: float) -> int | None:
+    """Index from which ``err[start:stop]`` stays within ``band``; None if it ends outside."""
+    outside = np.flatnonzero(err[start:stop] > band)
+    if outside.size == 0:
+        return start
+    last = int(outside[-1]) + start
+    return None if last >= stop - 1 else last + 1

@@ -13,8 +13,6 @@ import math
 import sys
 from typing import Any
 
-_RESERVED = set(vars(logging.LogRecord("", 0, "", 0, "", None, None)))
-
 
 def _fmt(v: Any) -> str:
     if isinstance(v, float):

@@ -10,51 +10,27 @@ from __future__ import annotations
 
 import math
 import tomllib
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any, get_type_hints
+from typing import Any, Literal, get_args, get_origin, get_type_hints
 
+from companion.adapters.mavlink.commands import CommandMode
 from companion.adapters.mavlink.connection import ConnectionStringError, parse_connection_string
+from companion.adapters.mavlink.modes import Personality
+from companion.core.estimation.registry import EstimatorName
+from companion.core.guidance import OrbitDirection
+from companion.core.guidance.iclgl import InsideBranch
+from companion.core.step import CoordinationName, GuidanceName
 from companion.service.realtime import parse_cpu_list
+from companion.service.setting_fields import SettingsError
+from companion.service.setting_fields import in_range as _in
+from companion.service.setting_fields import parses as _parses
+from companion.service.setting_fields import setting as _setting
 
-
-class SettingsError(ValueError):
-    """A setting that cannot be used; the message starts with its dotted name."""
-
-
-Check = Callable[[Any], bool]
-
-
-def _setting(default: Any, unit: str, check: Check | None = None, why: str = "",
-             doc: str = "") -> Any:
-    return field(default=default, metadata={"unit": unit, "check": check, "why": why,
-                                            "doc": doc})
-
-
-def _positive(v: float) -> bool:
-    return math.isfinite(v) and v > 0.0
-
-
-def _in(lo: float, hi: float, lo_open: bool = True) -> Check:
-    return lambda v: math.isfinite(v) and (lo < v if lo_open else lo <= v) and v <= hi
-
-
-def _one_of(*choices: str) -> Check:
-    return lambda v: v in choices
-
-
-def _parses(parse: Callable[[str], object], error: type[Exception]) -> Check:
-    """A check that ``parse`` accepts the value (raises nothing of ``error``)."""
-
-    def check(v: str) -> bool:
-        try:
-            parse(v)
-        except error:
-            return False
-        return True
-
-    return check
+OriginSource = Literal["home", "fixed"]
+LogFormat = Literal["kv", "json"]
+LogLevel = Literal["debug", "info", "warning", "error"]
 
 
 _connection = _parses(parse_connection_string, ConnectionStringError)
@@ -71,8 +47,7 @@ class VehicleSettings:
                           "the vehicle's MAVLink system id (the companion uses the same)")
     compid: int = _setting(191, "", _in(1, 255, lo_open=False), "must be in 1..255",
                            "the companion's component id (191 = MAV_COMP_ID_ONBOARD_COMPUTER)")
-    personality: str = _setting("ardupilot", "", _one_of("ardupilot", "px4"),
-                                "must be 'ardupilot' or 'px4'", "the autopilot's dialect")
+    personality: Personality = _setting("ardupilot", "", None, "", "the autopilot's dialect")
     sensor_compid: int = _setting(100, "", _in(1, 255, lo_open=False), "must be in 1..255",
                                   "component id of the target sensor (100 = camera)")
     heartbeat_timeout_s: float = _setting(3.0, "s", _in(0.5, 30.0), "must be in (0.5, 30] s",
@@ -90,7 +65,7 @@ class VehicleSettings:
 
 @dataclass(frozen=True, slots=True)
 class OriginSettings:
-    source: str = _setting("home", "", _one_of("home", "fixed"), "must be 'home' or 'fixed'",
+    source: OriginSource = _setting("home", "", None, "",
                            "local NED origin: the vehicle's HOME_POSITION or the point below")
     lat_deg: float = _setting(math.nan, "deg", lambda v: math.isnan(v) or -90 <= v <= 90,
                               "must be in [-90, 90] deg", "origin latitude (source = 'fixed')")
@@ -104,20 +79,16 @@ class OriginSettings:
 class TrackingSettings:
     rate_hz: float = _setting(20.0, "Hz", _in(0.0, 200.0), "must be in (0, 200] Hz",
                               "tracking loop rate")
-    estimator: str = _setting("otsckf", "", None, "", "target estimator: otsckf, ckf_aug, "
-                              "ckf_cv or imm")
-    guidance: str = _setting("iclgl", "", _one_of("iclgl", "lvfg", "l1"),
-                             "must be 'iclgl', 'lvfg' or 'l1'", "standoff guidance law")
+    estimator: EstimatorName = _setting("otsckf", "", None, "", "target estimator")
+    guidance: GuidanceName = _setting("iclgl", "", None, "", "standoff guidance law")
     standoff_radius_m: float = _setting(200.0, "m", _in(20.0, 5000.0),
                                         "must be in (20, 5000] m", "orbit radius about the target")
-    direction: str = _setting("cw", "", _one_of("cw", "ccw"), "must be 'cw' or 'ccw'",
-                              "orbit direction seen from above")
+    direction: OrbitDirection = _setting("cw", "", None, "", "orbit direction seen from above")
     iclgl_eps: float = _setting(1.0, "1", _in(0.0, 10.0), "must be in (0, 10]",
                                 "ICLGL side-bearing gain epsilon (paper eq. 21; eps * k > 1)")
     iclgl_k: float = _setting(10.0, "1", _in(0.0, 100.0), "must be in (0, 100]",
                               "ICLGL gain k (paper eq. 21; eps * k > 1)")
-    iclgl_inside: str = _setting("symmetric", "", _one_of("symmetric", "paper"),
-                                 "must be 'symmetric' or 'paper'",
+    iclgl_inside: InsideBranch = _setting("symmetric", "", None, "",
                                  "ICLGL inside the circle: 'paper' is eq. 21 as published "
                                  "(slow pull-back, time constant ~ eps k R / V, so estimate "
                                  "noise becomes an inward bias); 'symmetric' mirrors the "
@@ -158,8 +129,7 @@ class LimitSettings:
 
 @dataclass(frozen=True, slots=True)
 class CommandSettings:
-    mode: str = _setting("attitude", "", _one_of("attitude", "body_rate"),
-                         "must be 'attitude' or 'body_rate'",
+    mode: CommandMode = _setting("attitude", "", None, "",
                          "SET_ATTITUDE_TARGET flavour; body_rate is PX4 only")
     thrust: float = _setting(-1.0, "1", lambda v: v == -1.0 or 0.0 <= v <= 1.0,
                              "must be -1 (trim) or in [0, 1]",
@@ -219,10 +189,8 @@ class StatusSettings:
 
 @dataclass(frozen=True, slots=True)
 class LogSettings:
-    format: str = _setting("kv", "", _one_of("kv", "json"), "must be 'kv' or 'json'",
-                           "structured log line format")
-    level: str = _setting("info", "", _one_of("debug", "info", "warning", "error"),
-                          "must be debug, info, warning or error", "log level")
+    format: LogFormat = _setting("kv", "", None, "", "structured log line format")
+    level: LogLevel = _setting("info", "", None, "", "log level")
 
 
 @dataclass(frozen=True, slots=True)
@@ -271,8 +239,7 @@ class SwarmSettings:
                                 "MQTT keep-alive; the broker sends the last will after 1.5x")
     reconnect_max_s: float = _setting(5.0, "s", _in(0.0, 300.0), "must be in (0, 300] s",
                                       "longest wait between reconnection attempts")
-    law: str = _setting("improved", "", _one_of("improved", "paper", "none"),
-                        "must be 'improved', 'paper' or 'none'",
+    law: CoordinationName = _setting("improved", "", None, "",
                         "coordination law: ring consensus through airspeed, the paper's "
                         "eqs. 35/37 through lateral acceleration, or none")
     peer_timeout_s: float = _setting(3.0, "s", _in(0.0, 60.0), "must be in (0, 60] s",
@@ -341,7 +308,6 @@ class Settings:
                 f"tracking.iclgl_eps * tracking.iclgl_k = "
                 f"{self.tracking.iclgl_eps * self.tracking.iclgl_k:g}: must be > 1 "
                 "(the stability proof of the paper, Lemma 1)")
-        _check_estimator(self.tracking.estimator)
         sw = self.swarm
         c = self.command
         if not c.thrust_min < c.thrust_max:
@@ -363,17 +329,6 @@ class Settings:
                 f"swarm.nominal_airspeed_m_s = {sw.nominal_airspeed_m_s:g}: must be within "
                 f"[swarm.airspeed_min_m_s, swarm.airspeed_max_m_s] = "
                 f"[{sw.airspeed_min_m_s:g}, {sw.airspeed_max_m_s:g}]")
-
-
-def _check_estimator(name: str) -> None:
-    try:
-        from companion.core.estimation import ESTIMATOR_NAMES
-    except ImportError:
-        names: tuple[str, ...] = ("otsckf", "ckf_aug", "ckf_cv", "imm")
-    else:
-        names = tuple(ESTIMATOR_NAMES)
-    if name not in names:
-        raise SettingsError(f"tracking.estimator = {name!r}: must be one of {', '.join(names)}")
 
 
 SECTIONS: dict[str, type] = {
@@ -401,6 +356,9 @@ def _coerce(section: str, key: str, value: Any, expected: type, unit: str) -> An
         return float(value)
     if not isinstance(value, str):
         raise SettingsError(f"{name} = {value!r}: expected a string")
+    if get_origin(expected) is Literal and value not in get_args(expected):
+        words = ", ".join(repr(w) for w in get_args(expected))
+        raise SettingsError(f"{name} = {value!r}: must be one of {words}")
     return value
 
 

@@ -3,7 +3,7 @@
 Each tick it is told what the vehicle tracker and the estimator know (link
 alive, mode, estimate age, finiteness) and answers whether a SET_ATTITUDE_TARGET
 may go out this tick, plus one-off actions (ask for the mode, move the guided
-loiter point). Rules (issue 6, MAVLINK.md "Companion conventions"):
+loiter point). Rules (docs/mavlink.md, "The safety supervisor"):
 
 - commands only while the autopilot's last heartbeat shows GUIDED (ArduPlane)
   or OFFBOARD (PX4), or while PX4 setpoints are pre-streamed just before we ask

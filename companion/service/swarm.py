@@ -42,23 +42,20 @@ from pathlib import Path
 
 import numpy as np
 
+from companion.adapters.mavlink.detections import ObserverAt, OffsetDetections, Rejected
 from companion.adapters.mqtt.bus import MqttBus, MqttSettings
 from companion.adapters.mqtt.payloads import DetectionPayload, PeerState, TargetEstimatePayload
-from companion.adapters.mqtt.peers import PeerTable, PeerView
+from companion.adapters.mqtt.peers import PeerTable
 from companion.core import guidance as gd
 from companion.core.coordination import (
     CoordinationGains,
     PeerReport,
-    improved_airspeed,
-    paper_phase_accel,
     phase_rad,
     phase_rate_rad_s,
-    predictive_avoidance,
-    separation_avoidance,
 )
 from companion.core.fusion import fuse_all, predict_estimate
-from companion.core.geometry import GRAVITY_M_S2, GeodeticOrigin, wrap_angle
-from companion.core.timesync import StampMapper
+from companion.core.geometry import GeodeticOrigin, wrap_angle
+from companion.core.step import CoordinationOutput
 from companion.core.types import Detection, TargetEstimate, VehicleState
 from companion.service.logs import log_event
 from companion.service.settings import Settings, SettingsError
@@ -66,7 +63,6 @@ from companion.service.settings import Settings, SettingsError
 LOG = logging.getLogger("companion.swarm")
 
 OriginFn = Callable[[], "GeodeticOrigin | None"]
-ObserverAt = Callable[[float], "tuple[float, float] | None"]
 DetectionSink = Callable[[Detection, float], None]
 
 FUSE_PERIOD_S = 0.2  # covariance intersection at 5 Hz; the mean is carried along in between
@@ -93,23 +89,6 @@ class OffsetClock:
 
     async def sleep(self, dt_s: float) -> None:
         await self._base.sleep(dt_s)  # type: ignore[attr-defined]
-
-
-@dataclass(frozen=True, slots=True)
-class CoordinationOutput:
-    """What the tracking loop applies to the guidance law's lateral acceleration ``a``.
-
-    Fly ``(1 - avoid_weight) * clamp(a + extra_accel_m_s2) + avoid_accel_m_s2``
-    (the separation turn takes over with its weight, see
-    :func:`separation_avoidance`), and ``airspeed_m_s`` when it is not None.
-    """
-
-    extra_accel_m_s2: float
-    avoid_accel_m_s2: float
-    avoid_weight: float
-    airspeed_m_s: float | None  # None: leave the autopilot's airspeed alone
-    alive: int  # UAVs coordinating, own included
-    peers: tuple[int, ...]
 
 
 @dataclass(slots=True)
@@ -207,7 +186,6 @@ class SwarmLink:
         self.gains = coordination_gains(settings)
         self._now = now_s
         self._origin = origin
-        self._observer_at = observer_at
         self._on_detection = on_detection
         self.peers = PeerTable(self.uav_id, sw.peer_timeout_s)
         self.bus = MqttBus(mqtt_settings(settings), clock=now_s, on_state=self._state,
@@ -218,8 +196,7 @@ class SwarmLink:
         self.airspeed_period_s = 1.0 / sw.airspeed_command_rate_hz
         self._next_publish_t_s = -math.inf
         self._seq = 0
-        self._det_mapper = StampMapper()
-        self._last_det_t_s = -math.inf
+        self._offsets = OffsetDetections(observer_at, DETECTION_MAX_AGE_S)
         self._fused: TargetEstimate | None = None
         self._fused_at_t_s = -math.inf
         self._fused_own_t_s = math.nan
@@ -240,9 +217,6 @@ class SwarmLink:
     # -- peers in ------------------------------------------------------------------
     def _state(self, state: PeerState, now_s: float) -> None:
         self.peers.on_state(state, now_s)
-
-    def active_peers(self, t_s: float) -> list[PeerView]:
-        return self.peers.active(t_s)
 
     def reports(self, t_s: float) -> list[PeerReport]:
         """Fresh peers as coordination inputs (ids = sysids, our clock, our NED frame)."""
@@ -324,54 +298,15 @@ class SwarmLink:
         return fused
 
     # -- coordination --------------------------------------------------------------
-    def coordinate(self, t_s: float, vs: VehicleState, est: TargetEstimate,
-                   accel_limit_m_s2: float, guidance_accel_m_s2: float = math.nan,
-                   wind_ne_m_s: tuple[float, float] = (0.0, 0.0)) -> CoordinationOutput:
-        """The configured law's contribution for this tick (finite for any peer input).
-
-        ``guidance_accel_m_s2`` is the guidance law's own command this tick: given,
-        the improved law's separation looks ahead along it and the peers' reported
-        velocities (:func:`predictive_avoidance`, as ``companion eval coordination``
-        flies); not given, only the reactive :func:`separation_avoidance` acts.
-        ``wind_ne_m_s`` (the service's estimate) turns the wanted target-relative
-        speed into an airspeed.
-        """
-        peers = self.reports(t_s)
-        ph = phase_rad(vs.north_m, vs.east_m, est.north_m, est.east_m)
-        ids = tuple(sorted(p.uav_id for p in peers))
-        g = self.gains
-        extra, avoid, weight, airspeed, alive = 0.0, 0.0, 0.0, None, 1
-        if self.law == "paper":
-            out = paper_phase_accel(self.sysid, ph, peers, t_s, g)
-            extra, alive = out.lateral_accel_m_s2, out.alive
-        elif self.law == "improved":
-            vn, ve = vs.ground_velocity_ne_m_s
-            if math.isfinite(guidance_accel_m_s2):
-                own_accel = GRAVITY_M_S2 * math.tan(vs.roll_rad) \
-                    if math.isfinite(vs.roll_rad) and abs(vs.roll_rad) < 1.5 else math.nan
-                av = predictive_avoidance(self.sysid, vs.north_m, vs.east_m, vn, ve,
-                                          guidance_accel_m_s2, peers, t_s, g,
-                                          accel_limit_m_s2, own_accel)
-            else:
-                av = separation_avoidance(vs.north_m, vs.east_m, vn, ve, peers, t_s, g,
-                                          accel_limit_m_s2)
-            avoid, weight = av.lateral_accel_m_s2, av.weight
-            imp = improved_airspeed(self.sysid, ph, peers, t_s, g, vs.north_m, vs.east_m,
-                                    (est.vel_north_m_s, est.vel_east_m_s), wind_ne_m_s)
-            airspeed, alive = imp.airspeed_m_s, imp.alive
-        if not (math.isfinite(extra) and math.isfinite(avoid) and 0.0 <= weight <= 1.0):
-            extra, avoid, weight = 0.0, 0.0, 0.0
-        if airspeed is not None and not math.isfinite(airspeed):
-            airspeed = g.nominal_airspeed_m_s
-        result = CoordinationOutput(extra, avoid, weight, airspeed, alive, ids)
-        if ids != self._members:
-            # Who we coordinate with: what an operator needs to see when the ring re-spaces.
+    def coordinated(self, t_s: float, out: CoordinationOutput) -> None:
+        """The step's coordination output this tick (``core.step``): kept, and the ring's
+        membership logged when it changes (what an operator needs when it re-spaces)."""
+        if out.peers != self._members:
             log_event(LOG, "swarm_members", t_s=round(t_s, 3), uav=self.uav_id, law=self.law,
-                      peers=",".join(str(i) for i in ids) or "none",
+                      peers=",".join(str(i) for i in out.peers) or "none",
                       connected=self.bus.connected)
-            self._members = ids
-        self.last_output = result
-        return result
+            self._members = out.peers
+        self.last_output = out
 
     def airspeed_due(self, t_s: float, airspeed_m_s: float | None) -> bool:
         """Whether to send DO_CHANGE_SPEED now (rate-limited; changes or a periodic resend)."""
@@ -454,25 +389,12 @@ class SwarmLink:
     # -- detections from the perception pipeline --------------------------------------
     def detection_from_payload(self, det: DetectionPayload, arrival_s: float
                                ) -> Detection | str:
-        """TARGET_RELATIVE's maths (see adapters.mavlink.detections); a reason if refused."""
+        """TARGET_RELATIVE's decoding (``OffsetDetections``); a reason if refused."""
         if det.uav_id != self.uav_id:
             return "not_own"  # relative to another aircraft, whose position we do not fly
-        r = math.hypot(det.x_m, det.y_m)
-        if r < 1.0:
-            return "too_close"
-        t_s = self._det_mapper.map(det.stamp_s, arrival_s)
-        if arrival_s - t_s > DETECTION_MAX_AGE_S:
-            return "stale"
-        if t_s <= self._last_det_t_s:
-            return "out_of_order"
-        observer = self._observer_at(t_s) if self._observer_at is not None else None
-        if observer is None:
-            return "no_own_position"
-        self._last_det_t_s = t_s
-        return Detection(t_s=t_s, range_m=r, bearing_rad=math.atan2(det.y_m, det.x_m),
-                         sigma_range_m=det.pos_std_m[0], sigma_bearing_rad=det.pos_std_m[1] / r,
-                         observer_north_m=observer[0], observer_east_m=observer[1],
-                         sensor_id=det.target_id)
+        result = self._offsets.detection(det.x_m, det.y_m, det.pos_std_m[0], det.pos_std_m[1],
+                                         det.stamp_s, arrival_s, det.target_id)
+        return result.reason if isinstance(result, Rejected) else result
 
     def _detection(self, det: DetectionPayload, arrival_s: float) -> None:
         result = self.detection_from_payload(det, arrival_s)

@@ -281,7 +281,7 @@ def test_commands_are_finite_and_within_the_limits(
                       vel_north_m_s=speed * math.cos(course),
                       vel_east_m_s=speed * math.sin(course))
     est = TargetEstimate(0.0, np.array([t_north, t_east, t_heading, t_speed]), np.eye(4), turn)
-    cmd, _ = svc._command(0.0, vs, est)
+    cmd, _ = svc.shaper.command(0.0, vs, est)
     assert cmd is not None and cmd.is_finite()
     assert abs(cmd.bank_rad) <= math.radians(35.0) + 1e-12
     # Rate-limited from the current roll (clamped to the limit) over one period.
@@ -294,12 +294,14 @@ def test_iclgl_inside_setting_selects_the_law_of_that_name(inside: str) -> None:
     # Oracle: the core law with the gains the setting names. 30 m inside the circle,
     # flying the orbit's way (south, clockwise), where the branches differ.
     from companion.core import guidance as gd
-    from companion.service.loop import make_guidance_law
+    from companion.core.step import StepMemory, guidance_accel
+    from companion.service.shaper import step_config
 
-    law = make_guidance_law(_settings(tracking={"iclgl_inside": inside}))
+    cfg = step_config(_settings(tracking={"iclgl_inside": inside}), gd.CommandLimits())
     own = gd.OwnKinematics(0.0, 170.0, -25.0, 0.0, 25.0, math.pi)
     tgt = gd.TargetKinematics(0.0, 0.0)
     want = {b: gd.iclgl(own, tgt, (0.0, 0.0), gd.IclglGains(radius_m=RADIUS_M, inside=b))
             .lateral_accel_m_s2 for b in ("symmetric", "paper")}
-    assert law(own, tgt, (0.0, 0.0)) == pytest.approx(want[inside], rel=1e-12)
+    got, _ = guidance_accel(cfg, own, tgt, (0.0, 0.0), StepMemory())
+    assert got == pytest.approx(want[inside], rel=1e-12)
     assert abs(want["symmetric"] - want["paper"]) > 0.1

@@ -55,8 +55,18 @@ def test_defaults() -> None:
     ({"origin": {"source": "fixed"}}, r"origin\.lat_deg/lon_deg: required"),
     ({"engage": {"auto_engage": "yes"}}, r"engage\.auto_engage = 'yes': expected true or false"),
     ({"tracking": {"iclgl_inside": "mirror"}},
-     r"tracking\.iclgl_inside = 'mirror': must be 'symmetric' or 'paper'"),
+     r"tracking\.iclgl_inside = 'mirror': must be one of 'paper', 'symmetric'"),
     ({"limits": {"bank_limit_deg": 90}}, r"limits\.bank_limit_deg = 90\.0: must be in \(5, 80\]"),
+    # Words: refused at load with the setting's name and the allowed words, never
+    # narrowed to a default later (an unknown law must not become L1).
+    ({"tracking": {"guidance": "npfg"}},
+     r"tracking\.guidance = 'npfg': must be one of 'iclgl', 'lvfg', 'l1'$"),
+    ({"tracking": {"direction": "left"}}, r"tracking\.direction = 'left': must be one of 'cw'"),
+    ({"swarm": {"law": "consensus"}},
+     r"swarm\.law = 'consensus': must be one of 'none', 'paper', 'improved'$"),
+    ({"vehicle": {"personality": "inav"}},
+     r"vehicle\.personality = 'inav': must be one of 'ardupilot', 'px4'$"),
+    ({"log": {"level": "trace"}}, r"log\.level = 'trace': must be one of 'debug', 'info'"),
 ])
 def test_bad_settings_fail_with_name_and_reason(data: dict[str, dict[str, object]],
                                                 message: str) -> None:

@@ -10,6 +10,7 @@ import pymap3d
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from swarm_step import coordinate_link
 
 from companion.adapters.mqtt.payloads import DetectionPayload, PeerState, decode_state, encode_state
 from companion.core.fusion import fuse_all, predict_estimate
@@ -152,11 +153,11 @@ def test_stale_and_offline_peers_drop_out_of_coordination() -> None:
     _feed(link, 2, 10.0, 0.0, 400.0, 2.0)
     _feed(link, 3, 10.0, 400.0, 0.0, -2.0)
     vs, est = _vs(10.0, 0.0, 200.0), _est(10.0, 200.0, 200.0)
-    assert link.coordinate(10.5, vs, est, 10.0).alive == 3
+    assert coordinate_link(link, 10.5, vs, est, 10.0).alive == 3
     link.peers.on_status("uav3", False, 11.0)  # its last will
-    out = link.coordinate(11.0, vs, est, 10.0)
+    out = coordinate_link(link, 11.0, vs, est, 10.0)
     assert out.alive == 2 and out.peers == (2,)
-    lone = link.coordinate(13.1, vs, est, 10.0)  # uav2 silent past the timeout
+    lone = coordinate_link(link, 13.1, vs, est, 10.0)  # uav2 silent past the timeout
     assert lone.alive == 1 and lone.peers == () and lone.avoid_weight == 0.0
 
 
@@ -164,7 +165,7 @@ def test_lone_companion_flies_its_own_orbit() -> None:
     """No peers (broker down): no extra acceleration, paper law silent, speed law nominal."""
     vs, est = _vs(0.0, 0.0, 200.0), _est(0.0, 200.0, 200.0)
     for law in ("paper", "improved", "none"):
-        out = _link(1, ORIGIN_A, law=law).coordinate(0.0, vs, est, 10.0)
+        out = coordinate_link(_link(1, ORIGIN_A, law=law), 0.0, vs, est, 10.0)
         assert out.extra_accel_m_s2 == 0.0 and out.avoid_weight == 0.0 and out.alive == 1
         if law == "improved":
             assert out.airspeed_m_s is not None and 16.0 <= out.airspeed_m_s <= 34.0
@@ -184,7 +185,7 @@ def test_commands_finite_and_bounded_for_any_peer_input(
     link = _link(1, ORIGIN_A, law=law)
     for i, (sysid, n, e, ph, dt) in enumerate(peers):
         _feed(link, sysid, 10.0 + dt, n, e, ph, _est(10.0 + dt, n, e), seq=i + 1)
-    out = link.coordinate(10.0, _vs(10.0, own_n, own_e), _est(10.0, 0.0, 0.0), 10.0, guidance)
+    out = coordinate_link(link, 10.0, _vs(10.0, own_n, own_e), _est(10.0, 0.0, 0.0), 10.0, guidance)
     assert math.isfinite(out.extra_accel_m_s2) and math.isfinite(out.avoid_accel_m_s2)
     assert abs(out.avoid_accel_m_s2) <= 10.0 + 1e-9 and 0.0 <= out.avoid_weight <= 1.0
     if out.airspeed_m_s is not None:
@@ -263,3 +264,38 @@ def test_speed_law_on_px4_needs_the_companions_thrust_loop() -> None:
     s = settings_from_dict({"vehicle": {"personality": "px4"},
                             "swarm": {"enabled": True, "law": "improved"}})
     assert s.swarm.law == "improved" and s.command.thrust == -1.0
+
+
+def test_mqtt_and_mavlink_detections_are_decoded_and_refused_alike() -> None:
+    """One decoding of TARGET_RELATIVE's geometry for both sources: same detection, same
+    refusals (the MAVLink decoder adds only the frame check)."""
+    from companion.adapters.mavlink.detections import DetectionDecoder
+    from tracking_dialect import mavlink
+
+    link = _link(1, ORIGIN_A)
+    dec = DetectionDecoder(1, lambda _t: (0.0, 0.0))
+
+    def via_mavlink(x: float, y: float, sr: float, sx: float, stamp_s: float,
+                    arrival_s: float) -> object:
+        msg = mavlink.MAVLink_target_relative_message(
+            round(stamp_s * 1e6), 7, mavlink.TARGET_OBS_FRAME_LOCAL_OFFSET_NED, x, y, 0.0,
+            [sr, sx, 1.0], 0.0, [1.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0], 0)
+        out = dec.decode(msg, arrival_s)
+        return getattr(out, "reason", out)
+
+    def via_mqtt(x: float, y: float, sr: float, sx: float, stamp_s: float,
+                 arrival_s: float) -> object:
+        return link.detection_from_payload(
+            DetectionPayload("uav1", stamp_s, 7, x, y, 0.0, (sr, sx, 1.0)), arrival_s)
+
+    cases = [(150.0, 120.0, 20.0, 1.9, 100.0, 100.05),  # accepted
+             (0.3, 0.2, 20.0, 1.9, 100.1, 100.15),  # too close
+             (150.0, 120.0, 20.0, 1.9, 100.0, 100.2),  # out of order (same stamp)
+             (150.0, 120.0, 20.0, 1.9, 98.0, 100.3),  # stale
+             (150.0, 121.0, 20.0, 1.9, 100.3, 100.35)]  # accepted
+    for case in cases:
+        a, b = via_mavlink(*case), via_mqtt(*case)
+        assert a == b, (case, a, b)
+    assert link.detection_from_payload(
+        DetectionPayload("uav2", 101.0, 7, 150.0, 120.0, 0.0, (20.0, 1.9, 1.0)), 101.0) \
+        == "not_own"

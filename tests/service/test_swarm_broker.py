@@ -11,6 +11,7 @@ from collections.abc import AsyncIterator, Callable, Iterator
 
 import aiomqtt
 import pytest
+from swarm_step import coordinate_link
 
 from companion.adapters.mqtt.broker import BrokerUnavailableError, MosquittoBroker
 from companion.adapters.mqtt.payloads import DetectionPayload, encode_detection
@@ -163,18 +164,18 @@ def test_broker_down_each_companion_alone_then_reconnects(broker: MosquittoBroke
             await _until(lambda: a.connected and b.connected)
             await _publish_for([(a, time.monotonic, 0.0), (b, time.monotonic, 400.0)], 0.5)
             vs, est = _vs(time.monotonic(), 0.0, 0.0), _est(time.monotonic())
-            assert a.coordinate(time.monotonic(), vs, est, 10.0).alive == 2
+            assert coordinate_link(a, time.monotonic(), vs, est, 10.0).alive == 2
             broker.kill()
             await _until(lambda: not a.connected and not b.connected)
             await _publish_for([(a, time.monotonic, 0.0), (b, time.monotonic, 400.0)], 3.2)
             # Past the peer timeout (3 s): alone, on its own orbit.
-            out = a.coordinate(time.monotonic(), _vs(time.monotonic(), 0.0, 0.0),
+            out = coordinate_link(a, time.monotonic(), _vs(time.monotonic(), 0.0, 0.0),
                                _est(time.monotonic()), 10.0)
             assert out.alive == 1 and out.extra_accel_m_s2 == 0.0 and out.avoid_weight == 0.0
             broker.start()
             await _until(lambda: a.connected and b.connected, timeout_s=15.0)
             await _publish_for([(a, time.monotonic, 0.0), (b, time.monotonic, 400.0)], 0.5)
-            assert a.coordinate(time.monotonic(), _vs(time.monotonic(), 0.0, 0.0),
+            assert coordinate_link(a, time.monotonic(), _vs(time.monotonic(), 0.0, 0.0),
                                 _est(time.monotonic()), 10.0).alive == 2
             assert a.bus.stats.connects >= 2
     asyncio.run(main())

@@ -2,7 +2,7 @@
 
 PX4 in OFFBOARD attitude control takes thrust from the set-point and ignores
 DO_CHANGE_SPEED, so the companion holds the law's airspeed command with its own
-PI on thrust (companion.service.airspeed_hold). The emulated PX4 maps thrust to
+PI on thrust (companion.core.guidance.airspeed_hold). The emulated PX4 maps thrust to
 a steady-state airspeed (piecewise linear through FW_THR_TRIM) behind the
 airframe's first-order airspeed lag. Bounds are the issue's acceptance figures.
 """
@@ -32,5 +32,5 @@ def test_three_px4_companions_space_evenly_through_thrust(demo_broker: Mosquitto
     # The spacing was made with airspeed (the paper law would not move it), i.e. thrust.
     assert m["airspeed_max_m_s"] - m["airspeed_min_m_s"] > 6.0
     for svc in run.services:
-        hold = svc.airspeed_hold
+        hold = svc.shaper.airspeed_hold
         assert hold is not None and hold.gains.thrust_min <= hold.thrust <= hold.gains.thrust_max

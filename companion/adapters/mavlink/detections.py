@@ -37,25 +37,65 @@ class Rejected:
 ObserverAt = Callable[[float], "tuple[float, float] | None"]
 
 
-class DetectionDecoder:
-    """TARGET_RELATIVE -> Detection for one vehicle's sensor (sysid, sensor compid).
+class OffsetDetections:
+    """A target seen as a horizontal NED offset from the aircraft -> ``Detection``.
 
+    The one decoding of TARGET_RELATIVE's geometry, for every source that
+    carries it (the MAVLink sensor, the swarm's ``detections`` topic): each
+    source has its own instance, since each stamps on its own clock.
     ``observer_at(t_s)`` gives own (north_m, east_m) at a time (the vehicle
-    tracker's ``position_at``). Stale detections (older than ``max_age_s`` on
-    arrival) and out-of-order ones are rejected with a reason and counted.
+    tracker's ``position_at``). Stale (older than ``max_age_s`` on arrival) and
+    out-of-order detections are refused with a reason.
     """
 
-    def __init__(self, sysid: int, observer_at: ObserverAt, sensor_compid: int = SENSOR_COMPID,
-                 max_age_s: float = 1.0, min_range_m: float = 1.0) -> None:
+    def __init__(self, observer_at: ObserverAt | None, max_age_s: float = 1.0,
+                 min_range_m: float = 1.0) -> None:
         if not max_age_s > 0.0:
             raise ValueError("max_age_s must be > 0")
-        self.sysid = sysid
-        self.sensor_compid = sensor_compid
         self.observer_at = observer_at
         self.max_age_s = max_age_s
         self.min_range_m = min_range_m
         self.mapper = StampMapper()
         self.last_t_s = -math.inf
+
+    def detection(self, x_m: float, y_m: float, std_range_m: float, std_cross_m: float,
+                  stamp_s: float | None, arrival_s: float, sensor_id: int
+                  ) -> Detection | Rejected:
+        """``stamp_s`` on the source's clock (None: not stamped, the arrival is used)."""
+        if not all(math.isfinite(v) for v in (x_m, y_m, std_range_m, std_cross_m)):
+            return Rejected("non_finite")
+        r = math.hypot(x_m, y_m)
+        if r < self.min_range_m:
+            return Rejected("too_close")  # bearing is singular at overflight
+        if not (std_range_m > 0.0 and std_cross_m > 0.0):
+            return Rejected("bad_std")
+        t_s = self.mapper.map(stamp_s, arrival_s) if stamp_s is not None else arrival_s
+        if arrival_s - t_s > self.max_age_s:
+            return Rejected("stale")
+        if t_s <= self.last_t_s:
+            return Rejected("out_of_order")
+        observer = self.observer_at(t_s) if self.observer_at is not None else None
+        if observer is None:
+            return Rejected("no_own_position")
+        self.last_t_s = t_s
+        return Detection(t_s=t_s, range_m=r, bearing_rad=math.atan2(y_m, x_m),
+                         sigma_range_m=std_range_m, sigma_bearing_rad=std_cross_m / r,
+                         observer_north_m=observer[0], observer_east_m=observer[1],
+                         sensor_id=sensor_id)
+
+
+class DetectionDecoder:
+    """TARGET_RELATIVE -> Detection for one vehicle's sensor (sysid, sensor compid).
+
+    The message's frame and stamp (UNIX microseconds, 0 = none) are read here;
+    the geometry, the clock mapping and the refusals are :class:`OffsetDetections`'.
+    """
+
+    def __init__(self, sysid: int, observer_at: ObserverAt, sensor_compid: int = SENSOR_COMPID,
+                 max_age_s: float = 1.0, min_range_m: float = 1.0) -> None:
+        self.sysid = sysid
+        self.sensor_compid = sensor_compid
+        self.offsets = OffsetDetections(observer_at, max_age_s, min_range_m)
         self.accepted = 0
         self.rejected: dict[str, int] = {}
 
@@ -64,35 +104,13 @@ class DetectionDecoder:
                     and msg.get_srcComponent() == self.sensor_compid)
 
     def decode(self, msg: Any, arrival_s: float) -> Detection | Rejected:
-        result = self._decode(msg, arrival_s)
+        result: Detection | Rejected = Rejected("frame")
+        if msg.frame == mavlink.TARGET_OBS_FRAME_LOCAL_OFFSET_NED:
+            result = self.offsets.detection(
+                float(msg.x), float(msg.y), float(msg.pos_std[0]), float(msg.pos_std[1]),
+                msg.timestamp * 1e-6 if msg.timestamp > 0 else None, arrival_s, int(msg.id))
         if isinstance(result, Rejected):
             self.rejected[result.reason] = self.rejected.get(result.reason, 0) + 1
         else:
             self.accepted += 1
-            self.last_t_s = result.t_s
         return result
-
-    def _decode(self, msg: Any, arrival_s: float) -> Detection | Rejected:
-        if msg.frame != mavlink.TARGET_OBS_FRAME_LOCAL_OFFSET_NED:
-            return Rejected("frame")
-        x, y = float(msg.x), float(msg.y)
-        sr, sx = float(msg.pos_std[0]), float(msg.pos_std[1])
-        if not all(math.isfinite(v) for v in (x, y, sr, sx)):
-            return Rejected("non_finite")
-        r = math.hypot(x, y)
-        if r < self.min_range_m:
-            return Rejected("too_close")  # bearing is singular at overflight
-        if not (sr > 0.0 and sx > 0.0):
-            return Rejected("bad_std")
-        t_s = (self.mapper.map(msg.timestamp * 1e-6, arrival_s) if msg.timestamp > 0
-               else arrival_s)
-        if arrival_s - t_s > self.max_age_s:
-            return Rejected("stale")
-        if t_s <= self.last_t_s:
-            return Rejected("out_of_order")
-        observer = self.observer_at(t_s)
-        if observer is None:
-            return Rejected("no_own_position")
-        return Detection(t_s=t_s, range_m=r, bearing_rad=math.atan2(y, x), sigma_range_m=sr,
-                         sigma_bearing_rad=sx / r, observer_north_m=observer[0],
-                         observer_east_m=observer[1], sensor_id=int(msg.id))

@@ -1,0 +1,158 @@
+"""The target track: detections in, the posterior estimate out (sans-io).
+
+A track starts by collecting ``init_window_s`` of detections for a velocity
+prior (:mod:`companion.core.estimation.track_init`), starts the filter from
+the first of them and replays the rest; after that each detection is
+predicted-to and updated at its own time. A detection after ``lost_time_s``
+without one starts a new track. Every outcome (accepted, rejected and why,
+initiating) is counted and handed to ``on_outcome`` for the flight record;
+time is always an argument.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from companion.core import guidance as gd
+from companion.core.estimation import make_estimator
+from companion.core.estimation.base import Estimator, FilterState
+from companion.core.estimation.track_init import velocity_prior
+from companion.core.types import Detection, TargetEstimate
+from companion.service.logs import log_event
+from companion.service.settings import TrackingSettings
+
+LOG = logging.getLogger("companion.service")
+
+Outcome = Callable[[float, Detection | None, str, float], None]
+"""(t_s, detection or None, outcome, NIS) for the flight record."""
+
+
+@dataclass(slots=True)
+class TrackStats:
+    used: int = 0  # detections that updated (or started) the estimate
+    started: int = 0  # tracks started
+    rejected: dict[str, int] = field(default_factory=dict)  # by reason
+
+
+class Track:
+    """One target track on one estimator (see the module docstring)."""
+
+    def __init__(self, settings: TrackingSettings,
+                 estimator: Estimator[Any] | None = None,
+                 on_outcome: Outcome | None = None) -> None:
+        self.settings = settings
+        self.estimator: Estimator[Any] = (estimator if estimator is not None
+                                          else make_estimator(settings.estimator))
+        self.filter_state: FilterState | None = None
+        self.posterior: TargetEstimate | None = None  # estimate at the last update
+        self.last_detection_t_s = -math.inf
+        self.stats = TrackStats()
+        self._init_buffer: list[Detection] = []
+        self._on_outcome = on_outcome
+
+    def estimate_at(self, t_s: float) -> TargetEstimate | None:
+        """The last posterior moved to ``t_s`` along the filter's own constant-turn model.
+
+        That is the filter's predicted mean without the cost of predicting its
+        covariance every tick (the covariance reported is the posterior's); the
+        offline evaluation feeds guidance the same way.
+        """
+        post = self.posterior
+        return None if post is None else gd.extrapolate_estimate(post, t_s)
+
+    def use(self, det: Detection) -> bool:
+        """Feed one detection; True when it changed the estimate."""
+        fs = self.filter_state
+        if fs is None or det.t_s - self.last_detection_t_s > self.settings.lost_time_s:
+            return self._initiate(det)
+        return self._update(fs, det)
+
+    def reject(self, reason: str, t_s: float) -> None:
+        """A detection refused before it reached the track (decoding, age, order)."""
+        self._count(reason)
+        self._outcome(t_s, None, reason)
+
+    def drop(self) -> None:
+        """The track is lost: the next detection starts a new one."""
+        self._set_filter_state(None)
+        self._init_buffer = []
+
+    # -- inside ----------------------------------------------------------------------
+    def _initiate(self, det: Detection) -> bool:
+        """Collect ``init_window_s`` of detections, then start the filter (track_init)."""
+        t = self.settings
+        buf = self._init_buffer
+        if buf and det.t_s - buf[-1].t_s > t.coast_time_s:
+            buf.clear()  # a gap: the window must be one continuous look
+        buf.append(det)
+        self._outcome(det.t_s, det, "initiating")
+        if det.t_s - buf[0].t_s < t.init_window_s or len(buf) < 3:
+            return False
+        prior = velocity_prior(buf)
+        kwargs: dict[str, float] = {}
+        if prior is not None:
+            kwargs = {"speed_m_s": prior.speed_m_s, "heading_rad": prior.heading_rad,
+                      "speed_sigma_m_s": prior.speed_sigma_m_s,
+                      "heading_sigma_rad": prior.heading_sigma_rad}
+        window, self._init_buffer = list(buf), []
+        try:
+            self._set_filter_state(self.estimator.initialise(window[0], **kwargs))
+        except ValueError as exc:
+            self._count("initialise")
+            log_event(LOG, "track_init_failed", logging.WARNING, reason=str(exc))
+            return False
+        self.last_detection_t_s = window[0].t_s
+        self.stats.started += 1
+        self.stats.used += 1
+        for d in window[1:]:
+            assert self.filter_state is not None
+            self._update(self.filter_state, d)
+        log_event(LOG, "track_started", t_s=round(det.t_s, 3), range_m=round(det.range_m, 1),
+                  window=len(window), speed_prior_m_s=round(kwargs.get("speed_m_s", 0.0), 2),
+                  heading_prior_rad=round(kwargs.get("heading_rad", 0.0), 3))
+        return True
+
+    def _update(self, fs: FilterState, det: Detection) -> bool:
+        if det.t_s < fs.t_s:
+            self._count("older_than_estimate")
+            return False
+        try:
+            result = self.estimator.update(self.estimator.predict(fs, det.t_s), det)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            self._count("estimator_error")
+            log_event(LOG, "estimator_error", logging.WARNING, reason=str(exc))
+            return False
+        if not result.accepted:
+            reason = result.rejection.reason.value if result.rejection else "rejected"
+            self._count(reason)
+            self._outcome(det.t_s, det, reason, result.nis)
+            return False
+        self._set_filter_state(result.state)
+        self.last_detection_t_s = det.t_s
+        self.stats.used += 1
+        self._outcome(det.t_s, det, "accepted", result.nis)
+        return True
+
+    def _set_filter_state(self, state: FilterState | None) -> None:
+        self.filter_state = state
+        self.posterior = None
+        if state is not None:
+            try:
+                self.posterior = self.estimator.estimate(state)
+            except (ValueError, np.linalg.LinAlgError):
+                self.posterior = None
+
+    def _count(self, reason: str) -> None:
+        r = self.stats.rejected
+        r[reason] = r.get(reason, 0) + 1
+
+    def _outcome(self, t_s: float, det: Detection | None, outcome: str,
+                 nis: float = math.nan) -> None:
+        if self._on_outcome is not None:
+            self._on_outcome(t_s, det, outcome, nis)
