@@ -11,9 +11,9 @@ Topics (``PREFIX`` = ``companion/v1/<swarm_id>``):
   fields of the MAVLink path, from a perception pipeline on that companion.
 
 Times in payloads (``stamp_s``, ``t_s``) are seconds on the *sender's* clock
-(UNIX time in flight, the simulated clock in the emulator); a receiver maps
-them onto its own clock with a per-peer offset estimate, since aircraft
-clocks differ and need not even share an epoch.
+(its monotonic clock in flight, the simulated clock in the emulator); a
+receiver maps them onto its own clock with a per-peer offset estimate, since
+aircraft clocks differ and need not even share an epoch.
 Positions are geodetic (degrees, metres above the WGS-84 ellipsoid) because
 peers do not share a local origin; covariances are in the local NED tangent
 plane at the point they describe (m, rad, m/s).
