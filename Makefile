@@ -19,8 +19,9 @@ demo: $(STAMP) system-deps
 	$(BIN)/companion demo --out out/demo
 	$(BIN)/companion demo --uavs 3 --out out/demo-swarm
 
+# Two workers, one a core: the suite stays under 10 minutes on the 2-core machines.
 test: $(STAMP) system-deps
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2
 
 # Debian packages the tests and the swarm demo use (the MQTT broker); installed
 # when missing and we are root, as on the CI and development machines.
