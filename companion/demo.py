@@ -24,7 +24,7 @@ import asyncio
 import json
 import math
 import time
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -175,6 +175,7 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
         "detections_used": stats.detections_used,
         "detections_rejected": stats.detections_rejected,
         "final_mode": mode, "supervisor_state": svc.supervisor.state.value,
+        "health": asdict(stats.health),
         "wall_s": wall, "cpu_s": cpu,
     }
     return {"summary": summary, "series": a}
@@ -225,6 +226,8 @@ def table(summary: dict[str, Any], off: dict[str, Any] | None) -> str:
                        ("detections used by the estimator", "detections_used"),
                        ("target estimate error RMS (m)", "estimate_error_rms_m"),
                        ("final mode / supervisor state", "final_mode"),
+                       ("detections late / stale / dropped", "health"),
+                       ("ticks late / longest gap between ticks (s)", "ticks_late"),
                        ("wall / CPU seconds", "wall_s")):
         value = _fmt(summary.get(key))
         if key == "commands_received_by_autopilot":
@@ -233,6 +236,12 @@ def table(summary: dict[str, Any], off: dict[str, Any] | None) -> str:
             value += f" / {summary['supervisor_state']}"
         elif key == "wall_s":
             value += f" / {summary['cpu_s']:.2f}"
+        elif key == "health":
+            h = summary["health"]
+            value = f"{h['late']} / {h['stale']} / {h['dropped']} of {h['detections']}"
+        elif key == "ticks_late":
+            h = summary["health"]
+            value = f"{h['ticks_late']} of {h['ticks']} / {h['max_tick_gap_s']:.2f}"
         lines.append(f"| {label} | {value} | |")
     return "\n".join(lines) + "\n"
 

@@ -268,6 +268,11 @@ def phase_table(run: SwarmRun, m: dict[str, Any]) -> str:
             if m["clock_slowed_wall_s"] > 0.0:
                 v += " (slowed: the process could not keep up)"
         lines.append(f"| {label} | {v} |")
+    hs = [c["health"] for c in m["companions"]]
+    lines.append("| detections late / stale / dropped, per UAV | "
+                 + ", ".join(f"{h['late']}/{h['stale']}/{h['dropped']}" for h in hs) + " |")
+    lines.append("| ticks late, per UAV (longest gap, s) | " + ", ".join(
+        f"{h['ticks_late']} ({h['max_tick_gap_s']:.2f})" for h in hs) + " |")
     for t, what in run.events:
         lines.append(f"| event at {t:.1f} s | {what} |")
     out = m.get("broker_outage")

@@ -10,6 +10,7 @@ window; the fused and the own-only estimate's position RMSE on the same samples.
 from __future__ import annotations
 
 import math
+from dataclasses import asdict
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -106,6 +107,7 @@ def companion_counters(svc: Any, uavs: int) -> dict[str, Any]:
         "uav_id": sw.uav_id if sw is not None else None,
         "commands_sent": svc.stats.commands_sent, "non_finite": svc.stats.non_finite,
         "detections_used": svc.stats.detections_used,
+        "health": asdict(svc.stats.health),
         "mqtt_connects": bus.connects if bus else 0,
         "mqtt_connection_failures": bus.connection_failures if bus else 0,
         "mqtt_rejected": dict(bus.rejected) if bus else {},

@@ -23,7 +23,7 @@ import asyncio
 import logging
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -42,6 +42,7 @@ from companion.core.geometry import GeodeticOrigin
 from companion.core.step import GuidanceLaw
 from companion.core.types import Detection, GuidanceCommand, TargetEstimate, VehicleState
 from companion.service.clock import Clock
+from companion.service.health import HealthCounters, HealthLimits, InputHealth
 from companion.service.logs import log_event
 from companion.service.recorder import FlightRecorder
 from companion.service.settings import Settings
@@ -74,6 +75,7 @@ class ServiceStats:
     mode_requests: int = 0
     repositions: int = 0
     last_command_t_s: float = -math.inf
+    health: HealthCounters = field(default_factory=HealthCounters)
 
     @property
     def detections_used(self) -> int:
@@ -115,8 +117,12 @@ class TrackingService:
             lost_time_s=t.lost_time_s, prestream_s=e.prestream_s, retry_s=e.retry_s,
             max_attempts=e.max_attempts))
         self.track = Track(t, estimator, self._record_detection)
-        self.stats = ServiceStats(track=self.track.stats)
         self.t_start_s = clock.now_s()
+        st = settings.status
+        self.health = InputHealth(HealthLimits(st.late_detection_s, st.tick_late_s,
+                                               st.warn_fraction, st.warn_window_s),
+                                  self.t_start_s)
+        self.stats = ServiceStats(track=self.track.stats, health=self.health.counters)
         self.period_s = 1.0 / t.rate_hz
         self.next_tick_t_s = self.t_start_s
         self.last_decision: Decision | None = None
@@ -158,8 +164,11 @@ class TrackingService:
         if self.decoder.is_detection(msg):
             result = self.decoder.decode(msg, t_s)
             if isinstance(result, Rejected):
+                if result.reason != "no_own_position" or self.tracker.fixes:
+                    self.health.refused(result.reason)  # not before the first own fix
                 self.track.reject(result.reason, t_s)
                 return
+            self.health.arrived(t_s - result.t_s)
             if self.track.use(result) and self.settings.tracking.tick_on_events:
                 self._event(t_s)
             return
@@ -200,6 +209,7 @@ class TrackingService:
 
     def use_detection(self, det: Detection, t_s: float) -> None:
         """A detection from a second source (the swarm's perception topic), service clock."""
+        self.health.arrived(t_s - det.t_s)
         if self.track.use(det) and self.settings.tracking.tick_on_events:
             self._event(t_s)
 
@@ -212,6 +222,10 @@ class TrackingService:
     def tick(self, t_s: float) -> Decision:
         """One pass of the loop at service time ``t_s``: estimate, step, supervisor, send."""
         self.stats.ticks += 1
+        # Past the periodic tick's due time (an event's tick or the periodic one): the
+        # schedule ran that late; an event's tick before it is not on the schedule.
+        overdue_s = t_s - self.next_tick_t_s
+        self.health.ticked(t_s, overdue_s if overdue_s >= 0.0 else None)
         vs = self.tracker.state(t_s)
         est = self.track.estimate_at(t_s)
         self.last_estimate = est
@@ -250,7 +264,21 @@ class TrackingService:
         self.last_decision = decision
         self.next_tick_t_s = t_s + self.period_s
         self._record_tick(t_s, decision, vs, est, cmd, accel, sent)
+        if self.health.window_due(t_s):
+            self._health_window(t_s)
         return decision
+
+    def _health_window(self, t_s: float) -> None:
+        """A health window ended: warn the pilot of what breached, record the counters."""
+        for w in self.health.close_window(t_s):
+            log_event(LOG, w.kind, logging.WARNING, t_s=round(t_s, 3), **w.fields)
+            self.send(self.sender.statustext(mavlink.MAV_SEVERITY_WARNING, w.text))
+        self._record_health(t_s)
+
+    def _record_health(self, t_s: float) -> None:
+        if self.recorder is not None:
+            self.recorder.record({"kind": "health", "t_s": t_s,
+                                  **asdict(self.health.counters)})
 
     def _send_command(self, t_s: float, vs: VehicleState, cmd: GuidanceCommand) -> bool:
         msg = self.sender.attitude_target(self.time_boot_ms(t_s), cmd.bank_rad,
@@ -431,10 +459,15 @@ class TrackingService:
             wake = min(self.next_tick_t_s, next_hb, next_house, end,
                        next_status if status_rate > 0.0 else math.inf)
             await clock.sleep(max(wake - clock.now_s(), 0.0))
+        self._record_health(clock.now_s())
         if self.recorder is not None:
             self.recorder.flush()
+        h = self.health.counters
         log_event(LOG, "service_stop", commands_sent=self.stats.commands_sent,
-                  detections_used=self.stats.detections_used, ticks=self.stats.ticks)
+                  detections_used=self.stats.detections_used, ticks=self.stats.ticks,
+                  detections_late=h.late, detections_stale=h.stale,
+                  detections_dropped=h.dropped, ticks_late=h.ticks_late,
+                  max_tick_late_s=round(h.max_tick_late_s, 3), health_warnings=h.warnings)
 
 
 __all__ = ["ServiceStats", "State", "TrackingService"]

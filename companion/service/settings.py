@@ -185,6 +185,15 @@ class RecordSettings:
 class StatusSettings:
     rate_hz: float = _setting(1.0, "Hz", _in(0.0, 20.0, lo_open=False), "must be in [0, 20] Hz",
                               "NAMED_VALUE_FLOAT status rate (0: off)")
+    late_detection_s: float = _setting(0.3, "s", _in(0.0, 10.0), "must be in (0, 10] s",
+                                       "a detection older than this on arrival counts as late")
+    tick_late_s: float = _setting(0.1, "s", _in(0.0, 10.0), "must be in (0, 10] s",
+                                  "a tick starting later than this after due counts as late")
+    warn_fraction: float = _setting(0.2, "1", _in(0.0, 1.0), "must be in (0, 1]",
+                                    "late, stale or dropped share of a window that warns "
+                                    "the pilot (STATUSTEXT and a log line)")
+    warn_window_s: float = _setting(10.0, "s", _in(1.0, 600.0), "must be in (1, 600] s",
+                                    "the window those shares are taken over")
 
 
 @dataclass(frozen=True, slots=True)

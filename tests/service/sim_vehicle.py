@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import asyncio
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -53,6 +54,8 @@ class SimVehicle:
     t_s: float = 0.0
     telemetry_every: int = 5  # physics steps between GLOBAL_POSITION_INT/ATTITUDE (10 Hz)
     nan_roll: bool = False  # a broken AHRS: ATTITUDE.roll = NaN
+    # A busy sensor pipeline: each detection sent this long after it was taken (s).
+    detection_delay_s: Callable[[float], float] = lambda _t_s: 0.0
 
     def __post_init__(self) -> None:
         ap = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA if self.personality == "ardupilot" \
@@ -76,6 +79,7 @@ class SimVehicle:
         self.log: list[tuple[float, float, float, float, float]] = []  # t, own n/e, truth n/e
         self.repositions: list[tuple[float, Any]] = []
         self._n = 0
+        self._delayed: list[tuple[float, bytes]] = []  # (send at t_s, frame)
 
     # -- what the service sends ------------------------------------------
     def receive(self, frame: bytes) -> None:
@@ -155,12 +159,15 @@ class SimVehicle:
         det = self.sensor.measure(self.t_s, self.ac.north_m, self.ac.east_m, self.truth)
         if det is not None and self.detections:
             r = det.range_m
-            out.append(mavlink.MAVLink_target_relative_message(
+            frame = mavlink.MAVLink_target_relative_message(
                 round((EPOCH_S + det.t_s) * 1e6), 1, mavlink.TARGET_OBS_FRAME_LOCAL_OFFSET_NED,
                 det.rel_north_m, det.rel_east_m, self.ac.alt_m,
                 [det.sigma_range_m, det.sigma_bearing_rad * r, 5.0], 0.0, [1, 0, 0, 0],
-                [0, 0, 0, 0], mavlink.LANDING_TARGET_TYPE_VISION_OTHER).pack(self.tx_cam))
-        return out
+                [0, 0, 0, 0], mavlink.LANDING_TARGET_TYPE_VISION_OTHER).pack(self.tx_cam)
+            self._delayed.append((det.t_s + self.detection_delay_s(det.t_s), frame))
+        due = [f for t, f in self._delayed if t <= self.t_s + 1e-9]
+        self._delayed = [(t, f) for t, f in self._delayed if t > self.t_s + 1e-9]
+        return out + due
 
     # -- counts ------------------------------------------------------------
     def attitude_targets(self) -> list[Received]:

@@ -139,6 +139,16 @@ class CommandSender:
             mavlink.MAV_STATE_ACTIVE, 3)
 
     @staticmethod
+    def statustext(severity: int, text: str) -> Any:
+        """STATUSTEXT for the pilot's ground station (QGC and MAVProxy show and speak it).
+
+        The field holds 50 bytes: a longer text is cut there (ASCII only, since a
+        cut multi-byte character would not decode at the other end).
+        """
+        data = text.encode("ascii", "replace")[:50]
+        return mavlink.MAVLink_statustext_message(int(severity), data)
+
+    @staticmethod
     def named_value(time_boot_ms: int, name: str, value: float) -> Any:
         """NAMED_VALUE_FLOAT status for the ground station (name <= 10 characters)."""
         if len(name) > 10:
