@@ -4,8 +4,11 @@ Loads and validates the settings (a bad one stops the daemon before it opens
 any link, naming the setting and why), configures structured logging, opens
 the MAVLink link and runs the tracking service on the monotonic wall clock
 until SIGINT or SIGTERM, holding the ``[realtime]`` host aids while it runs
-(an aid the host refuses is logged and the daemon flies on). Exit codes:
-0 stopped cleanly, 2 bad settings, 1 the link could not be opened.
+(an aid the host refuses is logged and the daemon flies on). SIGINT or
+SIGTERM stops it within ``SHUTDOWN_BOUND_S`` in every state, with the flight
+record flushed and closed. Under systemd (``Type=notify``) it reports READY
+and pings the watchdog from its loop (:mod:`companion.service.watchdog`).
+Exit codes: 0 stopped cleanly, 2 bad settings, 1 the link could not be opened.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from companion.adapters.aio import run_bounded
+from companion.adapters.aio import run_bounded, stop_tasks
 from companion.service.clock import MonotonicClock
 from companion.service.logs import configure_logging, log_event
 from companion.service.realtime import (
@@ -31,6 +34,7 @@ from companion.service.realtime import (
     parse_cpu_list,
 )
 from companion.service.settings import Settings, SettingsError, load_settings, with_overrides
+from companion.service.watchdog import SystemdNotifier
 
 LOG = logging.getLogger("companion.daemon")
 
@@ -68,6 +72,10 @@ def build_settings(args: argparse.Namespace) -> Settings:
 
 
 RECONNECT_S = 2.0
+STOP_GRACE_S = 0.5  # a signalled loop ends at its next wake; a link still opening, not
+# The shutdown bound (examples/companion.service's TimeoutStopSec is matched to it): the
+# grace above, the swarm's and the link's bounded stops (adapters.aio) and the close.
+SHUTDOWN_BOUND_S = 2.0
 
 
 async def run_service(settings: Settings, duration_s: float | None = None,
@@ -75,7 +83,8 @@ async def run_service(settings: Settings, duration_s: float | None = None,
     """Run the service until signalled (or ``duration_s``); reopen a link that drops.
 
     A link that cannot be opened at all is an error (exit 1) unless ``reconnect``
-    (``--wait-for-link``), which keeps retrying every ``RECONNECT_S``.
+    (``--wait-for-link``), which keeps retrying every ``RECONNECT_S``. Under
+    systemd the daemon reports READY and pings the watchdog from its loop.
     """
     from companion.service.loop import TrackingService
     from companion.service.recorder import FlightRecorder
@@ -93,17 +102,22 @@ async def run_service(settings: Settings, duration_s: float | None = None,
         recorder = FlightRecorder(folder, clock.now_s(), tlog=rec.tlog, jsonl=rec.jsonl)
         log_event(LOG, "recording", directory=str(folder))
     service = TrackingService(settings, clock, recorder=recorder)
+    notifier = SystemdNotifier()
+    service.on_alive = notifier.alive
     end = clock.now_s() + duration_s if duration_s is not None else math.inf
     opened = False
     hold = RealtimeHold(realtime_request(settings))
     try:
         log_realtime(hold.acquire().status)
+        notifier.ready(f"connecting to {settings.vehicle.connection}")
         # The outer loop owns the reconnect policy: a TCP autopilot that restarts or a
         # serial adapter that is replugged is reopened; the track and the supervisor
         # (which has stopped commanding on the heartbeat timeout) carry over.
         while not stop.is_set() and clock.now_s() < end:
+            notifier.alive(clock.now_s())
             try:
-                await service.run(None if math.isinf(end) else end - clock.now_s(), stop)
+                await run_until_stopped(service, None if math.isinf(end)
+                                        else end - clock.now_s(), stop)
                 opened = True
             except OSError as exc:
                 log_event(LOG, "link_failed", logging.ERROR,
@@ -112,13 +126,37 @@ async def run_service(settings: Settings, duration_s: float | None = None,
                     return 1
             if stop.is_set() or clock.now_s() >= end:
                 break
-            await asyncio.sleep(RECONNECT_S)
+            notifier.alive(clock.now_s())
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(stop.wait(), RECONNECT_S)
             log_event(LOG, "reconnecting", connection=settings.vehicle.connection)
     finally:
+        notifier.status("stopping")
+        notifier.close()
         hold.release()
         if recorder is not None:
             recorder.close()
     return 0
+
+
+async def run_until_stopped(service: Any, duration_s: float | None,
+                            stop: asyncio.Event) -> None:
+    """``service.run`` that ends soon after ``stop`` whatever it is doing.
+
+    The loop sees ``stop`` at its next wake (a tick period); a link still opening
+    (a TCP connect, bounded at 3 s) does not, so after ``STOP_GRACE_S`` it is
+    cancelled, with the bounded stop of :func:`stop_tasks`.
+    """
+    task = asyncio.create_task(service.run(duration_s, stop))
+    stopper = asyncio.create_task(stop.wait())
+    try:
+        await asyncio.wait({task, stopper}, return_when=asyncio.FIRST_COMPLETED)
+        if not task.done():
+            await asyncio.wait({task}, timeout=STOP_GRACE_S)
+    finally:
+        await stop_tasks([t for t in (task, stopper) if not t.done()], what="service")
+    if not task.cancelled():
+        task.result()  # the link's OSError to the reconnect policy
 
 
 def realtime_request(settings: Settings) -> RealtimeRequest:

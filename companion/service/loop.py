@@ -131,6 +131,7 @@ class TrackingService:
         self.link_stats: LinkStats | None = None
         self._non_finite_logged = 0
         self.on_tick: Callable[[float, dict[str, Any]], None] | None = None
+        self.on_alive: Callable[[float], None] | None = None  # each turn of the loop
         self._in_batch = False
         self._pending_event = False
         # The swarm (settings [swarm]): peers' phases into the coordination law,
@@ -436,6 +437,8 @@ class TrackingService:
                   guidance=self.settings.tracking.guidance)
         while not (stop is not None and stop.is_set()):
             now = clock.now_s()
+            if self.on_alive is not None:
+                self.on_alive(now)
             if now >= end:
                 break
             if self.link is not None and self.link.lost:

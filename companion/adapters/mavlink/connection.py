@@ -102,6 +102,7 @@ def parse_connection_string(text: str) -> ConnectionSpec:
 
 RECV_BUFFER_BYTES = 4 * 1024 * 1024
 UDP_BATCH = 256
+TCP_CONNECT_TIMEOUT_S = 3.0  # then TimeoutError, an OSError: the caller's reconnect policy
 
 MessageHandler = Callable[[Any], None]
 """Called with each decoded pymavlink message (in the event loop's thread)."""
@@ -229,7 +230,11 @@ class MavlinkLink:
                 self._udp_peer = (s.host, s.port)
             loop.add_reader(self._udp.fileno(), self._read_udp)
         elif s.scheme == "tcp":
-            self._stream, _ = await loop.create_connection(lambda: _Stream(self), s.host, s.port)
+            # Bounded: an autopilot that does not answer the SYN would hold the caller
+            # (and the daemon's watchdog pings) for the kernel's two minutes.
+            async with asyncio.timeout(TCP_CONNECT_TIMEOUT_S):
+                self._stream, _ = await loop.create_connection(lambda: _Stream(self), s.host,
+                                                               s.port)
         else:
             self._fd = _open_serial(s.device, s.baud)
             loop.add_reader(self._fd, self._read_serial)
