@@ -137,6 +137,10 @@ def offline() -> tuple[float, float]:
     The service flies ICLGL with the symmetric inside branch by default
     (``tracking.iclgl_inside``), which ``companion eval`` calls ``iclgl_sym``.
     """
+    return offline_settled()
+
+
+def offline_settled() -> tuple[float, float]:
     case = scenario_cases("paper-5.3", Options(estimator="otsckf"))[0].config
     r = run(replace(case, seed=SEED, duration_s=FLIGHT_S, law="iclgl_sym"))
     return _settled(r.t_s, r.range_m)
@@ -147,6 +151,12 @@ async def test_paper_5_3_over_udp_close_to_the_offline_evaluation(
         personality: str, offline: tuple[float, float]) -> None:
     flight = Flight(personality)
     svc, _ = await flight.fly(FLIGHT_S)
+    check_paper_flight(flight, svc, offline, personality)
+
+
+def check_paper_flight(flight: Flight, svc: TrackingService, offline: tuple[float, float],
+                       personality: str) -> None:
+    """The paper-5.3 flight's bounds: every command arrived, the orbit as offline."""
     rms, worst = flight.radial()
     s_rms, s_worst = flight.settled()
     print(f"e2e {personality}: after capture RMS {rms:.2f} m, max {worst:.2f} m; from "

@@ -67,10 +67,15 @@ def test_three_companions_space_evenly_and_survivors_re_space_when_one_is_killed
 
 def test_broker_killed_mid_run_companions_fly_alone_reconnect_and_recover(
         demo_broker: MosquittoBroker) -> None:
+    fly_broker_restart_and_check(demo_broker, "broker")
+
+
+def fly_broker_restart_and_check(broker: MosquittoBroker, name: str) -> dict[str, object]:
+    """The broker killed at 85 s and back at 110 s; the acceptance bounds checked."""
     cfg = SwarmRunConfig(duration_s=175.0, seed=SEED, kill_broker=(85.0, 110.0))
-    run = asyncio.run(fly_swarm(cfg, demo_broker))
+    run = asyncio.run(fly_swarm(cfg, broker))
     m = metrics(run)
-    _print("broker", m)
+    _print(name, m)
     _common(m, run.services)
     out = m["broker_outage"]
     assert isinstance(out, dict)
@@ -86,3 +91,4 @@ def test_broker_killed_mid_run_companions_fly_alone_reconnect_and_recover(
     assert m["phase_error_rms_deg"] is not None and m["phase_error_rms_deg"] <= 10.0
     for j, r in enumerate(m["radial_error_rms_m"]):
         assert r is not None and r <= 10.0, (j, r)
+    return m
