@@ -3,16 +3,24 @@
 A track starts by collecting ``init_window_s`` of detections for a velocity
 prior (:mod:`companion.core.estimation.track_init`), starts the filter from
 the first of them and replays the rest; after that each detection is
-predicted-to and updated at its own time. A detection after ``lost_time_s``
-without one starts a new track. Every outcome (accepted, rejected and why,
+predicted-to and updated at its own time. One that arrives after newer ones
+(a router or a busy detector reorders them) is slotted in at its own time: the
+filter goes back to its state before the first newer update it kept (the
+estimator returns new states, so the last ``REPLAY_MAX`` are at hand), takes
+the late one and replays the newer ones over it. A detection older than all
+of those is refused (``older_than_estimate``). A detection after
+``lost_time_s`` without one starts a new track (docs/estimation.md, "Detections
+out of sequence"). Every outcome (accepted, rejected and why,
 initiating) is counted and handed to ``on_outcome`` for the flight record;
 time is always an argument.
 """
 
 from __future__ import annotations
 
+import bisect
 import logging
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -29,6 +37,8 @@ from companion.service.settings import TrackingSettings
 
 LOG = logging.getLogger("companion.service")
 
+REPLAY_MAX = 64  # updates kept for a late detection to be slotted in (6 s at 10 Hz)
+
 Outcome = Callable[[float, Detection | None, str, float], None]
 """(t_s, detection or None, outcome, NIS) for the flight record."""
 
@@ -38,6 +48,8 @@ class TrackStats:
     used: int = 0  # detections that updated (or started) the estimate
     started: int = 0  # tracks started
     rejected: dict[str, int] = field(default_factory=dict)  # by reason
+    slotted_in: int = 0  # used at their own time after newer ones (out of sequence)
+    replayed: int = 0  # updates redone over one slotted in
 
 
 class Track:
@@ -55,6 +67,9 @@ class Track:
         self.stats = TrackStats()
         self._init_buffer: list[Detection] = []
         self._on_outcome = on_outcome
+        # (detection, filter state before it) of the updates kept, oldest first
+        self._history: deque[tuple[Detection, FilterState]] = deque(maxlen=REPLAY_MAX)
+        self._last_nis = math.nan
 
     def estimate_at(self, t_s: float) -> TargetEstimate | None:
         """The last posterior moved to ``t_s`` along the filter's own constant-turn model.
@@ -82,6 +97,7 @@ class Track:
         """The track is lost: the next detection starts a new one."""
         self._set_filter_state(None)
         self._init_buffer = []
+        self._history.clear()
 
     # -- inside ----------------------------------------------------------------------
     def _initiate(self, det: Detection) -> bool:
@@ -90,7 +106,7 @@ class Track:
         buf = self._init_buffer
         if buf and det.t_s - buf[-1].t_s > t.coast_time_s:
             buf.clear()  # a gap: the window must be one continuous look
-        buf.append(det)
+        bisect.insort(buf, det, key=lambda d: d.t_s)
         self._outcome(det.t_s, det, "initiating")
         if det.t_s - buf[0].t_s < t.init_window_s or len(buf) < 3:
             return False
@@ -120,24 +136,62 @@ class Track:
 
     def _update(self, fs: FilterState, det: Detection) -> bool:
         if det.t_s < fs.t_s:
+            return self._slot_in(det)
+        state = self._apply(fs, det)
+        if state is None:
+            return False
+        self._history.append((det, fs))
+        self._set_filter_state(state)
+        self.last_detection_t_s = max(self.last_detection_t_s, det.t_s)
+        self.stats.used += 1
+        self._outcome(det.t_s, det, "accepted", self._last_nis)
+        return True
+
+    def _slot_in(self, det: Detection) -> bool:
+        """A detection older than the estimate: back to before the newer ones, then forward."""
+        kept = list(self._history)
+        i = next((k for k, (d, _) in enumerate(kept) if d.t_s > det.t_s), None)
+        if i is None or det.t_s < kept[i][1].t_s:
             self._count("older_than_estimate")
             return False
+        base = kept[i][1]
+        state = self._apply(base, det)
+        if state is None:
+            return False
+        history = [*kept[:i], (det, base)]
+        for d, _ in kept[i:]:
+            after = self._apply(state, d, quiet=True)
+            if after is not None:  # one the new state now gates out is dropped
+                history.append((d, state))
+                state = after
+                self.stats.replayed += 1
+        self._history = deque(history, maxlen=REPLAY_MAX)
+        self._set_filter_state(state)
+        self.stats.used += 1
+        self.stats.slotted_in += 1
+        self._outcome(det.t_s, det, "slotted_in", self._last_nis)
+        return True
+
+    def _apply(self, fs: FilterState, det: Detection, quiet: bool = False
+               ) -> FilterState | None:
+        """Predict ``fs`` to the detection and update; None (counted) when refused."""
+        self._last_nis = math.nan
         try:
             result = self.estimator.update(self.estimator.predict(fs, det.t_s), det)
         except (ValueError, np.linalg.LinAlgError) as exc:
-            self._count("estimator_error")
-            log_event(LOG, "estimator_error", logging.WARNING, reason=str(exc))
-            return False
+            if not quiet:
+                self._count("estimator_error")
+                log_event(LOG, "estimator_error", logging.WARNING, reason=str(exc))
+            return None
+        self._last_nis = result.nis
         if not result.accepted:
-            reason = result.rejection.reason.value if result.rejection else "rejected"
-            self._count(reason)
-            self._outcome(det.t_s, det, reason, result.nis)
-            return False
-        self._set_filter_state(result.state)
-        self.last_detection_t_s = det.t_s
-        self.stats.used += 1
-        self._outcome(det.t_s, det, "accepted", result.nis)
-        return True
+            if not quiet:
+                reason = result.rejection.reason.value if result.rejection else "rejected"
+                self._count(reason)
+                self._outcome(det.t_s, det, reason, result.nis)
+            return None
+        state: FilterState = result.state
+        return state
 
     def _set_filter_state(self, state: FilterState | None) -> None:
         self.filter_state = state

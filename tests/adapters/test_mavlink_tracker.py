@@ -132,17 +132,20 @@ def test_detections_are_stamped_on_the_service_clock_and_gated() -> None:
     assert all(isinstance(x, Detection) for x in t)
     assert [x.t_s for x in t if isinstance(x, Detection)] == pytest.approx(
         [10.08, 11.03, 12.03], abs=1e-6)
-    # Out of order (an older stamp), stale (2 s late), wrong frame, camera of another vehicle.
+    # Out of order (an older stamp): passed on at its own time, for the track to slot in;
+    # then the same sample again, stale (2 s late), wrong frame, another vehicle's camera.
     old = dec.decode(target_relative(300.0, 0.5, stamp_us=round((epoch_s + 1.5) * 1e6)), 12.1)
-    assert old == Rejected("out_of_order")
+    assert isinstance(old, Detection) and old.t_s == pytest.approx(11.53, abs=1e-6)
+    again = dec.decode(target_relative(300.0, 0.5, stamp_us=round((epoch_s + 1.5) * 1e6)), 12.2)
+    assert again == Rejected("duplicate")
     stale = dec.decode(target_relative(300.0, 0.5, stamp_us=round((epoch_s + 3) * 1e6)), 15.1)
     assert stale == Rejected("stale")
     frame = dec.decode(target_relative(300.0, 0.5, frame=mavlink.TARGET_OBS_FRAME_BODY_FRD), 16)
     assert frame == Rejected("frame")
     assert not dec.is_detection(target_relative(300.0, 0.5, sysid=2))
     assert dec.is_detection(target_relative(300.0, 0.5))
-    assert dec.rejected == {"out_of_order": 1, "stale": 1, "frame": 1}
-    assert dec.accepted == 3
+    assert dec.rejected == {"duplicate": 1, "stale": 1, "frame": 1}
+    assert dec.accepted == 4
 
 
 def test_detection_without_stamp_uses_arrival_and_needs_own_position() -> None:

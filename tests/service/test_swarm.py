@@ -232,12 +232,14 @@ def test_mqtt_detections_become_estimator_detections() -> None:
     assert d.sigma_bearing_rad == pytest.approx(0.1) and d.t_s == 10.0
     link._detection(det(500.5, 100.0, 0.0), 10.4)  # 0.1 s faster: the offset bound tightens
     assert dets[-1].t_s == pytest.approx(10.4)
-    link._detection(det(500.2, 100.0, 0.0), 10.6)  # older than the last one used
+    link._detection(det(500.2, 100.0, 0.0), 10.6)  # older than the last: the track slots it in
+    assert dets[-1].t_s == pytest.approx(10.1)
+    link._detection(det(500.2, 100.0, 0.0), 10.7)  # the same sample again
     link._detection(det(400.0, 100.0, 0.0), 10.6)  # 100 s old
     link._detection(det(501.0, 0.1, 0.1), 11.0)  # overflight
     link._detection(det(501.0, 100.0, 0.0, uav="uav2"), 11.0)  # another aircraft's sensor
-    assert len(dets) == 2
-    assert link.stats.detections_rejected == {"out_of_order": 1, "stale": 1, "too_close": 1}
+    assert len(dets) == 3
+    assert link.stats.detections_rejected == {"duplicate": 1, "stale": 1, "too_close": 1}
 
 
 def test_daemon_refuses_an_unreadable_password_file_and_masks_the_password(

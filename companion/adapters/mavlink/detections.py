@@ -16,6 +16,7 @@ sample bounds the offset best); with no usable stamp the arrival time is used.
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -45,7 +46,8 @@ class OffsetDetections:
     source has its own instance, since each stamps on its own clock.
     ``observer_at(t_s)`` gives own (north_m, east_m) at a time (the vehicle
     tracker's ``position_at``). Stale (older than ``max_age_s`` on arrival) and
-    out-of-order detections are refused with a reason.
+    duplicated detections are refused with a reason; one that arrives after a
+    newer one is passed on at its own time (the track slots it in).
     """
 
     def __init__(self, observer_at: ObserverAt | None, max_age_s: float = 1.0,
@@ -57,6 +59,7 @@ class OffsetDetections:
         self.min_range_m = min_range_m
         self.mapper = StampMapper()
         self.last_t_s = -math.inf
+        self._recent_t_s: deque[float] = deque(maxlen=64)
 
     def detection(self, x_m: float, y_m: float, std_range_m: float, std_cross_m: float,
                   stamp_s: float | None, arrival_s: float, sensor_id: int
@@ -72,12 +75,13 @@ class OffsetDetections:
         t_s = self.mapper.map(stamp_s, arrival_s) if stamp_s is not None else arrival_s
         if arrival_s - t_s > self.max_age_s:
             return Rejected("stale")
-        if t_s <= self.last_t_s:
-            return Rejected("out_of_order")
+        if t_s in self._recent_t_s:
+            return Rejected("duplicate")  # the same sample twice (a router's repeat)
         observer = self.observer_at(t_s) if self.observer_at is not None else None
         if observer is None:
             return Rejected("no_own_position")
-        self.last_t_s = t_s
+        self._recent_t_s.append(t_s)
+        self.last_t_s = max(self.last_t_s, t_s)
         return Detection(t_s=t_s, range_m=r, bearing_rad=math.atan2(y_m, x_m),
                          sigma_range_m=std_range_m, sigma_bearing_rad=std_cross_m / r,
                          observer_north_m=observer[0], observer_east_m=observer[1],

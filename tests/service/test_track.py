@@ -1,0 +1,62 @@
+"""The track: detections out of sequence are slotted in at their own time."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from companion.core.types import Detection
+from companion.service.settings import TrackingSettings
+from companion.service.track import REPLAY_MAX, Track
+from sim_bridge.world.sensor import RangeBearingSensor
+from sim_bridge.world.target import WeavingTarget
+
+
+def _detections(n: int, seed: int = 4) -> list[Detection]:
+    """Paper 5.3's weaving target seen at 10 Hz from a fixed observer 300 m south."""
+    target, sensor = WeavingTarget(), RangeBearingSensor(seed=seed)
+    truth, out, t_s = target.initial(), [], 0.0
+    while len(out) < n:
+        d = sensor.measure(t_s, -300.0, 0.0, truth)
+        if d is not None:
+            out.append(Detection(t_s=d.t_s, range_m=d.range_m, bearing_rad=d.bearing_rad,
+                                 sigma_range_m=d.sigma_range_m,
+                                 sigma_bearing_rad=d.sigma_bearing_rad,
+                                 observer_north_m=-300.0, observer_east_m=0.0))
+        truth = target.advance(truth, 0.02)
+        t_s = round(t_s + 0.02, 9)
+    return out
+
+
+def _fed(dets: list[Detection]) -> Track:
+    track = Track(TrackingSettings())
+    for d in dets:
+        track.use(d)
+    return track
+
+
+def _mean(track: Track) -> np.ndarray:
+    assert track.filter_state is not None
+    return np.asarray(track.filter_state.mean, dtype=float)
+
+
+def test_late_detections_give_the_estimate_of_the_same_detections_in_order() -> None:
+    dets = _detections(300)
+    shuffled = list(dets)
+    for k in range(60, 290, 7):  # each one arrives after the next two (0.2 s late)
+        shuffled[k:k + 3] = [shuffled[k + 1], shuffled[k + 2], shuffled[k]]
+    in_order, late = _fed(dets), _fed(shuffled)
+    assert late.stats.slotted_in >= 30 and late.stats.replayed >= 60
+    assert late.stats.rejected == in_order.stats.rejected
+    assert late.stats.used == in_order.stats.used
+    np.testing.assert_allclose(_mean(late), _mean(in_order), rtol=0, atol=1e-9)
+    assert late.filter_state is not None and in_order.filter_state is not None
+    assert late.filter_state.t_s == in_order.filter_state.t_s
+
+
+def test_a_detection_older_than_every_update_kept_is_refused() -> None:
+    dets = _detections(REPLAY_MAX + 100)
+    track = _fed(dets[1:])
+    before = _mean(track)
+    assert track.use(dets[0]) is False
+    assert track.stats.rejected.get("older_than_estimate") == 1
+    np.testing.assert_array_equal(_mean(track), before)
