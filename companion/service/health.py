@@ -9,7 +9,7 @@ against the ``[status]`` thresholds; each breach becomes a :class:`HealthWarning
 (a log line and a STATUSTEXT for the pilot; the same kind at most once every
 ``REPEAT_WINDOWS`` windows). The cumulative :class:`HealthCounters` go into the
 flight record and the JSON summaries. Sans-io: every method takes the time.
-The operator's view of it: docs/mavlink.md ("Late input: `STATUSTEXT`").
+The operator's view of it: docs/mavlink.md ("Operator messages: `STATUSTEXT`").
 """
 
 from __future__ import annotations

@@ -44,6 +44,7 @@ from companion.core.types import Detection, GuidanceCommand, TargetEstimate, Veh
 from companion.service.clock import Clock
 from companion.service.health import HealthCounters, HealthLimits, InputHealth
 from companion.service.logs import log_event
+from companion.service.operator import OperatorFeedback
 from companion.service.recorder import FlightRecorder
 from companion.service.settings import Settings
 from companion.service.shaper import CommandShaper
@@ -140,6 +141,7 @@ class TrackingService:
         if settings.swarm.enabled:
             self.swarm = SwarmLink(settings, clock.now_s, lambda: self.tracker.origin,
                                    self.tracker.position_at, self.use_detection)
+        self.operator = OperatorFeedback(self.personality, t.standoff_radius_m, self.send)
         self.shaper = CommandShaper(settings, self.tracker, self.period_s, self.sender.thrust,
                                     self.swarm, guidance_law)
 
@@ -253,6 +255,7 @@ class TrackingService:
         if self.last_decision is None or decision.state != self.last_decision.state:
             log_event(LOG, "supervisor", t_s=round(t_s, 3), state=decision.state.value,
                       reason=decision.reason, mode=self.tracker.mode)
+            self.operator.transition(t_s, decision.state, self.tracker.mode)
         self._actions(t_s, decision, vs, est)
         sent = decision.send and cmd is not None and vs is not None and self._send_command(
             t_s, vs, cmd)
@@ -273,7 +276,7 @@ class TrackingService:
         """A health window ended: warn the pilot of what breached, record the counters."""
         for w in self.health.close_window(t_s):
             log_event(LOG, w.kind, logging.WARNING, t_s=round(t_s, 3), **w.fields)
-            self.send(self.sender.statustext(mavlink.MAV_SEVERITY_WARNING, w.text))
+            self.operator.text(mavlink.MAV_SEVERITY_WARNING, w.text)
         self._record_health(t_s)
 
     def _record_health(self, t_s: float) -> None:

@@ -53,6 +53,9 @@ def test_px4_offboard_is_main_mode_6() -> None:
     tr.handle(heartbeat((4 << 16) | (3 << 24), autopilot=mavlink.MAV_AUTOPILOT_PX4), 1.0)
     assert not tr.in_external_control and tr.mode == "AUTO.LOITER"
     assert mode_name("px4", 7 << 16) == "STABILIZED"
+    # ArduPlane's start-up mode, as MAVProxy names it; every mode named, none MODE_n.
+    assert mode_name("ardupilot", 16) == "INITIALISING"
+    assert all(not mode_name("ardupilot", m).startswith("MODE_") for m in range(27) if m != 9)
 
 
 def test_a_configured_personality_ignores_another_autopilot() -> None:

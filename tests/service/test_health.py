@@ -84,7 +84,9 @@ def _service_settings(tmp: Path) -> Settings:
 
 
 def _statustexts(vehicle: SimVehicle) -> list[tuple[float, str]]:
-    return [(r.t_s, r.msg.text) for r in vehicle.received if r.msg.get_type() == "STATUSTEXT"]
+    """The health warnings among the STATUSTEXTs (the others are state changes)."""
+    return [(r.t_s, r.msg.text) for r in vehicle.received if r.msg.get_type() == "STATUSTEXT"
+            and ("late" in r.msg.text or "dropped" in r.msg.text)]
 
 
 async def test_detections_arriving_half_a_second_late_warn_the_pilot_and_are_recorded(

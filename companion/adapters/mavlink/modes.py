@@ -9,18 +9,15 @@ from __future__ import annotations
 
 from typing import Literal
 
+from pymavlink import mavutil
+
 from tracking_dialect import mavlink
 
 Personality = Literal["ardupilot", "px4"]
 PERSONALITIES: tuple[Personality, ...] = ("ardupilot", "px4")
 
-PLANE_MODES: dict[int, str] = {
-    0: "MANUAL", 1: "CIRCLE", 2: "STABILIZE", 3: "TRAINING", 4: "ACRO", 5: "FBWA",
-    6: "FBWB", 7: "CRUISE", 8: "AUTOTUNE", 10: "AUTO", 11: "RTL", 12: "LOITER",
-    13: "TAKEOFF", 14: "AVOID_ADSB", 15: "GUIDED", 17: "QSTABILIZE", 18: "QHOVER",
-    19: "QLOITER", 20: "QLAND", 21: "QRTL", 22: "QAUTOTUNE", 23: "QACRO", 24: "THERMAL",
-    25: "LOITER_ALT_QLAND",
-}
+# pymavlink's table, the names MAVProxy and the ArduPilot logs use (16 INITIALISING).
+PLANE_MODES: dict[int, str] = dict(mavutil.mode_mapping_apm)
 PLANE_GUIDED = 15
 
 PX4_MAIN_MODES: dict[int, str] = {
