@@ -43,8 +43,23 @@ def _add_module(sub: argparse._SubParsersAction[argparse.ArgumentParser], name: 
     mod.add_arguments(parser)
 
 
+def version_text() -> str:
+    """``companion 0.1.0 (pymavlink 2.4.50, Python 3.11.7)``: what a bug report needs."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    def of(dist: str) -> str:
+        try:
+            return version(dist)
+        except PackageNotFoundError:
+            return "not installed"
+
+    return (f"%(prog)s {of('companion')} (pymavlink {of('pymavlink')}, "
+            f"Python {sys.version.split()[0]})")
+
+
 def build_parser(argv: Sequence[str]) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="companion", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=version_text())
     sub = parser.add_subparsers(dest="command", required=True)
     wanted = list(argv[:2])
     for name, (module, help_text) in COMMANDS.items():

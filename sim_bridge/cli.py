@@ -38,6 +38,16 @@ def _param(text: str) -> tuple[str, float]:
         raise argparse.ArgumentTypeError(f"{name}: {value!r} is not a number") from exc
 
 
+def _version_text() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        v = version("companion")  # sim_bridge ships in the companion distribution
+    except PackageNotFoundError:
+        v = "not installed"
+    return f"%(prog)s {v} (pymavlink {version('pymavlink')}, Python {sys.version.split()[0]})"
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="sim-bridge",
@@ -45,6 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "with a ground target, a range-bearing target sensor and wind.",
         epilog="Vehicle i is MAVLink system i: autopilot component 1, target sensor component "
                "100 (TARGET_RELATIVE detections). Stamps come from simulated time.")
+    p.add_argument("--version", action="version", version=_version_text())
     p.add_argument("--scenario", default="loiter", metavar="PRESET_OR_FILE",
                    help=f"a preset ({', '.join(PRESETS)}) or a TOML scenario file "
                         "(default: loiter)")

@@ -35,5 +35,11 @@ def test_demo_writes_its_table_json_plot_and_records(tmp_path: Path) -> None:
     log.close()
     assert n == summary["commands_sent"]
     assert (out / "truth.jsonl").stat().st_size > 0
-    assert main(["replay", str(out / "record"), "--plot", str(tmp_path / "r.png")]) == 0
+    assert main(["replay", str(out / "record"), "--plot", str(tmp_path / "r.png"),
+                 "--json", str(tmp_path / "r.json")]) == 0
     assert (tmp_path / "r.png").stat().st_size > 10_000
+    replay = json.loads((tmp_path / "r.json").read_text())
+    assert replay["commands_sent"] == summary["commands_sent"]
+    assert replay["start_utc"].startswith("20")  # the tlog's clock, UTC
+    health = summary["health"]
+    assert health["detections"] >= summary["detections_used"] and health["ticks"] > 0

@@ -5,7 +5,10 @@ The tlog is the format pymavlink's tools read (``mavutil.mavlink_connection``,
 microseconds since the UNIX epoch. The service clock is monotonic (wall or
 simulated), so stamps are ``epoch_at_open + (t_s - t_s_at_open)``. The JSONL
 has one object per tick (``"kind": "tick"``) and per detection
-(``"kind": "detection"``), floats as numbers and non-finite values as null.
+(``"kind": "detection"``), floats as numbers and non-finite values as null;
+each carries ``unix_s`` beside its ``t_s``, on the tlog's clock, and the first
+line (``"kind": "start"``) says where the two clocks meet, so a tick and the
+frames around it line up in any tool.
 """
 
 from __future__ import annotations
@@ -46,6 +49,7 @@ class FlightRecorder:
         self.now_s = t0_s
         self.frames = 0
         self.records = 0
+        self.record({"kind": "start", "t_s": t0_s, "tlog": TLOG_NAME if tlog else None})
 
     def __enter__(self) -> FlightRecorder:
         return self
@@ -58,7 +62,7 @@ class FlightRecorder:
         if self._tlog is None:
             return
         t = self.now_s if t_s is None else t_s
-        usec = round((self.epoch_s + (t - self.t0_s)) * 1e6)
+        usec = round(self.unix_s(t) * 1e6)
         self._tlog.write(struct.pack(">Q", usec) + data)
         self.frames += 1
 
@@ -66,8 +70,15 @@ class FlightRecorder:
         """Append one JSON object (a tick or a detection) to the JSONL."""
         if self._jsonl is None:
             return
+        t_s = obj.get("t_s")
+        if isinstance(t_s, float | int):
+            obj = {**obj, "unix_s": self.unix_s(float(t_s))}
         self._jsonl.write(json.dumps(_clean(obj), separators=(",", ":")) + "\n")
         self.records += 1
+
+    def unix_s(self, t_s: float) -> float:
+        """A service-clock time on the tlog's clock (UNIX seconds)."""
+        return self.epoch_s + (t_s - self.t0_s)
 
     def flush(self) -> None:
         for f in (self._tlog, self._jsonl):

@@ -3,7 +3,8 @@
 RECORD is a folder holding ``ticks.jsonl`` (and ``flight.tlog``) written by the
 service, or the JSONL file itself. The plot shows the plan view (own track and
 target estimate), the range to the estimate against the standoff radius with
-the supervisor state, and the bank command. The summary counts ticks, commands
+the supervisor state, and the bank command, against the time since the record
+started (its UTC start is in the summary: the tlog's clock). The summary counts ticks, commands
 and detections and gives the radial error statistics against the estimate
 (the record holds no truth; the demo and the evaluations compare with truth).
 """
@@ -14,6 +15,7 @@ import argparse
 import json
 import math
 import sys
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +26,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("record", type=Path, help="flight record folder or its ticks.jsonl")
     parser.add_argument("--plot", type=Path, default=None, help="write a PNG plot here")
     parser.add_argument("--json", type=Path, default=None, help="write the summary as JSON")
+
+
+def start_of(records: list[dict[str, Any]]) -> tuple[float, float | None]:
+    """(service-clock t_s, UNIX s) of the record's start; the first record without one."""
+    first = next((r for r in records if r.get("kind") == "start"), None)
+    if first is None:
+        first = next((r for r in records if "t_s" in r), {"t_s": 0.0})
+    return float(first["t_s"]), first.get("unix_s")
 
 
 def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
@@ -43,6 +53,9 @@ def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
         "states": states,
         "duration_s": (ticks[-1]["t_s"] - ticks[0]["t_s"]) if ticks else 0.0,
     }
+    _, unix_s = start_of(records)
+    if unix_s is not None:  # where the tlog's clock (and mavlogdump's times) starts
+        out["start_utc"] = datetime.fromtimestamp(unix_s, UTC).isoformat(timespec="milliseconds")
     if radial:
         out["radial_error_to_estimate_rms_m"] = math.sqrt(sum(x * x for x in radial)
                                                           / len(radial))
@@ -56,7 +69,9 @@ def plot(records: list[dict[str, Any]], path: Path, title: str = "flight record"
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    ticks = [r for r in records if r.get("kind") == "tick" and "own" in r]
+    t0_s, _ = start_of(records)
+    ticks = [{**r, "t_s": r["t_s"] - t0_s} for r in records
+             if r.get("kind") == "tick" and "own" in r]
     fig, (ax0, ax1, ax2) = plt.subplots(1, 3, figsize=(16, 5))
     own = [(r["own"]["east_m"], r["own"]["north_m"]) for r in ticks]
     est = [(r["est"]["east_m"], r["est"]["north_m"]) for r in ticks if "est" in r]
@@ -79,7 +94,7 @@ def plot(records: list[dict[str, Any]], path: Path, title: str = "flight record"
     off = [(r["t_s"], 0.0) for r in ticks if not r.get("sent")]
     if off:
         ax1.plot(*zip(*off, strict=True), "r|", ms=6, label="no command")
-    ax1.set_xlabel("t (s)")
+    ax1.set_xlabel("time since start (s)")
     ax1.set_ylabel("m")
     ax1.legend()
     bank = [(r["t_s"], math.degrees(r["bank_cmd_rad"])) for r in ticks
@@ -90,7 +105,7 @@ def plot(records: list[dict[str, Any]], path: Path, title: str = "flight record"
         ax2.plot(*zip(*bank, strict=True), lw=0.8, label="bank command")
     if roll:
         ax2.plot(*zip(*roll, strict=True), lw=0.8, label="roll (telemetry)")
-    ax2.set_xlabel("t (s)")
+    ax2.set_xlabel("time since start (s)")
     ax2.set_ylabel("deg")
     ax2.legend()
     fig.tight_layout()

@@ -230,8 +230,11 @@ async def test_roll_limit_of_the_autopilot_clamps_the_bank(tmp_path: Path) -> No
     # The flight record: a tlog that pymavlink reads, and the per-tick JSONL.
     log = mavutil.mavlink_connection(str(tmp_path / "flight.tlog"))
     types: dict[str, int] = {}
+    command_stamps_s: list[float] = []
     while (m := log.recv_match()) is not None:
         types[m.get_type()] = types.get(m.get_type(), 0) + 1
+        if m.get_type() == "SET_ATTITUDE_TARGET":
+            command_stamps_s.append(m._timestamp)
     log.close()
     assert types["SET_ATTITUDE_TARGET"] == len(v.attitude_targets())
     assert types["HEARTBEAT"] >= 2 * 59 and types["GLOBAL_POSITION_INT"] >= 590
@@ -241,6 +244,10 @@ async def test_roll_limit_of_the_autopilot_clamps_the_bank(tmp_path: Path) -> No
     dets = [r for r in recs if r["kind"] == "detection"]
     assert len(ticks) > 1000 and len(dets) >= 590
     assert {"state", "own", "est", "radial_error_m", "bank_cmd_rad"} <= set(ticks[-1])
+    # One clock: each tick that sent a command is stamped as its frame in the tlog.
+    assert recs[0]["kind"] == "start" and recs[0]["unix_s"] == 1.7e9
+    sent_unix_s = [r["unix_s"] for r in ticks if r["sent"]]
+    assert sent_unix_s == pytest.approx(command_stamps_s, abs=2e-6)
 
 
 def roll(msg: Any) -> float:
