@@ -44,8 +44,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="TOML settings file (see examples/companion.toml); "
                              "without it every setting takes its default")
     parser.add_argument("--connection", default=None,
-                        help="override vehicle.connection, e.g. udpin://0.0.0.0:14550, "
-                             "tcp://127.0.0.1:5760, serial:///dev/ttyAMA0:921600")
+                        help="override vehicle.connection (MAVSDK 2's forms), e.g. "
+                             "udpin://0.0.0.0:14550, tcpout://127.0.0.1:5760, "
+                             "serial:///dev/ttyAMA0:921600")
     parser.add_argument("--record", type=Path, default=None,
                         help="override record.directory (flight.tlog + ticks.jsonl)")
     parser.add_argument("--duration", type=float, default=None,

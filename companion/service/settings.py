@@ -41,7 +41,8 @@ _cpu_list = _parses(parse_cpu_list, ValueError)
 class VehicleSettings:
     connection: str = _setting("udpin://0.0.0.0:14550", "", _connection,
                                "not a connection string (udpin://HOST:PORT, udpout://HOST:PORT, "
-                               "tcp://HOST:PORT or serial:///dev/ttyX:BAUD)",
+                               "tcpout://HOST:PORT, tcpin://HOST:PORT or "
+                               "serial:///dev/ttyX:BAUD)",
                                "how to reach the autopilot")
     sysid: int = _setting(1, "", _in(1, 255, lo_open=False), "must be in 1..255",
                           "the vehicle's MAVLink system id (the companion uses the same)")

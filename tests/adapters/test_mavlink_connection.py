@@ -28,7 +28,9 @@ def _heartbeat() -> Any:
     ("udpin://0.0.0.0:14540", ConnectionSpec("udpin", "0.0.0.0", 14540)),
     ("udpin://:14550", ConnectionSpec("udpin", "0.0.0.0", 14550)),
     ("udpout://127.0.0.1:14550", ConnectionSpec("udpout", "127.0.0.1", 14550)),
-    ("tcp://localhost:5760", ConnectionSpec("tcp", "localhost", 5760)),
+    ("tcpout://localhost:5760", ConnectionSpec("tcpout", "localhost", 5760)),
+    ("tcpin://:5760", ConnectionSpec("tcpin", "0.0.0.0", 5760)),
+    ("tcpin://127.0.0.1:0", ConnectionSpec("tcpin", "127.0.0.1", 0)),
     ("udpin://[::1]:14550", ConnectionSpec("udpin", "::1", 14550)),
     ("serial:///dev/ttyACM0:115200", ConnectionSpec("serial", device="/dev/ttyACM0", baud=115200)),
     ("serial:///dev/serial0", ConnectionSpec("serial", device="/dev/serial0", baud=57600)),
@@ -39,10 +41,18 @@ def test_connection_strings_parse_like_mavsdk(text: str, spec: ConnectionSpec) -
 
 
 @pytest.mark.parametrize(("text", "why"), [
-    ("udp://1.2.3.4:5", "unknown scheme"),
+    ("ftp://1.2.3.4:5", "unknown scheme"),
     ("127.0.0.1:14550", "SCHEME://"),
     ("udpout://:14550", "needs a host"),
-    ("tcp://host:99999", "port"),
+    ("tcpout://:5760", "needs a host"),
+    ("tcpout://host:99999", "port"),
+    # Other tools' spellings: refused, with the MAVSDK 2 form to write.
+    ("tcp://127.0.0.1:5760", "write 'tcpout://127.0.0.1:5760'"),
+    ("udp://:14540", "write 'udpin://0.0.0.0:14540'"),
+    ("udpin:0.0.0.0:14550", "write 'udpin://0.0.0.0:14550'"),
+    ("udpout:10.0.0.2:14550", "write 'udpout://10.0.0.2:14550'"),
+    ("tcp:localhost:5760", "write 'tcpout://localhost:5760'"),
+    ("/dev/ttyUSB0,57600", "write 'serial:///dev/ttyUSB0:57600'"),
     ("udpin://host", "HOST:PORT"),
     ("serial:///dev/ttyS0:12345", "baud"),
 ])
@@ -147,7 +157,7 @@ async def test_tcp_client_link() -> None:
     server = await asyncio.start_server(serve, "127.0.0.1", 0)
     port = server.sockets[0].getsockname()[1]
     got: list[Any] = []
-    async with MavlinkLink(f"tcp://127.0.0.1:{port}", 1, 191, got.append) as link:
+    async with MavlinkLink(f"tcpout://127.0.0.1:{port}", 1, 191, got.append) as link:
         for _ in range(200):
             if got:
                 break
@@ -158,6 +168,33 @@ async def test_tcp_client_link() -> None:
     await server.wait_closed()
     assert [m.get_type() for m in got] == ["HEARTBEAT"]
     assert mavlink.MAVLink(None, 1, 1).parse_buffer(data)[0].get_srcComponent() == 191
+
+
+async def test_tcpin_serves_the_autopilot_that_connects_and_the_one_that_reconnects() -> None:
+    got: list[Any] = []
+    async with MavlinkLink("tcpin://127.0.0.1:0", 1, 191, got.append) as link:
+        assert link.local_address is not None
+        port = link.local_address[1]
+        assert not link.send(_heartbeat())  # nobody yet
+        for k in range(2):  # the autopilot connects, drops, and connects again
+            reader, writer = await asyncio.open_connection("127.0.0.1", port)
+            writer.write(_heartbeat().pack(mavlink.MAVLink(None, 1, 1)))
+            await writer.drain()
+            for _ in range(200):
+                if len(got) > k:
+                    break
+                await asyncio.sleep(0.01)
+            assert link.send(_heartbeat())
+            data = await asyncio.wait_for(reader.read(1024), 5)
+            assert mavlink.MAVLink(None, 1, 1).parse_buffer(data)[0].get_srcComponent() == 191
+            writer.close()
+            await writer.wait_closed()
+            for _ in range(200):
+                if not link.send(_heartbeat()):
+                    break
+                await asyncio.sleep(0.01)
+            assert not link.lost  # a server outlives its clients
+    assert [m.get_type() for m in got] == ["HEARTBEAT", "HEARTBEAT"]
 
 
 async def test_serial_link_over_a_pty() -> None:

@@ -75,7 +75,7 @@ async def test_a_dropped_tcp_link_is_reopened(monkeypatch: pytest.MonkeyPatch) -
 
     server = await asyncio.start_server(autopilot, "127.0.0.1", 0)
     port = server.sockets[0].getsockname()[1]
-    settings = settings_from_dict({"vehicle": {"connection": f"tcp://127.0.0.1:{port}"}})
+    settings = settings_from_dict({"vehicle": {"connection": f"tcpout://127.0.0.1:{port}"}})
     rc = await daemon.run_service(settings, duration_s=2.0)
     server.close()
     await server.wait_closed()

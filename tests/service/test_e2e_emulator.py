@@ -358,7 +358,7 @@ async def test_tcp_link_as_to_sitl_port_5760() -> None:
     async with Emulator(cfg) as emu:
         host, port = emu.address(1)
         svc = TrackingService(settings_from_dict({
-            "vehicle": {"connection": f"tcp://{host}:{port}"},
+            "vehicle": {"connection": f"tcpout://{host}:{port}"},
             "engage": {"auto_engage": True}}), emu.clock)
         await svc.run(20.0)
         await emu.clock.sleep(0.2)

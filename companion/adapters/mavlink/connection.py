@@ -1,14 +1,20 @@
 """Connection strings and asyncio transports for one MAVLink link.
 
-Connection strings follow MAVSDK's spelling:
+Connection strings are MAVSDK 2's, exactly:
 
 - ``udpin://HOST:PORT``   listen on HOST:PORT; replies go to the last peer that
   sent a good frame from our system id (what a companion does when the
   autopilot or a router sends to it; garbage cannot redirect the replies);
 - ``udpout://HOST:PORT``  send to HOST:PORT from an ephemeral port and accept
   what comes back to that port;
-- ``tcp://HOST:PORT``     connect as a TCP client (ArduPilot SITL's 5760);
+- ``tcpout://HOST:PORT``  connect as a TCP client (ArduPilot SITL's 5760);
+- ``tcpin://HOST:PORT``   listen for a TCP client (a router's TCP client end);
+  one at a time, a new one replacing the last;
 - ``serial:///dev/ttyX:BAUD``  a serial port (raw, 8N1) at BAUD.
+
+Other common spellings (MAVSDK 1's ``tcp://`` and ``udp://``, pymavlink's
+``udpin:HOST:PORT`` and ``/dev/ttyUSB0,57600``) are refused with the form to
+write instead.
 
 Only pymavlink's codec is used (its ``mavutil`` connections block): one
 ``MAVLink`` object for what this node sends (its sysid/compid and sequence
@@ -34,8 +40,10 @@ from typing import Any, Literal
 
 from tracking_dialect import mavlink
 
-Scheme = Literal["udpin", "udpout", "tcp", "serial"]
-SCHEMES: tuple[Scheme, ...] = ("udpin", "udpout", "tcp", "serial")
+Scheme = Literal["udpin", "udpout", "tcpin", "tcpout", "serial"]
+SCHEMES: tuple[Scheme, ...] = ("udpin", "udpout", "tcpin", "tcpout", "serial")
+HOST_SCHEMES = frozenset({"udpin", "udpout", "tcpin", "tcpout"})
+LISTENING = frozenset({"udpin", "tcpin"})  # port 0: any free port; no host: all
 
 _BAUDS: dict[int, int] = {
     b: getattr(termios, f"B{b}")
@@ -66,11 +74,12 @@ class ConnectionSpec:
 
 
 def parse_connection_string(text: str) -> ConnectionSpec:
-    """Parse ``udpin://``, ``udpout://``, ``tcp://`` or ``serial://`` strings."""
-    m = re.fullmatch(r"([a-z]+)://(.*)", text.strip())
+    """Parse a MAVSDK 2 connection string (see the module docstring)."""
+    text = text.strip()
+    m = re.fullmatch(r"([a-z]+)://(.*)", text)
     if m is None:
-        raise ConnectionStringError(
-            f"{text!r}: expected SCHEME://..., one of {', '.join(s + '://' for s in SCHEMES)}")
+        raise ConnectionStringError(_other_spelling(text) or (
+            f"{text!r}: expected SCHEME://..., one of {', '.join(s + '://' for s in SCHEMES)}"))
     scheme, rest = m.group(1), m.group(2)
     if scheme == "serial":
         sm = re.fullmatch(r"(/[^:]+)(?::(\d+))?", rest)
@@ -81,23 +90,42 @@ def parse_connection_string(text: str) -> ConnectionSpec:
             raise ConnectionStringError(
                 f"{text!r}: baud {baud} unsupported; use one of {sorted(_BAUDS)}")
         return ConnectionSpec("serial", device=sm.group(1), baud=baud)
-    if scheme not in ("udpin", "udpout", "tcp"):
-        raise ConnectionStringError(
+    if scheme not in HOST_SCHEMES:
+        raise ConnectionStringError(_other_spelling(text) or (
             f"{text!r}: unknown scheme {scheme!r}; use one of "
-            f"{', '.join(s + '://' for s in SCHEMES)}")
+            f"{', '.join(s + '://' for s in SCHEMES)}"))
     hm = re.fullmatch(r"(\[[0-9a-fA-F:]+\]|[^:/\[\]]*):(\d+)", rest)
     if hm is None:
         raise ConnectionStringError(f"{text!r}: expected {scheme}://HOST:PORT")
     host = hm.group(1).strip("[]")
     port = int(hm.group(2))
-    lowest = 0 if scheme == "udpin" else 1  # udpin port 0: any free port
+    lowest = 0 if scheme in LISTENING else 1
     if not lowest <= port < 65536:
         raise ConnectionStringError(f"{text!r}: port {port} not in {lowest}..65535")
     if not host:
-        if scheme != "udpin":
+        if scheme not in LISTENING:
             raise ConnectionStringError(f"{text!r}: {scheme} needs a host")
         host = "0.0.0.0"
     return ConnectionSpec(scheme, host=host, port=port)  # type: ignore[arg-type]
+
+
+def _other_spelling(text: str) -> str | None:
+    """The MAVSDK 2 form of a string written in another tool's spelling, as advice."""
+    m = re.fullmatch(r"(tcp|udp|udpin|udpout|tcpin)(:/?/?)(.*)", text)
+    if m is not None:
+        scheme, _, rest = m.groups()
+        # MAVSDK 1's tcp:// connected and its udp:// listened, as pymavlink's tcp: / udp:.
+        want = {"tcp": "tcpout", "udp": "udpin"}.get(scheme, scheme)
+        host, _, port = rest.rpartition(":")
+        if scheme == "udp" and not host:
+            host = "0.0.0.0"  # MAVSDK 1's udp://:14540 listened on every address
+        form = f"{want}://{host}:{port}"
+        return f"{text!r}: not a MAVSDK 2 connection string; write {form!r}"
+    m = re.fullmatch(r"(/dev/[^,:]+)(?:[,:](\d+))?", text)
+    if m is not None:
+        return (f"{text!r}: not a MAVSDK 2 connection string; write "
+                f"'serial://{m.group(1)}:{m.group(2) or 57600}'")
+    return None
 
 
 RECV_BUFFER_BYTES = 4 * 1024 * 1024
@@ -196,6 +224,7 @@ class MavlinkLink:
         self._parsers: dict[object, Any] = {}
         self._udp: socket.socket | None = None
         self._stream: asyncio.Transport | None = None
+        self._server: asyncio.Server | None = None  # tcpin
         self._udp_peer: tuple[str, int] | None = None
         self._fd: int | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -207,6 +236,9 @@ class MavlinkLink:
         """The bound (host, port) of a UDP or TCP socket, None for serial."""
         if self._udp is not None:
             sockname = self._udp.getsockname()
+            return (str(sockname[0]), int(sockname[1]))
+        if self._server is not None:
+            sockname = self._server.sockets[0].getsockname()
             return (str(sockname[0]), int(sockname[1]))
         if self._stream is None:
             return None
@@ -229,12 +261,15 @@ class MavlinkLink:
             if s.scheme == "udpout":
                 self._udp_peer = (s.host, s.port)
             loop.add_reader(self._udp.fileno(), self._read_udp)
-        elif s.scheme == "tcp":
+        elif s.scheme == "tcpout":
             # Bounded: an autopilot that does not answer the SYN would hold the caller
             # (and the daemon's watchdog pings) for the kernel's two minutes.
             async with asyncio.timeout(TCP_CONNECT_TIMEOUT_S):
                 self._stream, _ = await loop.create_connection(lambda: _Stream(self), s.host,
                                                                s.port)
+        elif s.scheme == "tcpin":
+            self._server = await loop.create_server(lambda: _Stream(self, serving=True),
+                                                    s.host, s.port, reuse_address=True)
         else:
             self._fd = _open_serial(s.device, s.baud)
             loop.add_reader(self._fd, self._read_serial)
@@ -248,6 +283,9 @@ class MavlinkLink:
         if self._stream is not None:
             self._stream.close()
             self._stream = None
+        if self._server is not None:
+            self._server.close()
+            self._server = None
         if self._fd is not None:
             if self._loop is not None:
                 self._loop.remove_reader(self._fd)
@@ -415,14 +453,30 @@ async def _open_udp(loop: asyncio.AbstractEventLoop, spec: ConnectionSpec) -> so
 
 
 class _Stream(asyncio.Protocol):
-    def __init__(self, link: MavlinkLink) -> None:
+    """One TCP connection: ours to the autopilot (tcpout), or a client's to us (tcpin)."""
+
+    def __init__(self, link: MavlinkLink, serving: bool = False) -> None:
         self.link = link
+        self.serving = serving
+        self.transport: asyncio.Transport | None = None
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        assert isinstance(transport, asyncio.Transport)
+        self.transport = transport
+        if self.serving:
+            old, self.link._stream = self.link._stream, transport
+            if old is not None:
+                old.close()  # the newest client is the autopilot (it reconnected)
+            self.link.stats.peers.add(str(transport.get_extra_info("peername")))
 
     def data_received(self, data: bytes) -> None:
         self.link._batch(lambda: self.link.feed(data, "tcp"))
 
     def connection_lost(self, exc: Exception | None) -> None:
-        self.link.lost = True
+        if not self.serving:
+            self.link.lost = True  # the link's owner reopens it
+        elif self.link._stream is self.transport:
+            self.link._stream = None  # wait for the next client
 
 
 def _open_serial(device: str, baud: int) -> int:
