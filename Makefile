@@ -11,6 +11,7 @@ $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
+	$(BIN)/python -m tracking_dialect install  # for mavlogdump.py / mavgraph.py --dialect tracking
 	touch $(STAMP)
 
 # The single-UAV demo, then the swarm demo (three companions over a Mosquitto that
