@@ -331,22 +331,30 @@ def metrics(res: CoordinationResult) -> dict[str, Any]:
 
 
 def _drop(text: str) -> tuple[int, float]:
+    """``N@T``: UAV N, numbered from 1 as the demo's system ids, lost at T s (0-based inside)."""
     try:
-        i, t = text.split("@")
-        return int(i), float(t)
+        n, t = text.split("@")
+        uav, at_s = int(n), float(t)
     except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"--drop-uav wants I@T, got {text!r}") from exc
+        raise argparse.ArgumentTypeError(f"--drop-uav wants N@T, got {text!r}") from exc
+    if uav < 1:
+        raise argparse.ArgumentTypeError(f"--drop-uav {text!r}: UAVs are numbered from 1")
+    return uav - 1, at_s
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scenario", choices=("paper-5.4",), default="paper-5.4")
+    parser.add_argument("--scenario", choices=("paper-5.4",), default="paper-5.4",
+                        help="the paper's coordination scenario (default paper-5.4)")
     parser.add_argument("--uavs", type=int, default=3, help="number of UAVs (default 3)")
-    parser.add_argument("--law", choices=(*COORD_LAWS, "all"), default="all")
-    parser.add_argument("--estimator", choices=("truth", "otsckf"), default="truth")
+    parser.add_argument("--law", choices=(*COORD_LAWS, "all"), default="all",
+                        help="coordination law, or all of them side by side (default all)")
+    parser.add_argument("--estimator", choices=("truth", "otsckf"), default="truth",
+                        help="each UAV's target estimate: the truth, or its own OTSCKF "
+                             "(default truth)")
     parser.add_argument("--delay-s", type=float, default=0.0, help="peer message delay, s")
     parser.add_argument("--loss", type=float, default=0.0, help="peer message loss probability")
-    parser.add_argument("--drop-uav", type=_drop, default=None, metavar="I@T",
-                        help="UAV I (0-based) is lost at time T s")
+    parser.add_argument("--drop-uav", type=_drop, default=None, metavar="N@T",
+                        help="UAV N (1..--uavs, as the demo's system ids) is lost at T s")
     parser.add_argument("--min-separation", type=float, default=50.0,
                         help="separation guard of the improved law, m (default 50)")
     parser.add_argument("--no-peer-velocity", action="store_true",
@@ -355,12 +363,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="paper law gain k2 = k3 of eq. 35, 1/s (the paper gives none)")
     parser.add_argument("--k-speed", type=float, default=CoordinationGains().k_speed_1_s,
                         help="improved law consensus gain, 1/s")
-    parser.add_argument("--duration", type=float, default=300.0)
-    parser.add_argument("--runs", type=int, default=1)
-    parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--json", type=Path, default=None)
-    parser.add_argument("--report", type=Path, default=None)
-    parser.add_argument("--plot", type=Path, default=None)
+    parser.add_argument("--duration", type=float, default=300.0,
+                        help="simulated seconds per run (default 300)")
+    parser.add_argument("--runs", type=int, default=1,
+                        help="Monte Carlo runs per law, seeds SEED.. (default 1)")
+    parser.add_argument("--seed", type=int, default=1, help="first run's seed (default 1)")
+    parser.add_argument("--json", type=Path, default=None, help="write the figures as JSON")
+    parser.add_argument("--report", type=Path, default=None,
+                        help="write the Markdown table here")
+    parser.add_argument("--plot", type=Path, default=None, help="write a PNG plot here")
 
 
 def _mean(vals: list[Any]) -> Any:

@@ -278,8 +278,10 @@ def _wind(text: str) -> tuple[float, float]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scenario", choices=SCENARIOS, default="paper-5.2")
-    parser.add_argument("--law", choices=(*LAWS, "all"), default="all")
+    parser.add_argument("--scenario", choices=SCENARIOS, default="paper-5.2",
+                        help="the paper's scenario (default paper-5.2)")
+    parser.add_argument("--law", choices=(*LAWS, "all"), default="all",
+                        help="guidance law, or all of them side by side (default all)")
     parser.add_argument("--estimator", choices=ESTIMATORS, default="truth",
                         help="target state for guidance: truth, or an estimator fed by the "
                              "simulated sensor (sigma_r 20 m, sigma_phi 0.01 rad, 10 Hz)")
@@ -291,17 +293,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="mean wind, m/s (the laws get it as their wind estimate)")
     parser.add_argument("--gust", type=float, default=0.0, metavar="SIGMA",
                         help="gust standard deviation per axis, m/s (default 0)")
-    parser.add_argument("--direction", choices=("cw", "ccw"), default="cw")
+    parser.add_argument("--direction", choices=("cw", "ccw"), default="cw",
+                        help="orbit direction seen from above (default cw)")
     parser.add_argument("--eps", type=float, default=1.0, help="ICLGL eps (default 1.0)")
     parser.add_argument("--k", type=float, default=10.0, help="ICLGL k (default 10)")
     parser.add_argument("--feedforward", action="store_true",
                         help="ICLGL: feed forward the target's turn (V_t omega_t)")
     parser.add_argument("--duration", type=float, default=None, help="seconds (scenario default)")
     parser.add_argument("--runs", type=int, default=1, help="Monte Carlo runs per case")
-    parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--json", type=Path, default=None)
-    parser.add_argument("--report", type=Path, default=None)
-    parser.add_argument("--plot", type=Path, default=None)
+    parser.add_argument("--seed", type=int, default=1, help="first run's seed (default 1)")
+    parser.add_argument("--json", type=Path, default=None, help="write the figures as JSON")
+    parser.add_argument("--report", type=Path, default=None,
+                        help="write the Markdown table here")
+    parser.add_argument("--plot", type=Path, default=None, help="write a PNG plot here")
 
 
 def main(args: argparse.Namespace) -> int:

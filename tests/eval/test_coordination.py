@@ -48,7 +48,7 @@ def test_paper_law_runs_and_reports_its_phase_error() -> None:
 
 def test_eval_coordination_cli_writes_json(tmp_path: Path) -> None:
     rc = main(["eval", "coordination", "--uavs", "3", "--law", "improved", "--duration", "60",
-               "--loss", "0.1", "--delay-s", "0.2", "--drop-uav", "0@40",
+               "--loss", "0.1", "--delay-s", "0.2", "--drop-uav", "1@40",
                "--json", str(tmp_path / "c.json"), "--report", str(tmp_path / "c.md"),
                "--plot", str(tmp_path / "c.png")])
     assert rc == 0
