@@ -1,7 +1,8 @@
 """Emulator cost: CPU seconds per simulated second for N vehicles at default telemetry rates.
 
 Target: 20 vehicles in real time on one core, i.e. < 1.0 CPU s per
-simulated s. The emulator runs in lockstep (as fast as it can), so
+simulated s; the per-vehicle column is that divided by the 20 (what one
+aircraft of a swarm demo costs the emulator). The emulator runs in lockstep (as fast as it can), so
 ``time.process_time()`` over the run divided by the simulated time is its cost
 on one core. Telemetry goes out over real UDP (udpout) to a loopback socket
 that the bench drains; the ``guided`` variant also feeds every vehicle a
@@ -86,10 +87,11 @@ def main() -> int:
         rows.append((name, cpu, wall, rx, used))
     base = rows[0][1]
     print(f"{VEHICLES} vehicles, {SIM_SECONDS:.0f} simulated s, lockstep, default rates")
-    print(f"{'variant':42s} {'CPU s/sim s':>12s} {'wall s/sim s':>13s} {'x baseline':>10s} "
-          f"{'datagrams out':>14s} {'targets used':>12s}")
+    print(f"{'variant':42s} {'CPU s/sim s':>12s} {'per vehicle':>12s} {'wall s/sim s':>13s} "
+          f"{'x baseline':>10s} {'datagrams out':>14s} {'targets used':>12s}")
     for name, cpu, wall, rx, used in rows:
-        print(f"{name:42s} {cpu:12.3f} {wall:13.3f} {cpu / base:10.1f} {rx:14d} {used:12d}")
+        print(f"{name:42s} {cpu:12.3f} {cpu / VEHICLES:12.4f} {wall:13.3f} {cpu / base:10.1f} "
+              f"{rx:14d} {used:12d}")
     worst = max(r[1] for r in rows)
     verdict = "meets" if worst < 1.0 else "MISSES"
     print(f"worst {worst:.3f} CPU s per simulated s: {verdict} the real-time-on-one-core target")

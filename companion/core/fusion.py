@@ -18,18 +18,60 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-import scipy.linalg
 import scipy.optimize
+from scipy.linalg import lapack
 
 from companion.core.estimation.cubature import cubature_offsets, mean_and_deviations, symmetrise
 from companion.core.estimation.models import HEADING, constant_turn
 from companion.core.geometry import FloatArray, wrap_angle
 from companion.core.types import TargetEstimate
 
+_EYES: dict[int, FloatArray] = {}
+# The ufunc reductions np.all / np.sum run, called without their Python-level wrappers.
+_all_true = np.logical_and.reduce
+_sum = np.add.reduce
+
+
+def _identity(n: int) -> FloatArray:
+    """A shared read-only identity (``dpotrs`` copies its right-hand side)."""
+    eye = _EYES.get(n)
+    if eye is None:
+        eye = _EYES[n] = np.eye(n)
+        eye.flags.writeable = False
+    return eye
+
 
 def _spd_inverse(p: FloatArray) -> FloatArray:
-    c = scipy.linalg.cho_factor(0.5 * (p + p.T), lower=True)
-    return np.asarray(scipy.linalg.cho_solve(c, np.eye(p.shape[0])), dtype=np.float64)
+    """Inverse of the symmetric part of ``p`` by Cholesky.
+
+    The LAPACK calls ``scipy.linalg.cho_factor`` / ``cho_solve`` make (``dpotrf``,
+    ``dpotrs``), called directly: the same numbers, without their per-call
+    validation, which cost ten times the factorisation at 4x4 on every fusion.
+    Raises ``ValueError`` (not finite) and ``LinAlgError`` (not PD) as they do.
+    """
+    sym = 0.5 * (p + p.T)
+    if not _all_true(np.isfinite(sym), axis=None):
+        raise ValueError("array must not contain infs or NaNs")
+    c, info = lapack.dpotrf(sym, lower=1, clean=0)
+    if info > 0:
+        raise np.linalg.LinAlgError(f"{info}-th leading minor of the array is not positive "
+                                    "definite")
+    if info < 0:
+        raise ValueError(f"illegal value in argument {-info} of dpotrf")
+    inv, info = lapack.dpotrs(c, _identity(p.shape[0]), lower=1)
+    if info != 0:
+        raise ValueError(f"illegal value in argument {-info} of dpotrs")
+    return np.asarray(inv, dtype=np.float64)
+
+
+def _generalised_eigh(a: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``scipy.linalg.eigh(a, b)``: its default driver (``dsygvd``, lower), called directly."""
+    if not (_all_true(np.isfinite(a), axis=None) and _all_true(np.isfinite(b), axis=None)):
+        raise ValueError("array must not contain infs or NaNs")
+    lam, v, info = lapack.dsygvd(a, b, itype=1, jobz="V", uplo="L")
+    if info != 0:
+        raise np.linalg.LinAlgError(f"dsygvd failed (info {info})")
+    return lam, v
 
 
 def covariance_intersection(
@@ -49,18 +91,19 @@ def covariance_intersection(
     # One generalised eigenproblem diagonalises both informations (V' ia V = I,
     # V' ib V = diag(lam)), so trace(P(w)) = sum_i |v_i|^2 / (w + (1 - w) lam_i),
     # convex in w: its minimum is where the derivative changes sign, found on floats.
-    lam, v = scipy.linalg.eigh(ib, ia)
-    terms = list(zip(np.sum(v * v, axis=0).tolist(), lam.tolist(), strict=True))
+    lam, v = _generalised_eigh(ib, ia)
+    terms = [(c * (li - 1.0), li)
+             for c, li in zip(_sum(v * v, axis=0).tolist(), lam.tolist(), strict=True)]
 
     def slope(w: float) -> float:
-        return float(sum(c * (li - 1.0) / (w + (1.0 - w) * li) ** 2 for c, li in terms))
+        return float(sum([cl / (w + (1.0 - w) * li) ** 2 for cl, li in terms]))
 
-    if slope(0.0) >= 0.0:
+    s0 = slope(0.0)
+    if s0 >= 0.0:
         w = 0.0
-    elif slope(1.0) <= 0.0:
-        w = 1.0
     else:
-        w = float(scipy.optimize.brentq(slope, 0.0, 1.0, xtol=1e-12))
+        s1 = slope(1.0)
+        w = 1.0 if s1 <= 0.0 else float(scipy.optimize.brentq(slope, 0.0, 1.0, xtol=1e-12))
     p = (v / (w + (1.0 - w) * lam)) @ v.T
     x = p @ (w * ia @ x_a + (1.0 - w) * ib @ x_b)
     for i in angle_indices:

@@ -19,6 +19,8 @@ FloatArray = npt.NDArray[np.float64]
 
 TWO_PI = 2.0 * math.pi
 GRAVITY_M_S2 = 9.80665
+_INVERSE = pyproj.enums.TransformDirection.INVERSE
+_NED_MEMO_SIZE = 64
 
 
 def wrap_angle(angle_rad: float) -> float:
@@ -87,6 +89,10 @@ class GeodeticOrigin:
     lon_rad: float
     alt_m: float
     _enu: pyproj.Transformer = field(init=False, repr=False, compare=False)
+    # The last conversions to NED: a peer's position is converted on every tick and
+    # changes only when its next report arrives (a few times per second).
+    _ned_memo: dict[tuple[float, float, float], tuple[float, float, float]] = field(
+        init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not all(math.isfinite(v) for v in (self.lat_rad, self.lon_rad, self.alt_m)):
@@ -95,12 +101,21 @@ class GeodeticOrigin:
             raise ValueError(f"lat_rad {self.lat_rad} outside [-pi/2, pi/2]")
         object.__setattr__(self, "_enu", tangent_plane(
             math.degrees(self.lat_rad), math.degrees(self.lon_rad), self.alt_m))
+        object.__setattr__(self, "_ned_memo", {})
 
     def to_ned(self, lat_rad: float, lon_rad: float, alt_m: float) -> tuple[float, float, float]:
         """Geodetic point to (north_m, east_m, down_m) about this origin."""
-        e, n, u = self._enu.transform(lon_rad, lat_rad, alt_m, radians=True,
-                                      direction=pyproj.enums.TransformDirection.INVERSE)
-        return float(n), float(e), -float(u)
+        key = (lat_rad, lon_rad, alt_m)
+        memo = self._ned_memo
+        ned = memo.get(key)
+        if ned is None:
+            e, n, u = self._enu.transform(lon_rad, lat_rad, alt_m, radians=True,
+                                          direction=_INVERSE)
+            ned = (float(n), float(e), -float(u))
+            if len(memo) >= _NED_MEMO_SIZE:
+                memo.clear()
+            memo[key] = ned
+        return ned
 
     def to_geodetic(
         self, north_m: float, east_m: float, down_m: float

@@ -13,6 +13,8 @@ import numpy as np
 
 from companion.core.geometry import FloatArray
 
+_all_true = np.logical_and.reduce
+
 
 @dataclass(frozen=True, slots=True)
 class VehicleState:
@@ -42,19 +44,9 @@ class VehicleState:
                 self.groundspeed_m_s * math.sin(self.course_rad))
 
     def is_finite(self) -> bool:
-        return all(
-            math.isfinite(v)
-            for v in (
-                self.t_s,
-                self.north_m,
-                self.east_m,
-                self.alt_m,
-                self.course_rad,
-                self.groundspeed_m_s,
-                self.airspeed_m_s,
-                self.roll_rad,
-            )
-        )
+        return all(map(math.isfinite, (self.t_s, self.north_m, self.east_m, self.alt_m,
+                                       self.course_rad, self.groundspeed_m_s,
+                                       self.airspeed_m_s, self.roll_rad)))
 
 
 @dataclass(frozen=True, slots=True)
@@ -114,9 +106,11 @@ class TargetEstimate:
         return float(self.mean[3] * math.sin(self.mean[2]))
 
     def is_finite(self) -> bool:
+        # logical_and.reduce is what np.all and ndarray.all reduce with, without their
+        # Python-level wrappers (this runs several times per tick).
         return bool(
-            np.all(np.isfinite(self.mean))
-            and np.all(np.isfinite(self.covariance))
+            _all_true(np.isfinite(self.mean), axis=None)
+            and _all_true(np.isfinite(self.covariance), axis=None)
             and math.isfinite(self.turn_rate_rad_s)
         )
 
@@ -132,7 +126,7 @@ class GuidanceCommand:
     airspeed_m_s: float | None = None
 
     def is_finite(self) -> bool:
-        vals = [self.t_s, self.lateral_accel_m_s2, self.bank_rad, self.turn_rate_rad_s]
-        if self.airspeed_m_s is not None:
-            vals.append(self.airspeed_m_s)
-        return all(math.isfinite(v) for v in vals)
+        if self.airspeed_m_s is not None and not math.isfinite(self.airspeed_m_s):
+            return False
+        return all(map(math.isfinite, (self.t_s, self.lateral_accel_m_s2, self.bank_rad,
+                                       self.turn_rate_rad_s)))

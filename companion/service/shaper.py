@@ -12,7 +12,6 @@ control takes thrust from the set-point and ignores DO_CHANGE_SPEED).
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 from companion.adapters.mavlink.tracker import VehicleTracker
 from companion.core import guidance as gd
@@ -101,7 +100,10 @@ class CommandShaper:
         swarm = self.swarm
         own = gd.own_from_vehicle_state(vs)
         if swarm is not None:  # a coordination law flies speed: ICLGL takes it out
-            own = replace(own, airspeed_rate_m_s2=swarm.airspeed_rate_m_s2(vs))
+            # The constructor, not dataclasses.replace (which re-reads the fields per tick).
+            own = gd.OwnKinematics(own.north_m, own.east_m, own.vel_north_m_s, own.vel_east_m_s,
+                                   own.airspeed_m_s, own.heading_rad,
+                                   swarm.airspeed_rate_m_s2(vs))
         prev = self.prev_bank_rad if math.isfinite(self.prev_bank_rad) else vs.roll_rad
         dt = t_s - self.last_t_s if math.isfinite(self.last_t_s) else self.period_s
         return StepInputs(t_s, own, gd.target_from_estimate(est), self.wind_ne_m_s(t_s),

@@ -428,8 +428,12 @@ class Autopilot:
             self._alt_target_m = state.alt_m
         elif not self.armed:
             airspeed, alt = self._flight.airspeed_range_m_s()[0], 0.0  # motor off: glide down
-        self.nav = replace(demand.nav, nav_roll_rad=bank,
-                           nav_pitch_rad=pitch if pitch is not None else 0.0,
-                           alt_error_m=alt - state.alt_m,
-                           aspd_error_m_s=airspeed - state.airspeed_m_s)
+        nav = demand.nav  # its bearings and distances, with this step's errors
+        self.nav = NavOutput(nav_roll_rad=bank,
+                             nav_pitch_rad=pitch if pitch is not None else 0.0,
+                             nav_bearing_rad=nav.nav_bearing_rad,
+                             target_bearing_rad=nav.target_bearing_rad,
+                             wp_dist_m=nav.wp_dist_m, alt_error_m=alt - state.alt_m,
+                             aspd_error_m_s=airspeed - state.airspeed_m_s,
+                             xtrack_error_m=nav.xtrack_error_m)
         return Controls(bank_rad=bank, airspeed_m_s=airspeed, alt_m=alt)

@@ -315,12 +315,19 @@ PX4_NAMES = ParamNames(
 class FlightParams:
     """What a parameter table sets, in the autopilot's units (SI, radians), read live.
 
-    PARAM_SET changes parameters in flight, so nothing here is cached.
+    PARAM_SET changes parameters in flight, so values are read from the table each
+    time; only the attitude limits, asked for twice per physics step, are kept, and
+    dropped on any change the table reports.
     """
 
     def __init__(self, params: ParamTable, names: ParamNames) -> None:
         self._params = params
         self._names = names
+        self._limits: AttitudeLimits | None = None
+        params.on_change(self._changed)
+
+    def _changed(self, _name: str, _value: float) -> None:
+        self._limits = None
 
     @property
     def roll_limit_rad(self) -> float:
@@ -331,7 +338,10 @@ class FlightParams:
                 math.radians(self._names.pitch_max_deg.read(self._params)))
 
     def attitude_limits(self) -> AttitudeLimits:
-        return AttitudeLimits(self.roll_limit_rad, *self.pitch_limits_rad())
+        limits = self._limits
+        if limits is None:
+            limits = self._limits = AttitudeLimits(self.roll_limit_rad, *self.pitch_limits_rad())
+        return limits
 
     @property
     def cruise_airspeed_m_s(self) -> float:

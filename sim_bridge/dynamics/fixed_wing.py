@@ -11,7 +11,7 @@ rate- and angle-limited), airspeed and altitude.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from sim_bridge.angles import wrap_angle
 
@@ -117,8 +117,9 @@ def step(
     omega = GRAVITY_M_S2 * math.tan(0.5 * (bank + state.bank_rad)) / max(va_mid, 1.0)
     dn_air, de_air = _arc_displacement(va_mid, omega, state.heading_rad, dt_s)
     wn, we = wind_ne_m_s
-    return replace(
-        state,
+    # The constructor, not dataclasses.replace: every field is new, and replace()
+    # re-reads the class's fields on each of the physics' 50 steps per second.
+    return AircraftState(
         t_s=state.t_s + dt_s,
         north_m=state.north_m + dn_air + wn * dt_s,
         east_m=state.east_m + de_air + we * dt_s,

@@ -67,7 +67,7 @@ class PeerReport:
     vel_east_m_s: float = math.nan
 
     def is_finite(self) -> bool:
-        return all(math.isfinite(v) for v in (self.t_s, self.phase_rad, self.phase_rate_rad_s))
+        return all(map(math.isfinite, (self.t_s, self.phase_rad, self.phase_rate_rad_s)))
 
 
 @dataclass(frozen=True, slots=True)

@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -121,7 +122,33 @@ def _clamped_accel(accel_m_s2: float, fallback_m_s2: float, limit_m_s2: float) -
 
 def _prediction_times_s(horizon_s: float) -> np.ndarray:
     """The prediction's sample times: every ``AVOID_STEP_S`` up to the horizon, rounded up."""
-    return np.arange(1, math.ceil(horizon_s / AVOID_STEP_S) + 1) * AVOID_STEP_S
+    return _prediction_grid(horizon_s).times_s
+
+
+@dataclass(frozen=True, slots=True)
+class _PredictionGrid:
+    """What the look-ahead's time grid fixes for every tick: the sample times, the step,
+    the midpoint times and the roll-in lag at them (``_candidate_paths``)."""
+
+    times_s: np.ndarray
+    dt_s: float
+    mid_s: np.ndarray
+    lag_s: np.ndarray
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
+
+
+@lru_cache(maxsize=8)
+def _prediction_grid(horizon_s: float) -> _PredictionGrid:
+    """The grid for one horizon, built once (the gains are frozen; a tick reuses it)."""
+    times = np.arange(1, math.ceil(horizon_s / AVOID_STEP_S) + 1) * AVOID_STEP_S
+    dt = float(times[1] - times[0]) if times.size > 1 else float(times[0])
+    tm = times - 0.5 * dt
+    lag = ROLL_IN_TAU_S * (1.0 - np.exp(-tm / ROLL_IN_TAU_S))
+    return _PredictionGrid(_read_only(times), dt, _read_only(tm), _read_only(lag))
 
 
 def _screening_range_m(buffer_m: float, gains: CoordinationGains) -> float:
@@ -165,28 +192,59 @@ def _peer_tracks(moving: list[PeerReport], own_north_m: float, own_east_m: float
                       for p in moving]))
 
 
+@lru_cache(maxsize=8)
+def _turn_candidates(limit_m_s2: float) -> np.ndarray:
+    """``AVOID_CANDIDATES`` constant turns from -limit to +limit (one limit per vehicle)."""
+    return _read_only(np.linspace(-limit_m_s2, limit_m_s2, AVOID_CANDIDATES))
+
+
 def _candidate_accels(guidance_accel_m_s2: float, limit_m_s2: float) -> np.ndarray:
     """Guidance's acceleration first, then ``AVOID_CANDIDATES`` turns from -limit to +limit."""
-    return np.concatenate(([guidance_accel_m_s2],
-                           np.linspace(-limit_m_s2, limit_m_s2, AVOID_CANDIDATES)))
+    out = np.empty(AVOID_CANDIDATES + 1)
+    out[0] = guidance_accel_m_s2
+    out[1:] = _turn_candidates(limit_m_s2)
+    return out
 
 
 def _candidate_paths(speed_m_s: float, course_rad: float, accels_m_s2: np.ndarray,
-                     accel_now_m_s2: float, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                     accel_now_m_s2: float, times_s: np.ndarray | _PredictionGrid
+                     ) -> tuple[np.ndarray, np.ndarray]:
     """Own displacement (candidates x times) at constant speed under each lateral accel.
 
     The acceleration reaches its candidate value through a first-order lag
     (``ROLL_IN_TAU_S``) from ``accel_now_m_s2``: the heading is integrated in
     closed form, ``psi(t) = psi0 + (a t + (a_now - a) tau (1 - exp(-t / tau))) / V``,
-    the position with midpoint steps.
+    the position with midpoint steps. ``times_s`` is the sample times or their
+    precomputed :class:`_PredictionGrid`.
     """
-    dt = float(times_s[1] - times_s[0]) if times_s.size > 1 else float(times_s[0])
-    tm = times_s - 0.5 * dt
-    lag = ROLL_IN_TAU_S * (1.0 - np.exp(-tm / ROLL_IN_TAU_S))
+    if isinstance(times_s, _PredictionGrid):
+        dt, tm, lag = times_s.dt_s, times_s.mid_s, times_s.lag_s
+    else:
+        dt = float(times_s[1] - times_s[0]) if times_s.size > 1 else float(times_s[0])
+        tm = times_s - 0.5 * dt
+        lag = ROLL_IN_TAU_S * (1.0 - np.exp(-tm / ROLL_IN_TAU_S))
     a = accels_m_s2[:, None]
     psi = course_rad + (a * tm[None, :] + (accel_now_m_s2 - a) * lag[None, :]) / speed_m_s
     return (np.cumsum(speed_m_s * np.cos(psi) * dt, axis=1),
             np.cumsum(speed_m_s * np.sin(psi) * dt, axis=1))
+
+
+def _guidance_closest_m(speed_m_s: float, course_rad: float, accel_m_s2: float,
+                        accel_now_m_s2: float, grid: _PredictionGrid, peer_n: np.ndarray,
+                        peer_e: np.ndarray) -> np.ndarray:
+    """Closest predicted distance (per peer) of guidance's own path alone.
+
+    Element for element the arithmetic of :func:`_candidate_paths` and
+    :func:`_closest_approaches` on one candidate (so the same numbers as their
+    first row), on a scalar acceleration: this is what every tick computes, the
+    other candidates only when guidance comes too close.
+    """
+    dt = grid.dt_s
+    psi = course_rad + (accel_m_s2 * grid.mid_s + (accel_now_m_s2 - accel_m_s2) * grid.lag_s
+                        ) / speed_m_s
+    own_n = (speed_m_s * np.cos(psi) * dt).cumsum()
+    own_e = (speed_m_s * np.sin(psi) * dt).cumsum()
+    return np.asarray(np.hypot(own_n - peer_n, own_e - peer_e).min(axis=1))
 
 
 def _closest_approaches(own_n: np.ndarray, own_e: np.ndarray, peer_n: np.ndarray,
@@ -241,7 +299,7 @@ def predictive_avoidance(own_id: int, own_north_m: float, own_east_m: float,
     if not (_can_avoid(d_min, limit, own) and 1.0 <= speed <= MAX_PEER_SPEED_M_S):
         return _NO_AVOIDANCE  # not flying, or a velocity no aircraft has: nothing to predict
     a_g = _clamped_accel(guidance_accel_m_s2, 0.0, limit)
-    times = _prediction_times_s(gains.avoid_horizon_s)
+    grid = _prediction_grid(gains.avoid_horizon_s)
     buffer = gains.avoid_buffer_factor * d_min
     moving, no_velocity = _peers_in_range(own_id, own_north_m, own_east_m, peers, t_s, gains,
                                           buffer)
@@ -249,18 +307,21 @@ def predictive_avoidance(own_id: int, own_north_m: float, own_east_m: float,
                 else _NO_AVOIDANCE)
     if not moving:
         return reactive
-    pn, pe = _peer_tracks(moving, own_north_m, own_east_m, t_s, times)
-    accels = _candidate_accels(a_g, limit)
-    on, oe = _candidate_paths(speed, math.atan2(own_vel_east_m_s, own_vel_north_m_s), accels,
-                              _clamped_accel(own_accel_m_s2, a_g, limit), times)
-    approaches = _closest_approaches(on, oe, pn, pe)
-    closest = approaches.min(axis=1)
-    d_g = float(closest[0])
-    who = moving[int(np.argmin(approaches[0]))].uav_id
+    pn, pe = _peer_tracks(moving, own_north_m, own_east_m, t_s, grid.times_s)
+    course = math.atan2(own_vel_east_m_s, own_vel_north_m_s)
+    a_now = _clamped_accel(own_accel_m_s2, a_g, limit)
+    # Guidance's own path first: mostly it stays clear and the other candidates are not
+    # needed (row by row, the same numbers as the candidates' first row).
+    approach_g = _guidance_closest_m(speed, course, a_g, a_now, grid, pn, pe)
+    d_g = float(approach_g.min())
+    who = moving[int(approach_g.argmin())].uav_id
     weight = _takeover_weight(d_g, buffer, d_min)
     if weight <= reactive.weight:
         return reactive if reactive.weight > 0.0 else Avoidance(0.0, 0.0, who, d_g)
     if limit == 0.0:
         return Avoidance(0.0, weight, who, d_g)  # no turn allowed: nothing to choose from
+    accels = _candidate_accels(a_g, limit)
+    on, oe = _candidate_paths(speed, course, accels, a_now, grid)
+    closest = _closest_approaches(on, oe, pn, pe).min(axis=1)
     return Avoidance(_best_candidate_accel(accels, closest, a_g, buffer, limit) * weight, weight,
                      who, d_g)

@@ -75,7 +75,8 @@ def solve_lower(L: list[list[float]], v: list[float]) -> list[float]:
 
 def mean_and_deviations(Y: FloatArray, angle_col: int | None) -> tuple[FloatArray, FloatArray]:
     """Equal-weight mean of rows and the centred deviations (angle column circular, wrapped)."""
-    mean = Y.mean(axis=0)
+    # Sum over rows, then divide: what ndarray.mean does, without its Python-level wrapper.
+    mean = Y.sum(axis=0) / Y.shape[0]
     if angle_col is not None:
         mean[angle_col] = circular_mean(Y[:, angle_col])
     D = Y - mean

@@ -35,7 +35,7 @@ def orbit_sign(direction: OrbitDirection) -> float:
 
 
 def _finite(name: str, *values: float) -> None:
-    if not all(math.isfinite(v) for v in values):
+    if not all(map(math.isfinite, values)):
         raise ValueError(f"{name} must be finite")
 
 
@@ -119,8 +119,11 @@ def own_from_vehicle_state(state: VehicleState) -> OwnKinematics:
 
 def target_from_estimate(estimate: TargetEstimate) -> TargetKinematics:
     """Estimator output ``[north, east, heading, speed]`` + bias to the laws' input."""
-    return TargetKinematics(estimate.north_m, estimate.east_m, estimate.vel_north_m_s,
-                            estimate.vel_east_m_s, estimate.turn_rate_rad_s)
+    # The mean read once as floats (TargetEstimate's properties index numpy per call);
+    # the same products as ``TargetEstimate.vel_north_m_s`` / ``vel_east_m_s``.
+    north, east, heading, speed = np.asarray(estimate.mean)[:4].tolist()
+    return TargetKinematics(north, east, speed * math.cos(heading), speed * math.sin(heading),
+                            estimate.turn_rate_rad_s)
 
 
 @dataclass(frozen=True, slots=True)
