@@ -12,6 +12,9 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
 	$(BIN)/python -m tracking_dialect install  # for mavlogdump.py / mavgraph.py --dialect tracking
+	# Byte-code now, once: with PYTHONDONTWRITEBYTECODE set (as on the CI machines) every
+	# process would otherwise compile the 17k-line dialect again (0.8 s a start here).
+	$(BIN)/python -m compileall -q companion sim_bridge tracking_dialect bench
 	touch $(STAMP)
 
 # The single-UAV demo, then the swarm demo (three companions over a Mosquitto that

@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.stats import chi2
 
 from companion.core.geometry import FloatArray, wrap_angles
 
@@ -38,6 +37,8 @@ def rmse(values: FloatArray) -> float:
 
 def anees_band(dof: int, runs: int, probability: float = 0.95) -> tuple[float, float]:
     """Two-sided band of the run-averaged NEES of a consistent filter."""
+    from scipy.stats import chi2  # here: scipy.stats costs ~1.5 s to import (the demos)
+
     lo, hi = chi2.ppf([(1.0 - probability) / 2.0, (1.0 + probability) / 2.0], dof * runs)
     return float(lo) / runs, float(hi) / runs
 

@@ -407,7 +407,8 @@ class TrackingService:
         """Own the link and run until ``stop`` is set or ``duration_s`` has passed."""
         v = self.settings.vehicle
         async with MavlinkLink(v.connection, v.sysid, v.compid, self.on_message,
-                               self.on_raw, on_batch_start=self.on_batch_start,
+                               self.on_raw if self.recorder is not None else None,
+                               on_batch_start=self.on_batch_start,
                                on_batch_end=self.on_batch_end,
                                signing_key=signing_key_from_passphrase(v.signing_passphrase)
                                if v.signing_passphrase else None,
