@@ -7,13 +7,14 @@ STAMP := $(VENV)/.installed
 
 .PHONY: demo test bench lint clean dialect system-deps
 
+# After the install: the project's MAVLink dialect into pymavlink (for mavlogdump.py and
+# mavgraph.py --dialect tracking), and byte-code once, since with PYTHONDONTWRITEBYTECODE
+# set (as on the CI machines) every process would compile the 17k-line dialect again.
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
-	$(BIN)/python -m tracking_dialect install  # for mavlogdump.py / mavgraph.py --dialect tracking
-	# Byte-code now, once: with PYTHONDONTWRITEBYTECODE set (as on the CI machines) every
-	# process would otherwise compile the 17k-line dialect again (0.8 s a start here).
+	$(BIN)/python -m tracking_dialect install
 	$(BIN)/python -m compileall -q companion sim_bridge tracking_dialect bench
 	touch $(STAMP)
 
