@@ -18,6 +18,7 @@ import asyncio
 import socket
 import time
 
+from bench.bench_emulator import drain
 from companion.service.loop import TrackingService
 from companion.service.settings import settings_from_dict
 from sim_bridge.endpoint import Emulator, EmulatorConfig
@@ -25,16 +26,6 @@ from sim_bridge.endpoint import Emulator, EmulatorConfig
 SIM_SECONDS = 40.0
 SPEEDUP = 10.0
 SWARM_TARGET_CPU_PER_AIRCRAFT = 0.05 / 3.0
-
-
-def _drain(sock: socket.socket) -> int:
-    n = 0
-    while True:
-        try:
-            sock.recv(65536)
-            n += 1
-        except BlockingIOError:
-            return n
 
 
 async def _emulator_alone() -> tuple[float, float]:
@@ -49,7 +40,7 @@ async def _emulator_alone() -> tuple[float, float]:
         cpu0, t0 = time.process_time(), emu.clock.now_s()
         while emu.clock.now_s() < t0 + SIM_SECONDS:
             await emu.clock.sleep(0.1)
-            _drain(sink)
+            drain(sink)
         cpu, sim = time.process_time() - cpu0, emu.clock.now_s() - t0
     sink.close()
     return cpu, sim

@@ -26,7 +26,8 @@ SIM_SECONDS = 30.0
 VEHICLES = 20
 
 
-def _drain(sock: socket.socket) -> int:
+def drain(sock: socket.socket) -> int:
+    """Read every datagram waiting on a non-blocking socket; how many there were."""
     n = 0
     while True:
         try:
@@ -69,7 +70,7 @@ async def _run(vehicles: int, guided: bool, mavlink_on: bool) -> tuple[float, fl
                     feeder.sendto(msg.pack(mav), addrs[sysid])
             await emu.advance(0.05)
             t += 0.05
-            received += _drain(sink)
+            received += drain(sink)
         cpu = time.process_time() - cpu0
         wall = time.perf_counter() - wall0
         used = sum(emu.stats.set_attitude_target_used.values())

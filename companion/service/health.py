@@ -55,13 +55,15 @@ class HealthWarning:
 
 @dataclass(slots=True)
 class _Window:
+    """One window's share of the counters (the same names)."""
+
     detections: int = 0
     late: int = 0
     stale: int = 0
     dropped: int = 0
     ticks: int = 0
     ticks_late: int = 0
-    max_age_s: float = 0.0
+    max_detection_age_s: float = 0.0
     max_tick_late_s: float = 0.0
 
 
@@ -79,41 +81,34 @@ class InputHealth:
 
     def arrived(self, age_s: float) -> None:
         """A detection decoded ``age_s`` after it was taken (service clock)."""
-        c, w = self.counters, self._window
         age_s = max(age_s, 0.0)  # an offset estimate can put a fresh one a hair ahead
-        c.detections += 1
-        w.detections += 1
-        c.max_detection_age_s = max(c.max_detection_age_s, age_s)
-        w.max_age_s = max(w.max_age_s, age_s)
-        if age_s > self.limits.late_detection_s:
-            c.late += 1
-            w.late += 1
+        late = age_s > self.limits.late_detection_s
+        for c in (self.counters, self._window):
+            c.detections += 1
+            c.late += late
+            c.max_detection_age_s = max(c.max_detection_age_s, age_s)
 
     def refused(self, reason: str) -> None:
         """A detection refused before the filter (decoding, age, order, own position)."""
-        if reason in STALE_REASONS:
-            self.counters.stale += 1
-            self._window.stale += 1
-        else:
-            self.counters.dropped += 1
-            self._window.dropped += 1
+        for c in (self.counters, self._window):
+            if reason in STALE_REASONS:
+                c.stale += 1
+            else:
+                c.dropped += 1
 
     def ticked(self, t_s: float, late_s: float | None) -> None:
         """A tick ran at ``t_s``; ``late_s`` after it was due when periodic, else None."""
-        c, w = self.counters, self._window
         if math.isfinite(self._last_tick_s):
-            c.max_tick_gap_s = max(c.max_tick_gap_s, t_s - self._last_tick_s)
+            gap_s = t_s - self._last_tick_s
+            self.counters.max_tick_gap_s = max(self.counters.max_tick_gap_s, gap_s)
         self._last_tick_s = t_s
         if late_s is None:
             return
         late_s = max(late_s, 0.0)
-        c.ticks += 1
-        w.ticks += 1
-        c.max_tick_late_s = max(c.max_tick_late_s, late_s)
-        w.max_tick_late_s = max(w.max_tick_late_s, late_s)
-        if late_s > self.limits.tick_late_s:
-            c.ticks_late += 1
-            w.ticks_late += 1
+        for c in (self.counters, self._window):
+            c.ticks += 1
+            c.ticks_late += late_s > self.limits.tick_late_s
+            c.max_tick_late_s = max(c.max_tick_late_s, late_s)
 
     def window_due(self, t_s: float) -> bool:
         return t_s >= self._window_end_s
@@ -129,9 +124,10 @@ class InputHealth:
         if total and (w.late + w.stale) > lim.warn_fraction * total:
             pct = round(100.0 * (w.late + w.stale) / total)
             found.append(HealthWarning(
-                "detections_late", f"TRK: {pct}% of detections late, max {w.max_age_s:.1f}s",
+                "detections_late",
+                f"TRK: {pct}% of detections late, max {w.max_detection_age_s:.1f}s",
                 {"late": w.late, "stale": w.stale, "of": total,
-                 "max_age_s": round(w.max_age_s, 3)}))
+                 "max_age_s": round(w.max_detection_age_s, 3)}))
         if total and w.dropped > lim.warn_fraction * total:
             found.append(HealthWarning(
                 "detections_dropped", f"TRK: {w.dropped} of {total} detections dropped",
