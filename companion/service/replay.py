@@ -48,8 +48,8 @@ def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
         "ticks": len(ticks),
         "commands_sent": sum(1 for r in ticks if r.get("sent")),
         "detections": len(dets),
-        "detections_used": sum(1 for r in dets if r.get("outcome") in ("accepted", "slotted_in",
-                                                                         "initialised")),
+        "detections_used": sum(1 for r in dets if r.get("outcome") in ("accepted",
+                                                                         "slotted_in")),
         "states": states,
         "duration_s": (ticks[-1]["t_s"] - ticks[0]["t_s"]) if ticks else 0.0,
     }

@@ -69,7 +69,6 @@ class Track:
         self._on_outcome = on_outcome
         # (detection, filter state before it) of the updates kept, oldest first
         self._history: deque[tuple[Detection, FilterState]] = deque(maxlen=REPLAY_MAX)
-        self._last_nis = math.nan
 
     def estimate_at(self, t_s: float) -> TargetEstimate | None:
         """The last posterior moved to ``t_s`` along the filter's own constant-turn model.
@@ -137,14 +136,14 @@ class Track:
     def _update(self, fs: FilterState, det: Detection) -> bool:
         if det.t_s < fs.t_s:
             return self._slot_in(det)
-        state = self._apply(fs, det)
+        state, nis = self._apply(fs, det)
         if state is None:
             return False
         self._history.append((det, fs))
         self._set_filter_state(state)
         self.last_detection_t_s = max(self.last_detection_t_s, det.t_s)
         self.stats.used += 1
-        self._outcome(det.t_s, det, "accepted", self._last_nis)
+        self._outcome(det.t_s, det, "accepted", nis)
         return True
 
     def _slot_in(self, det: Detection) -> bool:
@@ -155,12 +154,12 @@ class Track:
             self._count("older_than_estimate")
             return False
         base = kept[i][1]
-        state = self._apply(base, det)
+        state, nis = self._apply(base, det)
         if state is None:
             return False
         history = [*kept[:i], (det, base)]
         for d, _ in kept[i:]:
-            after = self._apply(state, d, quiet=True)
+            after, _ = self._apply(state, d, quiet=True)
             if after is not None:  # one the new state now gates out is dropped
                 history.append((d, state))
                 state = after
@@ -169,29 +168,28 @@ class Track:
         self._set_filter_state(state)
         self.stats.used += 1
         self.stats.slotted_in += 1
-        self._outcome(det.t_s, det, "slotted_in", self._last_nis)
+        self._outcome(det.t_s, det, "slotted_in", nis)
         return True
 
     def _apply(self, fs: FilterState, det: Detection, quiet: bool = False
-               ) -> FilterState | None:
-        """Predict ``fs`` to the detection and update; None (counted) when refused."""
-        self._last_nis = math.nan
+               ) -> tuple[FilterState | None, float]:
+        """Predict ``fs`` to the detection and update: (new state, NIS); the state is
+        None (counted, unless ``quiet``) when refused."""
         try:
             result = self.estimator.update(self.estimator.predict(fs, det.t_s), det)
         except (ValueError, np.linalg.LinAlgError) as exc:
             if not quiet:
                 self._count("estimator_error")
                 log_event(LOG, "estimator_error", logging.WARNING, reason=str(exc))
-            return None
-        self._last_nis = result.nis
+            return None, math.nan
         if not result.accepted:
             if not quiet:
                 reason = result.rejection.reason.value if result.rejection else "rejected"
                 self._count(reason)
                 self._outcome(det.t_s, det, reason, result.nis)
-            return None
+            return None, result.nis
         state: FilterState = result.state
-        return state
+        return state, result.nis
 
     def _set_filter_state(self, state: FilterState | None) -> None:
         self.filter_state = state
