@@ -91,7 +91,8 @@ class IMM:
         a = 1.0 / self.config.imm_cv_sojourn_s
         c = 1.0 / self.config.imm_ct_sojourn_s
         e = math.exp(-(a + c) * dt_s)
-        return np.array([[c + a * e, a * (1.0 - e)], [c * (1.0 - e), a + c * e]]) / (a + c)
+        pi: FloatArray = np.array([[c + a * e, a * (1.0 - e)], [c * (1.0 - e), a + c * e]])
+        return pi / (a + c)
 
     def initialise(self, detection: Detection, *, speed_m_s: float = 0.0,
                    heading_rad: float = 0.0, speed_sigma_m_s: float = 10.0,
