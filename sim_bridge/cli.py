@@ -6,6 +6,8 @@ Examples::
     sim-bridge --scenario paper-5.4 --personality px4 --listen udpin://0.0.0.0:14540
     sim-bridge --scenario my.toml --vehicles 3 --connect udpout://127.0.0.1:14550 \\
         --speedup 10 --duration 600 --truth out/truth.jsonl
+    sim-bridge --listen tcpout://127.0.0.1:5760       # reach a client listening (tcpin://)
+    sim-bridge --listen serial:///dev/ttyUSB0:57600   # one vehicle on a serial port
 
 Vehicle i (1-based) is MAVLink system i, on PORT + i - 1 (listen, and connect
 unless --connect-same-port). On start, one line per vehicle is printed:
@@ -64,11 +66,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--vehicles", type=int, default=None, metavar="N",
                    help="number of vehicles (default: the scenario's); extra ones copy the "
                         "last, 150 m east and 10 m higher each")
-    p.add_argument("--listen", default=None, metavar="udpin://HOST:PORT",
-                   help="listen for clients (udpin://, or tcpin://); vehicle i on PORT + i - 1 "
-                        "(default udpin://0.0.0.0:14550 when --connect is not given)")
+    p.add_argument("--listen", default=None, metavar="CONNECTION",
+                   help="a MAVSDK 2 connection string: udpin://HOST:PORT, tcpin://HOST:PORT "
+                        "(listen), udpout://HOST:PORT, tcpout://HOST:PORT (reach a listening "
+                        "client) or serial:///dev/ttyX[:BAUD] (one vehicle); vehicle i on "
+                        "PORT + i - 1 (default udpin://0.0.0.0:14550 when --connect is not "
+                        "given)")
     p.add_argument("--connect", default=None, metavar="udpout://HOST:PORT",
                    help="send to a client listening there; vehicle i to PORT + i - 1")
+    p.add_argument("--gcs", default=None, metavar="URL",
+                   help="a second link per vehicle for a ground station (any --listen or "
+                        "--connect form; vehicle i on PORT + i - 1), e.g. tcpin://0.0.0.0:5760 "
+                        "as SITL's: the autopilot routes between its links, so the station "
+                        "sees the companion's STATUSTEXT and heartbeats")
     p.add_argument("--connect-same-port", action="store_true",
                    help="with --connect, send every vehicle to PORT (one GCS for all)")
     p.add_argument("--speedup", type=float, default=1.0, metavar="X",
@@ -110,9 +120,11 @@ async def _serve(emulator: Emulator, duration_s: float | None) -> int:
         for sysid, handle in emu.vehicles.items():
             for link in handle.links:
                 host, port = link.local_address
-                print(f"vehicle {sysid} sysid {sysid} {link.spec.kind}://{host}:{port}"
+                where = (link.spec.url() if link.spec.kind == "serial"
+                         else f"{link.spec.kind}://{host}:{port}")
+                print(f"vehicle {sysid} sysid {sysid} {where}"
                       + (f" -> {link.spec.host}:{link.spec.port}"
-                         if link.spec.kind == "udpout" else ""), flush=True)
+                         if link.spec.kind in ("udpout", "tcpout") else ""), flush=True)
         runner = asyncio.create_task(
             emu.run_for(duration_s) if duration_s is not None else stop.wait())
         stopper = asyncio.create_task(stop.wait())
@@ -136,7 +148,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         config = EmulatorConfig(
             scenario=scenario, personality=args.personality, vehicles=args.vehicles,
             speedup=args.speedup, listen=listen, connect=args.connect,
-            connect_same_port=args.connect_same_port, seed=args.seed, params=dict(args.param),
+            connect_same_port=args.connect_same_port, gcs=args.gcs, seed=args.seed,
+            params=dict(args.param),
             truth_path=args.truth, truth_rate_hz=args.truth_rate,
             physics_rate_hz=args.physics_rate, legacy_params=args.legacy_params,
             epoch_s=args.epoch,

@@ -29,6 +29,7 @@ class EmulatorConfig:
     listen: str | None = "udpin://127.0.0.1:0"
     connect: str | None = None
     connect_same_port: bool = False
+    gcs: str | None = None  # a ground station's link too (vehicle i on PORT + i - 1)
     seed: int = 0
     params: Mapping[str, float] = field(default_factory=dict)  # parameter overrides
     truth_path: str | None = None
@@ -48,7 +49,7 @@ class EmulatorConfig:
             raise ValueError("vehicles must be in 1..250")
         if self.listen is None and self.connect is None:
             raise ValueError("need a listen and/or a connect address")
-        for url in (self.listen, self.connect):
+        for url in (self.listen, self.connect, self.gcs):
             if url is not None:
                 LinkSpec.parse(url)
         if not 1.0 <= self.physics_rate_hz <= 1000.0:

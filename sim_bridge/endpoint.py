@@ -59,6 +59,28 @@ from sim_bridge.truth import (
 from sim_bridge.world.target import TargetScript, TargetTruth, make_target
 from sim_bridge.world.wind import GustState, initial_gust, step_gust, wind_ne_m_s
 
+# The components the emulator is on each system: the autopilot and the target sensor.
+OWN_COMPONENTS = (1, 100)  # MAV_COMP_ID_AUTOPILOT1, MAV_COMP_ID_CAMERA
+
+
+def _routed_on(msg: Any, sysid: int) -> bool:
+    """Whether an autopilot forwards ``msg`` to its other channels.
+
+    Everything except what is addressed to one of its own components: broadcasts
+    (no target, or target system 0), and what is for another system or for
+    another component of this one. A message that the vehicle itself sent (its
+    own system and component, echoed back) is not forwarded.
+    """
+    if msg.get_srcSystem() == sysid and msg.get_srcComponent() in OWN_COMPONENTS:
+        return False
+    target = getattr(msg, "target_system", 0)
+    if target == 0:
+        return True
+    if target != sysid:
+        return True
+    return getattr(msg, "target_component", 0) not in OWN_COMPONENTS
+
+
 # Names other modules import from here.
 __all__ = ["EmulatedVehicle", "Emulator", "EmulatorConfig", "EmulatorStats"]
 
@@ -144,10 +166,12 @@ class Emulator:
                 if cfg.connect is not None:
                     c = LinkSpec.parse(cfg.connect)
                     specs.append(c if cfg.connect_same_port else c.with_offset(sysid - 1))
+                if cfg.gcs is not None:
+                    specs.append(LinkSpec.parse(cfg.gcs).with_offset(sysid - 1))
                 signing = (Signing(cfg.signing_key, epoch_s=cfg.epoch_s)
                            if cfg.signing_key is not None else None)
-                for spec in specs:
-                    handle.links.append(await open_link(spec, sysid, self._sink(handle),
+                for index, spec in enumerate(specs):
+                    handle.links.append(await open_link(spec, sysid, self._sink(handle, index),
                                                         self.clock.now_s, signing))
         except BaseException:
             await self.close()
@@ -211,10 +235,23 @@ class Emulator:
 
     # --- messages in --------------------------------------------------------------------------
 
-    def _sink(self, handle: EmulatedVehicle) -> Callable[[list[Any], Peer], None]:
+    def _sink(self, handle: EmulatedVehicle, index: int) -> Callable[[list[Any], Peer], None]:
+        """What link ``index`` of a vehicle does with what it receives.
+
+        The vehicle handles each message; with more than one link, a message not
+        addressed to one of the vehicle's own components is also forwarded, as
+        received, to the peers of its other links, as the autopilots route between
+        their MAVLink channels (a companion's STATUSTEXT reaches the ground station).
+        """
         def sink(msgs: list[Any], peer: Peer) -> None:
             t_s = self.clock.now_s()
+            routed = len(handle.links) > 1
             for msg in msgs:
+                if routed and _routed_on(msg, handle.sysid):
+                    raw = bytes(msg.get_msgbuf())
+                    for j, link in enumerate(handle.links):
+                        if j != index:
+                            link.forward(raw)
                 try:
                     replies = handle.sim.handle(msg, t_s)
                 except Exception:  # one odd message must not stop the vehicle

@@ -1,4 +1,4 @@
-"""MAVLink links of the emulator: asyncio UDP (listen or send) and TCP (listen), codec per peer.
+"""MAVLink links of the emulator: asyncio UDP, TCP (listen or connect) and serial, codec per peer.
 
 pymavlink's codec only (never ``mavutil``'s blocking connections): each peer
 gets its own parser (``robust_parsing = True``) and its own encoder per source
@@ -14,6 +14,13 @@ Addressing:
 - ``udpout://HOST:PORT``: send to that address from an ephemeral port; replies
   from anywhere are accepted and answered.
 - ``tcpin://HOST:PORT``: a TCP server, each connection a peer.
+- ``tcpout://HOST:PORT``: connect to a listening client (MAVSDK's ``tcpin://``);
+  a lost connection is retried every second.
+- ``serial:///dev/ttyX[:BAUD]``: a serial port (pyserial, raw 8N1; 57600 by
+  default), the other end the one peer.
+
+The strings are MAVSDK 2's, spelled and refused exactly as the companion's
+connection strings are (other tools' spellings get the form to write).
 
 Bad input (random bytes, truncated frames, wrong CRCs, unknown message ids,
 and with :class:`Signing` unsigned or badly signed frames) is counted in
@@ -23,13 +30,15 @@ and with :class:`Signing` unsigned or badly signed frames) is counted in
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import hashlib
 import logging
+import os
+import re
 import struct
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any, cast
-from urllib.parse import urlsplit
 
 from tracking_dialect import mavlink
 
@@ -42,37 +51,110 @@ Outgoing = tuple[int, Any]
 MessageSink = Callable[[list[Any], "Peer"], None]
 
 
+SCHEMES = ("udpin", "udpout", "tcpin", "tcpout", "serial")
+_HOST_SCHEMES = frozenset({"udpin", "udpout", "tcpin", "tcpout"})
+_LISTENING = frozenset({"udpin", "tcpin"})  # port 0: any free port; no host: all addresses
+SERIAL_BAUDS = (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 921600, 1500000)
+DEFAULT_BAUD = 57600
+
+
 @dataclass(frozen=True, slots=True)
 class LinkSpec:
-    """Where a link listens or sends: ``kind`` udpin | udpout | tcpin."""
+    """Where a link listens, sends or connects: a MAVSDK 2 connection string, parsed.
+
+    ``kind`` is udpin | udpout | tcpin | tcpout | serial; serial links use
+    ``device`` and ``baud`` (host and port unused).
+    """
 
     kind: str
     host: str
     port: int
+    device: str = ""
+    baud: int = 0
 
     def __post_init__(self) -> None:
-        if self.kind not in ("udpin", "udpout", "tcpin"):
-            raise ValueError(f"link kind must be udpin, udpout or tcpin, got {self.kind!r}")
+        if self.kind not in SCHEMES:
+            raise ValueError(f"link kind must be one of {', '.join(SCHEMES)}, got {self.kind!r}")
         if not 0 <= self.port <= 65535:
             raise ValueError(f"port {self.port} out of range")
-        if self.kind == "udpout" and self.port == 0:
-            raise ValueError("udpout needs a port")
+        if self.kind in ("udpout", "tcpout") and self.port == 0:
+            raise ValueError(f"{self.kind} needs a port")
+        if self.kind == "serial" and (not self.device or self.baud not in SERIAL_BAUDS):
+            raise ValueError("serial needs a device and one of the bauds "
+                             f"{list(SERIAL_BAUDS)}")
 
     @classmethod
     def parse(cls, url: str) -> LinkSpec:
-        """``udpin://0.0.0.0:14550``, ``udpout://127.0.0.1:14550``, ``tcpin://:5760``."""
-        parts = urlsplit(url)
-        if not parts.scheme or (parts.port is None and ":" not in parts.netloc):
-            raise ValueError(f"expected SCHEME://HOST:PORT, got {url!r}")
-        host = parts.hostname or ("0.0.0.0" if parts.scheme != "udpout" else "127.0.0.1")
-        return cls(parts.scheme, host, parts.port or 0)
+        """A MAVSDK 2 connection string, exactly as the companion reads them:
+        ``udpin://HOST:PORT``, ``udpout://HOST:PORT``, ``tcpin://HOST:PORT``,
+        ``tcpout://HOST:PORT``, ``serial:///dev/ttyX[:BAUD]`` (57600 when omitted).
+        Other tools' spellings are refused with the form to write instead."""
+        text = url.strip()
+        m = re.fullmatch(r"([a-z]+)://(.*)", text)
+        if m is None:
+            raise ValueError(_other_spelling(text) or (
+                f"{text!r}: expected SCHEME://..., one of "
+                f"{', '.join(s + '://' for s in SCHEMES)}"))
+        scheme, rest = m.group(1), m.group(2)
+        if scheme == "serial":
+            sm = re.fullmatch(r"(/[^:]+)(?::(\d+))?", rest)
+            if sm is None:
+                raise ValueError(f"{text!r}: expected serial:///dev/ttyX:BAUD")
+            baud = int(sm.group(2) or DEFAULT_BAUD)
+            if baud not in SERIAL_BAUDS:
+                raise ValueError(f"{text!r}: baud {baud} unsupported; use one of "
+                                 f"{sorted(SERIAL_BAUDS)}")
+            return cls("serial", "", 0, device=sm.group(1), baud=baud)
+        if scheme not in _HOST_SCHEMES:
+            raise ValueError(_other_spelling(text) or (
+                f"{text!r}: unknown scheme {scheme!r}; use one of "
+                f"{', '.join(s + '://' for s in SCHEMES)}"))
+        hm = re.fullmatch(r"(\[[0-9a-fA-F:]+\]|[^:/\[\]]*):(\d+)", rest)
+        if hm is None:
+            raise ValueError(f"{text!r}: expected {scheme}://HOST:PORT")
+        host = hm.group(1).strip("[]")
+        port = int(hm.group(2))
+        lowest = 0 if scheme in _LISTENING else 1
+        if not lowest <= port < 65536:
+            raise ValueError(f"{text!r}: port {port} not in {lowest}..65535")
+        if not host:
+            if scheme not in _LISTENING:
+                raise ValueError(f"{text!r}: {scheme} needs a host")
+            host = "0.0.0.0"
+        return cls(scheme, host, port)
 
     def with_offset(self, offset: int) -> LinkSpec:
         """The spec of vehicle ``offset + 1`` (PORT + i - 1); port 0 stays ephemeral."""
+        if self.kind == "serial":
+            if offset:
+                raise ValueError("serial:// serves one vehicle")
+            return self
         return LinkSpec(self.kind, self.host, self.port + offset if self.port else 0)
 
     def url(self) -> str:
-        return f"{self.kind}://{self.host}:{self.port}"
+        if self.kind == "serial":
+            return f"serial://{self.device}:{self.baud}"
+        host = f"[{self.host}]" if ":" in self.host else self.host
+        return f"{self.kind}://{host}:{self.port}"
+
+
+def _other_spelling(text: str) -> str | None:
+    """The MAVSDK 2 form of a string written in another tool's spelling, as advice."""
+    m = re.fullmatch(r"(tcp|udp|udpin|udpout|tcpin)(:/?/?)(.*)", text)
+    if m is not None:
+        scheme, _, rest = m.groups()
+        # MAVSDK 1's tcp:// connected and its udp:// listened, as pymavlink's tcp: / udp:.
+        want = {"tcp": "tcpout", "udp": "udpin"}.get(scheme, scheme)
+        host, _, port = rest.rpartition(":")
+        if scheme == "udp" and not host:
+            host = "0.0.0.0"  # MAVSDK 1's udp://:14540 listened on every address
+        form = f"{want}://{host}:{port}"
+        return f"{text!r}: not a MAVSDK 2 connection string; write {form!r}"
+    m = re.fullmatch(r"(/dev/[^,:]+)(?:[,:](\d+))?", text)
+    if m is not None:
+        return (f"{text!r}: not a MAVSDK 2 connection string; write "
+                f"'serial://{m.group(1)}:{m.group(2) or DEFAULT_BAUD}'")
+    return None
 
 
 @dataclass(slots=True)
@@ -170,6 +252,10 @@ class Peer:
             return
         self._send_raw(data, self.addr)
 
+    def send_frame(self, frame: bytes) -> None:
+        """An already packed frame (another system's, as routed): sent as it is."""
+        self._send_raw(frame, self.addr)
+
 
 def _reset_parser(rx: Any) -> None:
     rx.buf = bytearray()
@@ -226,6 +312,11 @@ class _PeerFanOut:
         for compid, msg in outgoing:
             for peer in peers:
                 peer.send(compid, msg)
+
+    def forward(self, frame: bytes) -> None:
+        """A frame another link received, sent on unchanged to every peer (routing)."""
+        for peer in list(self.peers.values()):
+            peer.send_frame(frame)
 
     def reply(self, peer: Peer, outgoing: Iterable[Outgoing]) -> None:
         """Command replies go to every peer, as an autopilot broadcasts its ACKs on a link."""
@@ -314,8 +405,8 @@ class UdpLink(_PeerFanOut, asyncio.DatagramProtocol):
             self.transport.close()
 
 
-class TcpLink(_PeerFanOut):
-    """A TCP server for one vehicle; each accepted connection is a peer."""
+class _StreamLink(_PeerFanOut):
+    """A byte-stream link (TCP or serial): one parser per connection, frames across reads."""
 
     def __init__(self, spec: LinkSpec, sysid: int, sink: MessageSink,
                  now_s: Callable[[], float], signing: Signing | None = None) -> None:
@@ -327,6 +418,43 @@ class TcpLink(_PeerFanOut):
         self.stats = LinkStats()
         self.peers: dict[Any, Peer] = {}
         self._writers: dict[Any, asyncio.StreamWriter] = {}
+
+    def _received(self, peer: Peer, data: bytes) -> None:
+        self.stats.datagrams_in += 1
+        peer.last_rx_s = self.now_s()
+        msgs = parse_into(peer, data, self.stats, datagram=False)
+        if msgs:
+            self.sink(msgs, peer)
+
+    async def _serve(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        addr = writer.get_extra_info("peername")
+        peer = self.peers[addr] = Peer(addr, self.sysid, self._send_raw, self.signing,
+                                       self.now_s)
+        self._writers[addr] = writer
+        try:
+            while data := await reader.read(4096):
+                self._received(peer, data)
+        except (ConnectionError, asyncio.IncompleteReadError):
+            pass
+        finally:
+            self.peers.pop(addr, None)
+            self._writers.pop(addr, None)
+            writer.close()
+
+    def _send_raw(self, data: bytes, addr: Any) -> None:
+        writer = self._writers.get(addr)
+        if writer is None or writer.is_closing():
+            return
+        writer.write(data)
+        self.stats.messages_out += 1
+
+
+class TcpLink(_StreamLink):
+    """A TCP server for one vehicle (tcpin); each accepted connection is a peer."""
+
+    def __init__(self, spec: LinkSpec, sysid: int, sink: MessageSink,
+                 now_s: Callable[[], float], signing: Signing | None = None) -> None:
+        super().__init__(spec, sysid, sink, now_s, signing)
         self._server: asyncio.Server | None = None
 
     @classmethod
@@ -342,32 +470,6 @@ class TcpLink(_PeerFanOut):
         host, port = self._server.sockets[0].getsockname()[:2]
         return str(host), int(port)
 
-    async def _serve(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
-        addr = writer.get_extra_info("peername")
-        peer = self.peers[addr] = Peer(addr, self.sysid, self._send_raw, self.signing,
-                                       self.now_s)
-        self._writers[addr] = writer
-        try:
-            while data := await reader.read(4096):
-                self.stats.datagrams_in += 1
-                peer.last_rx_s = self.now_s()
-                msgs = parse_into(peer, data, self.stats, datagram=False)
-                if msgs:
-                    self.sink(msgs, peer)
-        except (ConnectionError, asyncio.IncompleteReadError):
-            pass
-        finally:
-            self.peers.pop(addr, None)
-            self._writers.pop(addr, None)
-            writer.close()
-
-    def _send_raw(self, data: bytes, addr: Any) -> None:
-        writer = self._writers.get(addr)
-        if writer is None or writer.is_closing():
-            return
-        writer.write(data)
-        self.stats.messages_out += 1
-
     def close(self) -> None:
         for w in list(self._writers.values()):
             w.close()
@@ -375,11 +477,118 @@ class TcpLink(_PeerFanOut):
             self._server.close()
 
 
-Link = UdpLink | TcpLink
+TCP_CONNECT_TIMEOUT_S = 3.0
+TCP_RECONNECT_S = 1.0
+
+
+class TcpOutLink(_StreamLink):
+    """tcpout: the vehicle connects to a listening client (as SITL's TCP client end would);
+    the first connect must succeed within 3 s, a lost connection is retried every second."""
+
+    def __init__(self, spec: LinkSpec, sysid: int, sink: MessageSink,
+                 now_s: Callable[[], float], signing: Signing | None = None) -> None:
+        super().__init__(spec, sysid, sink, now_s, signing)
+        self._task: asyncio.Task[None] | None = None
+        self._local: tuple[str, int] = ("", 0)
+        self._closed = False
+
+    @classmethod
+    async def open(cls, spec: LinkSpec, sysid: int, sink: MessageSink,
+                   now_s: Callable[[], float], signing: Signing | None = None) -> TcpOutLink:
+        link = cls(spec, sysid, sink, now_s, signing)
+        streams = await asyncio.wait_for(asyncio.open_connection(spec.host, spec.port),
+                                         TCP_CONNECT_TIMEOUT_S)
+        link._task = asyncio.create_task(link._run(streams), name=f"tcpout-{sysid}")
+        return link
+
+    async def _run(self, streams: tuple[asyncio.StreamReader, asyncio.StreamWriter]) -> None:
+        while not self._closed:
+            reader, writer = streams
+            host, port = writer.get_extra_info("sockname")[:2]
+            self._local = (str(host), int(port))
+            await self._serve(reader, writer)
+            while not self._closed:
+                await asyncio.sleep(TCP_RECONNECT_S)  # the link's own retry, not flight time
+                try:
+                    streams = await asyncio.wait_for(
+                        asyncio.open_connection(self.spec.host, self.spec.port),
+                        TCP_CONNECT_TIMEOUT_S)
+                    break
+                except (OSError, TimeoutError):
+                    continue
+
+    @property
+    def local_address(self) -> tuple[str, int]:
+        return str(self._local[0]), int(self._local[1])
+
+    def close(self) -> None:
+        self._closed = True
+        for w in list(self._writers.values()):
+            w.close()
+        if self._task is not None:
+            self._task.cancel()
+
+
+class SerialLink(_StreamLink):
+    """serial: a serial port (raw 8N1 through pyserial), the other end the one peer."""
+
+    def __init__(self, spec: LinkSpec, sysid: int, sink: MessageSink,
+                 now_s: Callable[[], float], signing: Signing | None = None) -> None:
+        super().__init__(spec, sysid, sink, now_s, signing)
+        import serial  # pyserial: only serial links need it
+
+        self._port = serial.Serial(spec.device, spec.baud, timeout=0, write_timeout=0)
+        self._fd = self._port.fileno()
+        self._peer = self.peers[spec.device] = Peer(spec.device, sysid, self._send_raw,
+                                                    signing, now_s)
+        asyncio.get_running_loop().add_reader(self._fd, self._readable)
+
+    @classmethod
+    async def open(cls, spec: LinkSpec, sysid: int, sink: MessageSink,
+                   now_s: Callable[[], float], signing: Signing | None = None) -> SerialLink:
+        return cls(spec, sysid, sink, now_s, signing)
+
+    def _readable(self) -> None:
+        try:
+            data = os.read(self._fd, 4096)
+        except BlockingIOError:
+            return
+        except OSError:
+            self.close()  # the device went away
+            return
+        if data:
+            self._received(self._peer, data)
+
+    def _send_raw(self, data: bytes, addr: Any) -> None:
+        if self._fd < 0:
+            return
+        try:
+            os.write(self._fd, data)
+            self.stats.messages_out += 1
+        except OSError:
+            self.stats.send_errors += 1
+
+    @property
+    def local_address(self) -> tuple[str, int]:
+        return self.spec.device, self.spec.baud
+
+    def close(self) -> None:
+        if self._fd >= 0:
+            with contextlib.suppress(ValueError, OSError):
+                asyncio.get_running_loop().remove_reader(self._fd)
+            self._port.close()
+            self._fd = -1
+
+
+Link = UdpLink | TcpLink | TcpOutLink | SerialLink
 
 
 async def open_link(spec: LinkSpec, sysid: int, sink: MessageSink,
                     now_s: Callable[[], float], signing: Signing | None = None) -> Link:
     if spec.kind == "tcpin":
         return await TcpLink.open(spec, sysid, sink, now_s, signing)
+    if spec.kind == "tcpout":
+        return await TcpOutLink.open(spec, sysid, sink, now_s, signing)
+    if spec.kind == "serial":
+        return await SerialLink.open(spec, sysid, sink, now_s, signing)
     return await UdpLink.open(spec, sysid, sink, now_s, signing)

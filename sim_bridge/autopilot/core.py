@@ -21,7 +21,11 @@ docs/mavlink.md for what is mimicked):
   MAV_DO_REPOSITION_FLAGS_CHANGE_MODE; without the flag, outside that mode,
   ArduPlane answers FAILED and PX4 keeps the point for the next Hold;
 - ``GUIDED_CHANGE_SPEED`` / ``_ALTITUDE`` / ``_HEADING`` (43000-43002): ArduPlane,
-  in GUIDED only, forgotten at the next mode change.
+  in GUIDED only, forgotten at the next mode change;
+- ArduPlane AUTO and PX4 AUTO.MISSION fly the stored mission
+  (:mod:`~sim_bridge.autopilot.auto`: L1 tracks between waypoints);
+- ``DO_ORBIT`` (PX4) flies its circle in the ORBIT mode (POSCTL / sub ORBIT)
+  with the loiter law.
 """
 
 from __future__ import annotations
@@ -37,7 +41,14 @@ from sim_bridge.autopilot.attitude import (
     euler_to_quaternion,
     quaternion_to_euler,
 )
-from sim_bridge.autopilot.l1 import LoiterSpec, bank_from_accel, heading_hold_accel, l1_loiter
+from sim_bridge.autopilot.auto import Acceptance, Climb, Leg, MissionRunner, NavItem
+from sim_bridge.autopilot.l1 import (
+    LoiterSpec,
+    bank_from_accel,
+    heading_hold_accel,
+    l1_loiter,
+    l1_waypoint,
+)
 from sim_bridge.autopilot.modes import ControlLaw, HeartbeatFields
 from sim_bridge.autopilot.params import FlightParams, ParamTable
 from sim_bridge.autopilot.personality import Personality, personality_policy
@@ -121,6 +132,7 @@ class Autopilot:
         self._targets = self.policy.attitude_targets(params)
         self.armed = armed
         self.events: list[Event] = []
+        self.fence_items = 0  # fence items stored (the mission protocol keeps it)
         self.nav = NavOutput()
         self._t_s = state.t_s
         self._alt_tau_s = altitude_time_constant_s
@@ -132,6 +144,8 @@ class Autopilot:
         self._pending_hold: LoiterSpec | None = None  # a reposition waiting for the next Hold
         self._course_hold_rad = state.course_rad
         self.loiter: LoiterSpec = initial_loiter or self._loiter_here(state)
+        self.mission = MissionRunner(self.policy.auto_rules)
+        self.texts: list[tuple[int, str]] = []  # STATUSTEXTs for the link (severity, text)
         self.guided_wp: LoiterSpec = self.loiter
         if mode not in self.policy.modes.laws:
             raise ValueError(f"{personality} cannot start in mode {mode!r}")
@@ -177,7 +191,9 @@ class Autopilot:
         if name not in modes.laws:
             known = name in modes.known
             return mavlink.MAV_RESULT_FAILED if known else mavlink.MAV_RESULT_UNSUPPORTED
-        if name in modes.unavailable:
+        if name in modes.unavailable or (
+                modes.laws[name] is ControlLaw.MISSION and self.policy.mission_mode_needs_items
+                and not self.mission.has_items):
             return mavlink.MAV_RESULT_TEMPORARILY_REJECTED
         if name == modes.attitude_target_mode and self.mode != name:
             refusal = self._targets.refusal(t_s)
@@ -214,6 +230,9 @@ class Autopilot:
             self.loiter = self.policy.return_circle(self.params, home)
         elif law is ControlLaw.GUIDED:
             self.guided_wp = self._loiter_here(state)
+        elif law is ControlLaw.MISSION:
+            self.mission.restart_if_finished()  # both fly a finished mission again
+            self.mission.on_enter()
 
     # --- attitude set-points ------------------------------------------------------------------
 
@@ -341,6 +360,8 @@ class Autopilot:
                 return Demand(bank, self._target_airspeed(), self.loiter.alt_m, nav=nav)
             case ControlLaw.GUIDED:
                 return self._fly_guided(state, t_s, dt_s)
+            case ControlLaw.MISSION:
+                return self._fly_mission(state, t_s, dt_s)
             case ControlLaw.OFFBOARD:
                 return self._fly_offboard(t_s, dt_s)
             case ControlLaw.CIRCLE:
@@ -349,6 +370,104 @@ class Autopilot:
                 return self._fly_course_hold(state)
             case ControlLaw.WINGS_LEVEL:
                 return self._fixed_bank(0.0)
+
+    # --- mission ------------------------------------------------------------------------------
+
+    def load_mission(self, items: list[NavItem]) -> None:
+        """A new mission list (local frame), as the mission protocol stored it."""
+        self.mission.load(items)
+
+    def set_mission_current(self, seq: int) -> bool:
+        return self.mission.set_current(seq)
+
+    @property
+    def mission_running(self) -> bool:
+        """In the mission mode with a mission (ArduPlane refuses MISSION_CLEAR_ALL then)."""
+        return self._law() is ControlLaw.MISSION and self.mission.has_items
+
+    def mission_current(self) -> tuple[int, int, int, int]:
+        """MISSION_CURRENT's (seq, total, mission_state, mission_mode)."""
+        runner, in_mode = self.mission, self._law() is ControlLaw.MISSION
+        total = len(runner.items)
+        if not runner.has_items:
+            state = mavlink.MISSION_STATE_NO_MISSION
+        elif runner.finished:
+            state = mavlink.MISSION_STATE_COMPLETE
+        elif in_mode:
+            state = mavlink.MISSION_STATE_ACTIVE
+        elif runner.started and self.policy.mission_mode_needs_items:
+            state = mavlink.MISSION_STATE_PAUSED
+        else:
+            state = mavlink.MISSION_STATE_NOT_STARTED
+        # ArduPlane: 1 in a mode that flies the mission, else 0; PX4: 1, else 2 (suspended).
+        mode = 1 if in_mode else (2 if self.policy.mission_mode_needs_items else 0)
+        return (runner.current if runner.has_items else 0), total, state, mode
+
+    def _fly_mission(self, state: AircraftState, t_s: float, dt_s: float) -> Demand:
+        radius, direction = self._flight.loiter_circle()
+        period_s, damping = self._flight.l1_tuning()
+        l1_m = damping * period_s * max(state.groundspeed_m_s, 0.1) / math.pi
+        acc = Acceptance(self._flight.wp_radius_m(), self._flight.alt_radius_m(), l1_m)
+        was_finished = self.mission.finished
+        step = self.mission.step(state.north_m, state.east_m, state.alt_m, state.course_rad,
+                                 t_s, acc, radius, direction)
+        if step.airspeed_m_s is not None:
+            self.change_speed(step.airspeed_m_s)
+        if self.mission.finished and not was_finished:
+            self._event(t_s, "mission_end", f"after item {self.mission.current}")
+            if step.change_mode is None:
+                self.texts.append((mavlink.MAV_SEVERITY_INFO, "Mission finished, loitering"))
+        if step.change_mode is not None:
+            if self.mission.finished:
+                self.texts.append((mavlink.MAV_SEVERITY_INFO,
+                                   "Mission complete, changing mode to RTL"))
+            self.set_mode(step.change_mode, t_s, state, reason="mission")
+            return self._demand(state, t_s, dt_s)
+        target = step.target or self.mission.end_circle(state.alt_m, radius, direction,
+                                                        (state.north_m, state.east_m))
+        speed = self._target_airspeed()
+        if isinstance(target, Leg):
+            out = l1_waypoint(state.north_m, state.east_m, state.vel_north_m_s,
+                              state.vel_east_m_s, state.heading_rad, target.a_north_m,
+                              target.a_east_m, target.b_north_m, target.b_east_m, period_s,
+                              damping, self._last_nu)
+            self._last_nu = out.nu_rad
+            return Demand(bank_from_accel(out.lateral_accel_m_s2), speed, target.alt_m,
+                          nav=NavOutput(nav_bearing_rad=out.nav_bearing_rad,
+                                        target_bearing_rad=math.atan2(
+                                            target.b_east_m - state.east_m,
+                                            target.b_north_m - state.north_m),
+                                        wp_dist_m=out.distance_to_b_m,
+                                        xtrack_error_m=out.crosstrack_m))
+        if isinstance(target, Climb):
+            return Demand(0.0, speed, target.alt_m, nav=NavOutput(
+                nav_bearing_rad=state.course_rad, target_bearing_rad=state.course_rad))
+        bank, nav = self._loiter_bank(target, state)
+        return Demand(bank, speed, target.alt_m, nav=nav)
+
+    # --- orbit (PX4) ----------------------------------------------------------------------------
+
+    def orbit(self, spec: LoiterSpec, t_s: float, state: AircraftState) -> int:
+        """MAV_CMD_DO_ORBIT: fly ``spec`` in the orbit mode (PX4's POSCTL/ORBIT nav state)."""
+        mode = self.policy.modes.orbit_mode
+        if mode is None:
+            return mavlink.MAV_RESULT_UNSUPPORTED
+        if not self.armed or state.alt_m < 1.0:
+            return mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+        if self.mode != mode:
+            self._pending_hold = spec
+            result = self.set_mode(mode, t_s, state, reason="orbit")
+            if result != mavlink.MAV_RESULT_ACCEPTED:
+                self._pending_hold = None
+                return result
+        self.loiter = spec
+        self._event(t_s, "orbit", f"{spec.centre_north_m:.1f},{spec.centre_east_m:.1f} "
+                                  f"r={spec.radius_m:.0f} dir={spec.direction:+d}")
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    @property
+    def orbiting(self) -> bool:
+        return self.mode == self.policy.modes.orbit_mode
 
     def _fixed_bank(self, bank_rad: float) -> Demand:
         return Demand(bank_rad, self._target_airspeed(), self._alt_target_m)

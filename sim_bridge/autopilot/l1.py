@@ -162,3 +162,91 @@ def heading_hold_accel(course_rad: float, desired_course_rad: float, speed_m_s: 
 def bank_from_accel(lateral_accel_m_s2: float) -> float:
     """Coordinated-turn bank for a lateral acceleration (positive right)."""
     return math.atan(lateral_accel_m_s2 / GRAVITY_M_S2)
+
+
+@dataclass(frozen=True, slots=True)
+class WaypointOutput:
+    """One evaluation of the waypoint (track-following) law."""
+
+    lateral_accel_m_s2: float
+    nu_rad: float  # kept by the caller for the indecision guard
+    nav_bearing_rad: float  # the bearing the law steers towards
+    crosstrack_m: float  # right of the track A->B positive
+    distance_to_b_m: float
+    l1_distance_m: float  # L1 = zeta * period * V / pi (ArduPilot's ``turn_distance`` uses it)
+
+
+def l1_waypoint(
+    north_m: float,
+    east_m: float,
+    vel_north_m_s: float,
+    vel_east_m_s: float,
+    heading_rad: float,
+    a_north_m: float,
+    a_east_m: float,
+    b_north_m: float,
+    b_east_m: float,
+    period_s: float = 17.0,
+    damping: float = 0.75,
+    last_nu_rad: float = 0.0,
+) -> WaypointOutput:
+    """ArduPilot's ``AP_L1_Control::update_waypoint``: track the line A->B (lateral accel).
+
+    Three regions, as there: far behind A (flying away from the leg) the law
+    heads for A; more than three seconds of flight past B it heads for B;
+    otherwise ``nu = nu1 + nu2`` with ``sin(nu1) = xtrack / L1`` (clamped to
+    +-45 deg) and ``nu2`` the angle of the ground velocity to the track. The
+    crosstrack integrator (NAVL1_XTRACK_I, 0 by default) is not modelled.
+    """
+    gs_n, gs_e = vel_north_m_s, vel_east_m_s
+    ground_speed = max(math.hypot(gs_n, gs_e), 0.1)
+    k_l1 = 4.0 * damping * damping
+    l1_dist = damping * period_s * ground_speed / math.pi
+    ab_n, ab_e = b_north_m - a_north_m, b_east_m - a_east_m
+    ab_len = math.hypot(ab_n, ab_e)
+    if ab_len < 1e-6:  # A on B: the track is the line from here to B
+        ab_n, ab_e = b_north_m - north_m, b_east_m - east_m
+        ab_len = math.hypot(ab_n, ab_e)
+        if ab_len < 1e-6:
+            ab_n, ab_e, ab_len = math.cos(heading_rad), math.sin(heading_rad), 1.0
+    ab_n, ab_e = ab_n / ab_len, ab_e / ab_len
+    seg_len = math.hypot(b_north_m - a_north_m, b_east_m - a_east_m)
+    ax_n, ax_e = north_m - a_north_m, east_m - a_east_m
+    crosstrack = ax_n * ab_e - ax_e * ab_n
+    wp_a_dist = math.hypot(ax_n, ax_e)
+    along = ax_n * ab_n + ax_e * ab_e
+    if wp_a_dist > l1_dist and along / max(wp_a_dist, 1.0) < -0.7071:
+        nu, bearing = _towards(ax_n, ax_e, gs_n, gs_e)
+    elif along > seg_len + ground_speed * 3.0:
+        nu, bearing = _towards(north_m - b_north_m, east_m - b_east_m, gs_n, gs_e)
+    else:
+        nu2 = math.atan2(gs_n * ab_e - gs_e * ab_n, gs_n * ab_n + gs_e * ab_e)
+        nu1 = math.asin(min(max(crosstrack / max(l1_dist, 0.1), -0.7071), 0.7071))
+        nu = nu1 + nu2
+        bearing = math.atan2(ab_e, ab_n) + nu1
+    nu = _prevent_indecision(nu, last_nu_rad, bearing, heading_rad)
+    nu_used = min(max(nu, -math.pi / 2), math.pi / 2)
+    return WaypointOutput(
+        lateral_accel_m_s2=k_l1 * ground_speed * ground_speed / l1_dist * math.sin(nu_used),
+        nu_rad=nu,
+        nav_bearing_rad=wrap_angle(bearing),
+        crosstrack_m=crosstrack,
+        distance_to_b_m=math.hypot(north_m - b_north_m, east_m - b_east_m),
+        l1_distance_m=l1_dist,
+    )
+
+
+def _towards(from_n: float, from_e: float, gs_n: float, gs_e: float) -> tuple[float, float]:
+    """(nu, bearing) of flying straight at a point ``from`` metres behind the aircraft."""
+    d = max(math.hypot(from_n, from_e), 1e-6)
+    u_n, u_e = -from_n / d, -from_e / d
+    return math.atan2(gs_n * u_e - gs_e * u_n, gs_n * u_n + gs_e * u_e), math.atan2(u_e, u_n)
+
+
+def past_finish_line(north_m: float, east_m: float, a_north_m: float, a_east_m: float,
+                     b_north_m: float, b_east_m: float) -> bool:
+    """ArduPilot's ``Location::past_interval_finish_line``: beyond the line through B
+    perpendicular to A->B."""
+    ab_n, ab_e = b_north_m - a_north_m, b_east_m - a_east_m
+    return (north_m - b_north_m) * ab_n + (east_m - b_east_m) * ab_e >= 0.0 and (
+        ab_n != 0.0 or ab_e != 0.0)

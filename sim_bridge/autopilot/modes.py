@@ -7,8 +7,9 @@ AUTOTUNE 8, AUTO 10, RTL 11, LOITER 12, TAKEOFF 13, GUIDED 15, ...) and
 ``base_mode`` follows ``GCS_MAVLINK_Plane::base_mode()``.
 
 PX4: ``autopilot = MAV_AUTOPILOT_PX4``, ``custom_mode = main << 16 | sub << 24``
-(px4_custom_mode.h): MANUAL 1, ALTCTL 2, POSCTL 3, AUTO 4 (sub TAKEOFF 2,
-LOITER 3, MISSION 4, RTL 5, LAND 6), ACRO 5, OFFBOARD 6, STABILIZED 7.
+(px4_custom_mode.h): MANUAL 1, ALTCTL 2, POSCTL 3 (sub ORBIT 1: the nav state of
+MAV_CMD_DO_ORBIT), AUTO 4 (sub TAKEOFF 2, LOITER 3, MISSION 4, RTL 5, LAND 6),
+ACRO 5, OFFBOARD 6, STABILIZED 7.
 
 Mode names are pymavlink's (``mavutil.mode_mapping_apm`` and ``px4_map``), so
 ``mavutil.mode_string_v10(heartbeat)`` names the mode the emulator flies.
@@ -37,6 +38,7 @@ class ControlLaw(enum.Enum):
     CIRCLE = "circle"  # a fixed bank of a third of the roll limit (ArduPlane CIRCLE)
     COURSE_HOLD = "course_hold"  # the course at entry, sticks centred (PX4 POSCTL)
     WINGS_LEVEL = "wings_level"  # sticks centred: wings level, altitude and airspeed held
+    MISSION = "mission"  # the uploaded mission (ArduPlane AUTO, PX4 AUTO.MISSION)
 
 ARDUPLANE_MODES: dict[str, int] = {
     "MANUAL": 0,
@@ -67,11 +69,11 @@ ARDUPLANE_MODES: dict[str, int] = {
 ARDUPLANE_MODE_NAMES: dict[int, str] = {v: k for k, v in ARDUPLANE_MODES.items()}
 
 _LAW = ControlLaw
-# The modes the emulated plane can fly. AUTO has no mission on board: it flies the RTL loiter.
+# The modes the emulated plane can fly (AUTO: the uploaded mission, see autopilot/auto.py).
 ARDUPLANE_LAWS: dict[str, ControlLaw] = {
     "MANUAL": _LAW.WINGS_LEVEL, "CIRCLE": _LAW.CIRCLE, "STABILIZE": _LAW.WINGS_LEVEL,
     "TRAINING": _LAW.WINGS_LEVEL, "ACRO": _LAW.WINGS_LEVEL, "FBWA": _LAW.WINGS_LEVEL,
-    "FBWB": _LAW.WINGS_LEVEL, "CRUISE": _LAW.WINGS_LEVEL, "AUTO": _LAW.RETURN,
+    "FBWB": _LAW.WINGS_LEVEL, "CRUISE": _LAW.WINGS_LEVEL, "AUTO": _LAW.MISSION,
     "RTL": _LAW.RETURN, "LOITER": _LAW.HOLD, "GUIDED": _LAW.GUIDED,
 }
 _ARDUPLANE_MANUAL = frozenset({"MANUAL", "TRAINING", "ACRO"})
@@ -92,12 +94,14 @@ PX4_SUB_AUTO_LOITER = 3
 PX4_SUB_AUTO_MISSION = 4
 PX4_SUB_AUTO_RTL = 5
 PX4_SUB_AUTO_LAND = 6
+PX4_SUB_POSCTL_ORBIT = 1  # POSCTL's sub-mode of the orbit nav state (MAV_CMD_DO_ORBIT)
 
 # name -> (main, sub)
 PX4_MODES: dict[str, tuple[int, int]] = {
     "MANUAL": (PX4_MAIN_MANUAL, 0),
     "ALTCTL": (PX4_MAIN_ALTCTL, 0),
     "POSCTL": (PX4_MAIN_POSCTL, 0),
+    "ORBIT": (PX4_MAIN_POSCTL, PX4_SUB_POSCTL_ORBIT),
     "TAKEOFF": (PX4_MAIN_AUTO, PX4_SUB_AUTO_TAKEOFF),
     "LOITER": (PX4_MAIN_AUTO, PX4_SUB_AUTO_LOITER),
     "MISSION": (PX4_MAIN_AUTO, PX4_SUB_AUTO_MISSION),
@@ -108,11 +112,12 @@ PX4_MODES: dict[str, tuple[int, int]] = {
     "STABILIZED": (PX4_MAIN_STABILIZED, 0),
 }
 PX4_MODE_NAMES: dict[tuple[int, int], str] = {v: k for k, v in PX4_MODES.items()}
-# LAND is emulated as a loiter over home. MISSION is refused at the switch (no mission on
-# board); a vehicle started in it holds wings level.
+# LAND is emulated as a loiter over home. MISSION is refused at the switch while no mission
+# is on board. ORBIT (DO_ORBIT's nav state) flies its circle with the loiter law.
 PX4_LAWS: dict[str, ControlLaw] = {
     "MANUAL": _LAW.WINGS_LEVEL, "ALTCTL": _LAW.WINGS_LEVEL, "POSCTL": _LAW.COURSE_HOLD,
-    "LOITER": _LAW.HOLD, "MISSION": _LAW.WINGS_LEVEL, "RTL": _LAW.RETURN, "LAND": _LAW.RETURN,
+    "ORBIT": _LAW.HOLD,
+    "LOITER": _LAW.HOLD, "MISSION": _LAW.MISSION, "RTL": _LAW.RETURN, "LAND": _LAW.RETURN,
     "ACRO": _LAW.WINGS_LEVEL, "OFFBOARD": _LAW.OFFBOARD, "STABILIZED": _LAW.WINGS_LEVEL,
 }
 _PX4_MANUAL = frozenset({"MANUAL", "ACRO", "STABILIZED", "ALTCTL", "POSCTL"})
@@ -209,7 +214,7 @@ def px4_mode_from_command(main: int, sub: int) -> str | None:
     """PX4 mode name for DO_SET_MODE's (param2 main, param3 sub); AUTO without sub = LOITER."""
     if main == PX4_MAIN_AUTO and sub == 0:
         sub = PX4_SUB_AUTO_LOITER
-    if main != PX4_MAIN_AUTO:
+    if main != PX4_MAIN_AUTO and not (main == PX4_MAIN_POSCTL and sub == PX4_SUB_POSCTL_ORBIT):
         sub = 0
     return PX4_MODE_NAMES.get((main, sub))
 
@@ -226,6 +231,7 @@ class ModeTable:
     heartbeat: Callable[[str, bool], HeartbeatFields]  # (mode, armed)
     from_command: Callable[[int, int], str | None]  # DO_SET_MODE's (custom, sub) -> name
     decode_custom_mode: Callable[[int], tuple[int, int]]  # SET_MODE custom_mode -> (custom, sub)
+    orbit_mode: str | None = None  # the mode MAV_CMD_DO_ORBIT flies in (None: no DO_ORBIT)
 
     def has(self, law: ControlLaw) -> bool:
         return law in self.laws.values()
@@ -236,6 +242,7 @@ ARDUPLANE_MODE_TABLE = ModeTable(
     attitude_target_mode="GUIDED", reposition_mode="GUIDED", heartbeat=arduplane_heartbeat,
     from_command=arduplane_mode_from_command, decode_custom_mode=arduplane_decode_custom_mode)
 PX4_MODE_TABLE = ModeTable(
-    known=frozenset(PX4_MODES), laws=PX4_LAWS, unavailable=frozenset({"MISSION"}),
+    known=frozenset(PX4_MODES), laws=PX4_LAWS, unavailable=frozenset(),
     attitude_target_mode="OFFBOARD", reposition_mode="LOITER", heartbeat=px4_heartbeat,
-    from_command=px4_mode_from_command, decode_custom_mode=px4_decode_custom_mode)
+    from_command=px4_mode_from_command, decode_custom_mode=px4_decode_custom_mode,
+    orbit_mode="ORBIT")

@@ -3,8 +3,11 @@
 Each table is a realistic subset of the firmware's parameters, with the names,
 types, defaults and ranges of the real thing (ArduPlane 4.5/4.6, PX4 1.14/1.15)
 for what the emulator models: roll limit, guided / offboard timeouts and
-failsafe actions, airspeeds, loiter radius, and the simulated target sensor and
-wind (``SIM_*``, as ArduPilot SITL names its simulation parameters).
+failsafe actions, airspeeds, loiter radius, waypoint acceptance, and the
+simulated target sensor and wind (``SIM_*``, as ArduPilot SITL names its
+simulation parameters); plus what ground stations read at connect (system id,
+format version, mission / fence / rally counts and settings, airframe,
+calibration ids, battery), with the firmware's defaults.
 :func:`arduplane_legacy_params` is the table of builds before 4.5 (``LIM_ROLL_CD``
 and friends, no ``GUIDED_TIMEOUT``).
 
@@ -184,6 +187,39 @@ def arduplane_params(
         ParamDef("FS_GCS_ENABL", INT8, 0, 0, 3, "GCS failsafe enable"),
         ParamDef("THR_MAX", INT8, 100, 0, 100, "maximum throttle (%)"),
         ParamDef("TRIM_THROTTLE", INT8, 45, 0, 100, "cruise throttle (%)"),
+        ParamDef("THR_MIN", INT8, 0, -100, 100, "minimum throttle (%)"),
+        ParamDef("SCALING_SPEED", REAL32, 15.0, 0.0, 50.0, "control surface scaling speed (m/s)"),
+        ParamDef("STALL_PREVENTION", INT8, 1, 0, 1, "bank limited at low airspeed"),
+        ParamDef("TECS_CLMB_MAX", REAL32, 5.0, 0.1, 20.0, "maximum climb rate (m/s)"),
+        ParamDef("TECS_SINK_MAX", REAL32, 5.0, 0.0, 20.0, "maximum sink rate (m/s)"),
+        ParamDef("WP_RADIUS", INT16, 90, 1, 32767, "waypoint acceptance radius (m)"),
+        ParamDef("WP_MAX_RADIUS", INT16, 0, 0, 32767, "waypoint maximum radius (m), 0 = off"),
+        ParamDef("RTL_AUTOLAND", INT8, 0, 0, 3, "RTL auto-land (not emulated)"),
+        ParamDef("MIS_TOTAL", INT16, 0, 0, 32766,
+                 "mission items stored, home included (set by the vehicle)"),
+        ParamDef("MIS_RESTART", INT8, 0, 0, 1, "AUTO restarts the mission (1) or resumes (0)"),
+        ParamDef("MIS_OPTIONS", INT16, 0, 0, 7, "mission options bitmask"),
+        ParamDef("FENCE_ENABLE", INT8, 0, 0, 1, "geofence enable"),
+        ParamDef("FENCE_TYPE", INT8, 4, 0, 15,
+                 "fence types: 1 max altitude, 2 circle, 4 polygons, 8 min altitude"),
+        ParamDef("FENCE_ACTION", INT8, 1, 0, 7, "fence breach action: 0 report, 1 RTL, 6 guided"),
+        ParamDef("FENCE_ALT_MAX", REAL32, 100.0, 10.0, 1000.0, "fence maximum altitude (m)"),
+        ParamDef("FENCE_ALT_MIN", REAL32, -10.0, -100.0, 100.0, "fence minimum altitude (m)"),
+        ParamDef("FENCE_RADIUS", REAL32, 300.0, 30.0, 10000.0, "circular fence radius (m)"),
+        ParamDef("FENCE_MARGIN", REAL32, 2.0, 1.0, 10.0, "fence margin (m)"),
+        ParamDef("FENCE_TOTAL", INT8, 0, 0, 127, "fence points stored (set by the vehicle)"),
+        ParamDef("FENCE_AUTOENABLE", INT8, 0, 0, 3, "fence auto-enable"),
+        ParamDef("FENCE_RET_RALLY", INT8, 0, 0, 1, "fence breach returns to a rally point"),
+        ParamDef("FENCE_RET_ALT", INT16, 0, 0, 32767, "fence return altitude (m)"),
+        ParamDef("FENCE_OPTIONS", INT16, 1, 0, 3, "fence options bitmask"),
+        ParamDef("RALLY_TOTAL", INT8, 0, 0, 127, "rally points stored (set by the vehicle)"),
+        ParamDef("RALLY_LIMIT_KM", REAL32, 5.0, 0.0, 100.0, "rally point maximum distance (km)"),
+        ParamDef("RALLY_INCL_HOME", INT8, 1, 0, 1, "RTL may go home instead of a rally point"),
+        ParamDef("Q_ENABLE", INT8, 0, 0, 2, "QuadPlane (VTOL) enable: a plain plane"),
+        ParamDef("ARMING_CHECK", INT32, 1, 0, 2**31 - 1, "pre-arm checks bitmask (1 = all)"),
+        ParamDef("ARMING_REQUIRE", INT8, 1, 0, 2, "arming required"),
+        ParamDef("BATT_MONITOR", INT8, 4, 0, 32, "battery monitor type (4: analog V and A)"),
+        ParamDef("BATT_CAPACITY", INT32, 3300, 0, 2**31 - 1, "battery capacity (mAh)"),
         *_sim_params(sensor_sigma_range_m, sensor_sigma_bearing_rad, sensor_rate_hz),
     ]
 
@@ -248,6 +284,42 @@ def px4_params(
         ParamDef("NAV_DLL_ACT", INT32, 0, 0, 6, "data-link loss action"),
         ParamDef("FW_L1_PERIOD", REAL32, 20.0, 7.0, 50.0, "L1 period (s)"),
         ParamDef("FW_L1_DAMPING", REAL32, 0.75, 0.6, 0.9, "L1 damping"),
+        ParamDef("MAV_TYPE", INT32, 1, 0, 22, "MAVLink vehicle type (1: fixed wing)"),
+        ParamDef("SYS_AUTOSTART", INT32, 2100, 0, 9_999_999, "airframe (2100: standard plane)"),
+        ParamDef("SYS_AUTOCONFIG", INT32, 0, 0, 2, "reset parameters on the next boot"),
+        ParamDef("SYS_HITL", INT32, 0, -1, 2, "hardware in the loop"),
+        ParamDef("CAL_ACC0_ID", INT32, 1_310_988, 0, 2**31 - 1, "accelerometer 0 device id"),
+        ParamDef("CAL_GYRO0_ID", INT32, 1_310_988, 0, 2**31 - 1, "gyroscope 0 device id"),
+        ParamDef("CAL_MAG0_ID", INT32, 197_388, 0, 2**31 - 1, "magnetometer 0 device id"),
+        ParamDef("COM_RC_IN_MODE", INT32, 3, 0, 4, "RC input mode"),
+        ParamDef("COM_RC_LOSS_T", REAL32, 0.5, 0.0, 35.0, "RC loss timeout (s)"),
+        ParamDef("COM_DL_LOSS_T", INT32, 10, 5, 300, "data-link loss timeout (s)"),
+        ParamDef("FW_AIRSPD_STALL", REAL32, 7.0, 0.5, 40.0, "stall airspeed (m/s)"),
+        ParamDef("FW_THR_MAX", REAL32, 1.0, 0.0, 1.0, "maximum throttle"),
+        ParamDef("FW_THR_MIN", REAL32, 0.0, 0.0, 1.0, "minimum throttle"),
+        ParamDef("NAV_ACC_RAD", REAL32, 10.0, 0.05, 200.0, "waypoint acceptance radius (m)"),
+        ParamDef("NAV_FW_ALT_RAD", REAL32, 10.0, 0.05, 200.0,
+                 "fixed-wing altitude acceptance radius (m)"),
+        ParamDef("NAV_FW_ALTL_RAD", REAL32, 5.0, 0.05, 200.0,
+                 "fixed-wing landing altitude acceptance radius (m)"),
+        ParamDef("MIS_TAKEOFF_ALT", REAL32, 2.5, 0.0, 80.0, "takeoff altitude (m)"),
+        ParamDef("MIS_DIST_1WP", REAL32, 900.0, 0.0, 10_000.0,
+                 "maximum distance to the first waypoint (m)"),
+        ParamDef("MIS_TKO_LAND_REQ", INT32, 0, 0, 5, "mission takeoff / landing required"),
+        ParamDef("GF_ACTION", INT32, 2, 0, 5, "geofence breach action (2: hold)"),
+        ParamDef("GF_ALTMODE", INT32, 0, 0, 1, "geofence altitude mode"),
+        ParamDef("GF_MAX_HOR_DIST", REAL32, 0.0, 0.0, 10_000.0,
+                 "maximum horizontal distance from home (m), 0 = off"),
+        ParamDef("GF_MAX_VER_DIST", REAL32, 0.0, 0.0, 10_000.0,
+                 "maximum vertical distance from home (m), 0 = off"),
+        ParamDef("RTL_TYPE", INT32, 0, 0, 3, "return type"),
+        ParamDef("RTL_DESCEND_ALT", REAL32, 30.0, 2.0, 500.0, "return loiter altitude (m)"),
+        ParamDef("RTL_LAND_DELAY", REAL32, -1.0, -1.0, 300.0,
+                 "return loiter time before landing (s), -1 = for ever"),
+        ParamDef("BAT1_N_CELLS", INT32, 4, 1, 50, "battery cells"),
+        ParamDef("BAT1_V_CHARGED", REAL32, 4.05, 0.0, 10.0, "cell voltage full (V)"),
+        ParamDef("BAT1_V_EMPTY", REAL32, 3.6, 0.0, 10.0, "cell voltage empty (V)"),
+        ParamDef("SDLOG_MODE", INT32, 0, -1, 4, "logging mode"),
         *_sim_params(sensor_sigma_range_m, sensor_sigma_bearing_rad, sensor_rate_hz),
     ]
 
@@ -278,6 +350,8 @@ class ParamNames:
     loiter_radius_signed: bool  # a negative radius loiters counter-clockwise (ArduPlane)
     l1_period_s: str
     l1_damping: str
+    wp_radius_m: str  # the waypoint acceptance radius flown in missions
+    alt_radius_m: str | None  # the altitude acceptance (None: not checked)
 
     def fits(self, params: ParamTable) -> bool:
         """Whether ``params`` has every parameter named here."""
@@ -285,7 +359,7 @@ class ParamNames:
                   self.cruise_airspeed_m_s, self.airspeed_min_m_s, self.airspeed_max_m_s,
                   self.trim_throttle)
         names = [s.name for s in scaled] + [self.loiter_radius_m, self.l1_period_s,
-                                            self.l1_damping]
+                                            self.l1_damping, self.wp_radius_m]
         return all(name in params for name in names)
 
     def loiter_radius_value(self, radius_m: float, ccw: bool) -> float:
@@ -298,7 +372,8 @@ ARDUPLANE_NAMES = ParamNames(
     pitch_max_deg=Scaled("PTCH_LIM_MAX_DEG"), cruise_airspeed_m_s=Scaled("AIRSPEED_CRUISE"),
     airspeed_min_m_s=Scaled("AIRSPEED_MIN"), airspeed_max_m_s=Scaled("AIRSPEED_MAX"),
     trim_throttle=Scaled("TRIM_THROTTLE", 100.0), loiter_radius_m="WP_LOITER_RAD",
-    loiter_radius_signed=True, l1_period_s="NAVL1_PERIOD", l1_damping="NAVL1_DAMPING")
+    loiter_radius_signed=True, l1_period_s="NAVL1_PERIOD", l1_damping="NAVL1_DAMPING",
+    wp_radius_m="WP_RADIUS", alt_radius_m=None)
 ARDUPLANE_LEGACY_NAMES = replace(
     ARDUPLANE_NAMES, roll_limit_deg=Scaled("LIM_ROLL_CD", 100.0),
     pitch_min_deg=Scaled("LIM_PITCH_MIN", 100.0), pitch_max_deg=Scaled("LIM_PITCH_MAX", 100.0),
@@ -309,7 +384,8 @@ PX4_NAMES = ParamNames(
     pitch_max_deg=Scaled("FW_P_LIM_MAX"), cruise_airspeed_m_s=Scaled("FW_AIRSPD_TRIM"),
     airspeed_min_m_s=Scaled("FW_AIRSPD_MIN"), airspeed_max_m_s=Scaled("FW_AIRSPD_MAX"),
     trim_throttle=Scaled("FW_THR_TRIM"), loiter_radius_m="NAV_LOITER_RAD",
-    loiter_radius_signed=False, l1_period_s="FW_L1_PERIOD", l1_damping="FW_L1_DAMPING")
+    loiter_radius_signed=False, l1_period_s="FW_L1_PERIOD", l1_damping="FW_L1_DAMPING",
+    wp_radius_m="NAV_ACC_RAD", alt_radius_m="NAV_FW_ALT_RAD")
 
 
 class FlightParams:
@@ -366,6 +442,13 @@ class FlightParams:
         if not self._names.loiter_radius_signed:
             return radius, 1
         return max(abs(radius), 1.0), (-1 if radius < 0 else 1)
+
+    def wp_radius_m(self) -> float:
+        return self._params[self._names.wp_radius_m]
+
+    def alt_radius_m(self) -> float:
+        name = self._names.alt_radius_m
+        return math.inf if name is None else self._params[name]
 
     def l1_tuning(self) -> tuple[float, float]:
         """(period_s, damping) of the L1 loiter."""

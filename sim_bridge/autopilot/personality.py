@@ -19,8 +19,11 @@ from dataclasses import dataclass, replace
 from typing import Literal
 
 from sim_bridge.autopilot.attitude import AttitudeTargets
+from sim_bridge.autopilot.auto import ARDUPILOT_AUTO, PX4_AUTO, AutoRules
 from sim_bridge.autopilot.guided import GuidedAttitude
+from sim_bridge.autopilot.health import SensorBits, arduplane_sensor_bits, px4_sensor_bits
 from sim_bridge.autopilot.l1 import LoiterSpec
+from sim_bridge.autopilot.mission import ARDUPILOT_MISSION_RULES, PX4_MISSION_RULES, MissionRules
 from sim_bridge.autopilot.modes import ARDUPLANE_MODE_TABLE, PX4_MODE_TABLE, ModeTable
 from sim_bridge.autopilot.offboard import OffboardSetpoints
 from sim_bridge.autopilot.params import (
@@ -74,6 +77,12 @@ class AutopilotPersonality:
     unknown_message: int  # MAV_RESULT of REQUEST_MESSAGE for a message it cannot send
     set_mode_ack_command: int  # COMMAND_ACK.command answering a SET_MODE message
     data_stream_requests: bool  # honours the deprecated REQUEST_DATA_STREAM
+    mission_rules: MissionRules  # the mission protocol (upload, download, resends, errors)
+    auto_rules: AutoRules  # how the mission is flown
+    mission_mode_needs_items: bool  # PX4 refuses AUTO.MISSION without a mission
+    # SYS_STATUS bits from (params, mode, armed, fence items stored).
+    sensor_bits: Callable[[ParamTable, str, bool, int], SensorBits]
+    ftp_nak_error: int  # the MAVFTP NAK code every request gets (the emulator has no files)
 
     @property
     def bytewise_params(self) -> bool:
@@ -101,6 +110,20 @@ def _arduplane_return(params: ParamTable, home: LoiterSpec) -> LoiterSpec:
     return home if alt_cm < 0 else replace(home, alt_m=alt_cm / 100.0)
 
 
+def _arduplane_sensor_bits(params: ParamTable, mode: str, armed: bool,
+                           fence_items: int) -> SensorBits:
+    return arduplane_sensor_bits(mode, armed, round(params.get("FENCE_TYPE", 0)),
+                                 params.get("FENCE_ENABLE", 0) != 0, fence_items)
+
+
+def _px4_sensor_bits(params: ParamTable, mode: str, armed: bool,
+                     fence_items: int) -> SensorBits:
+    return px4_sensor_bits(mode, armed)
+
+
+FTP_ERR_UNKNOWN_COMMAND = 7  # MAVFTP's ERR_UnknownCommand
+
+
 def _px4_return(params: ParamTable, home: LoiterSpec) -> LoiterSpec:
     """The loiter radius, climbing to RTL_RETURN_ALT (m above home) but never descending to it."""
     return replace(home, alt_m=max(home.alt_m, params["RTL_RETURN_ALT"]))
@@ -122,6 +145,11 @@ ARDUPLANE = AutopilotPersonality(
     unknown_message=mavlink.MAV_RESULT_FAILED,
     set_mode_ack_command=mavlink.MAVLINK_MSG_ID_SET_MODE,
     data_stream_requests=True,
+    mission_rules=ARDUPILOT_MISSION_RULES,
+    auto_rules=ARDUPILOT_AUTO,
+    mission_mode_needs_items=False,  # AUTO is entered, and an empty mission ends in RTL
+    sensor_bits=_arduplane_sensor_bits,
+    ftp_nak_error=FTP_ERR_UNKNOWN_COMMAND,
 )
 
 PX4 = AutopilotPersonality(
@@ -140,6 +168,11 @@ PX4 = AutopilotPersonality(
     unknown_message=mavlink.MAV_RESULT_UNSUPPORTED,
     set_mode_ack_command=mavlink.MAV_CMD_DO_SET_MODE,
     data_stream_requests=False,
+    mission_rules=PX4_MISSION_RULES,
+    auto_rules=PX4_AUTO,
+    mission_mode_needs_items=True,
+    sensor_bits=_px4_sensor_bits,
+    ftp_nak_error=FTP_ERR_UNKNOWN_COMMAND,
 )
 
 PERSONALITIES: dict[str, AutopilotPersonality] = {p.name: p for p in (ARDUPLANE, PX4)}

@@ -8,7 +8,8 @@ start epoch plus simulated seconds.
 
 Default rates (Hz): HEARTBEAT 1, SYS_STATUS 1, SYSTEM_TIME 1, GPS_RAW_INT 2,
 GLOBAL_POSITION_INT 10, ATTITUDE 10, VFR_HUD 4, NAV_CONTROLLER_OUTPUT 4,
-EXTENDED_SYS_STATE 1, HOME_POSITION 0.5; LOCAL_POSITION_NED on request only.
+EXTENDED_SYS_STATE 1, HOME_POSITION 0.5, MISSION_CURRENT 1 (and at once when the
+current item changes); LOCAL_POSITION_NED on request only.
 ``MAV_CMD_SET_MESSAGE_INTERVAL`` (param2 us; -1 stop, 0 default) and
 ``REQUEST_DATA_STREAM`` (ArduPilot stream groups) change them.
 """
@@ -40,6 +41,7 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     MSG.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: 4.0,
     MSG.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
     MSG.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+    MSG.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
     MSG.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 0.0,
 }
 
@@ -47,7 +49,7 @@ DEFAULT_RATES_HZ: dict[int, float] = {
 DATA_STREAM_GROUPS: dict[int, tuple[int, ...]] = {
     MSG.MAV_DATA_STREAM_EXTENDED_STATUS: (
         MSG.MAVLINK_MSG_ID_SYS_STATUS, MSG.MAVLINK_MSG_ID_GPS_RAW_INT,
-        MSG.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT),
+        MSG.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT, MSG.MAVLINK_MSG_ID_MISSION_CURRENT),
     MSG.MAV_DATA_STREAM_POSITION: (
         MSG.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, MSG.MAVLINK_MSG_ID_LOCAL_POSITION_NED),
     MSG.MAV_DATA_STREAM_EXTRA1: (MSG.MAVLINK_MSG_ID_ATTITUDE,),
@@ -160,6 +162,7 @@ class TelemetryBuilder:
             MSG.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self.extended_sys_state,
             MSG.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
             MSG.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self.local_position_ned,
+            MSG.MAVLINK_MSG_ID_MISSION_CURRENT: self.mission_current,
             MSG.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
             PROTOCOL_VERSION_MSG_ID: lambda s, t: ProtocolVersionMessage(),
         }
@@ -201,18 +204,15 @@ class TelemetryBuilder:
                                           hb.system_status)
 
     def sys_status(self, state: AircraftState, t_s: float) -> Any:
-        sensors = (MSG.MAV_SYS_STATUS_SENSOR_3D_GYRO | MSG.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-                   | MSG.MAV_SYS_STATUS_SENSOR_3D_MAG | MSG.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-                   | MSG.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE | MSG.MAV_SYS_STATUS_SENSOR_GPS
-                   | MSG.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
-                   | MSG.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
-                   | MSG.MAV_SYS_STATUS_SENSOR_YAW_POSITION
-                   | MSG.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
-                   | MSG.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
-                   | MSG.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | MSG.MAV_SYS_STATUS_AHRS
-                   | MSG.MAV_SYS_STATUS_SENSOR_BATTERY)
-        return self._enc.sys_status_encode(sensors, sensors, sensors, 200, 16_200, 1_200, 90,
-                                           0, 0, 0, 0, 0, 0)
+        ap = self.autopilot
+        bits = ap.policy.sensor_bits(ap.params, ap.mode, ap.armed, ap.fence_items)
+        return self._enc.sys_status_encode(bits.present, bits.enabled, bits.health, 200,
+                                           16_200, 1_200, 90, 0, 0, 0, 0, 0, 0,
+                                           0, 0, bits.health_extended)
+
+    def mission_current(self, state: AircraftState, t_s: float) -> Any:
+        seq, total, mission_state, mission_mode = self.autopilot.mission_current()
+        return self._enc.mission_current_encode(seq, total, mission_state, mission_mode)
 
     def system_time(self, state: AircraftState, t_s: float) -> Any:
         return self._enc.system_time_encode(self.unix_us(t_s), self.boot_ms(t_s))

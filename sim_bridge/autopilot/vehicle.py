@@ -34,9 +34,19 @@ import math
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from sim_bridge.autopilot.auto import NavItem
 from sim_bridge.autopilot.core import FORCE_ARM_MAGIC, Autopilot, float_to_int
 from sim_bridge.autopilot.geo import GeoOrigin
 from sim_bridge.autopilot.l1 import LoiterSpec
+from sim_bridge.autopilot.mission import (
+    ABSOLUTE_FRAMES,
+    FENCE,
+    MISSION,
+    RALLY,
+    MissionItem,
+    MissionProtocol,
+)
+from sim_bridge.autopilot.modes import ControlLaw
 from sim_bridge.autopilot.params import ParamTable, decode_value, encode_value
 from sim_bridge.autopilot.personality import Personality, personality_policy
 from sim_bridge.autopilot.telemetry import (
@@ -53,6 +63,10 @@ from tracking_dialect import mavlink
 
 AUTOPILOT_COMPID = mavlink.MAV_COMP_ID_AUTOPILOT1
 SENSOR_COMPID = mavlink.MAV_COMP_ID_CAMERA
+ORBIT_STATUS_INTERVAL_S = 0.5  # ORBIT_EXECUTION_STATUS while orbiting (PX4)
+REACHED_REPEATS = 10  # PX4 repeats MISSION_ITEM_REACHED with the next 10 MISSION_CURRENTs
+FTP_OPCODE_ACK, FTP_OPCODE_NAK = 128, 129
+INT32_MAX = 2**31 - 1  # COMMAND_INT x/y "not given"
 
 Outgoing = tuple[int, Any]  # (source component id, pymavlink message)
 
@@ -112,6 +126,12 @@ class SimVehicle:
         self._cam_next_hb_s = 0.0
         self.stats = VehicleStats()
         self._bytewise = self.policy.bytewise_params
+        self.missions = MissionProtocol(
+            self.policy.mission_rules, self.telemetry._enc, self._home_item,
+            self._mission_changed, mission_running=lambda: self.autopilot.mission_running,
+            current_seq=lambda: self.autopilot.mission.current)
+        self._next_orbit_status_s = 0.0
+        self._reached_repeat: tuple[int, int] | None = None  # (seq, repeats left), PX4
 
     # --- pilot and truth ----------------------------------------------------------------------
 
@@ -138,6 +158,9 @@ class SimVehicle:
         ids = self.streams.due(t_s)
         out: list[Outgoing] = [(AUTOPILOT_COMPID, m)
                                for m in self.telemetry.build_many(ids, self.state, t_s)]
+        out.extend((AUTOPILOT_COMPID, m) for m in self.missions.tick(t_s))
+        out.extend(self._mission_reports(t_s, mavlink.MAVLINK_MSG_ID_MISSION_CURRENT in ids))
+        out.extend(self._texts())
         if t_s + 1e-9 >= self._cam_next_hb_s:
             self._cam_next_hb_s += 1.0
             if self._cam_next_hb_s <= t_s:
@@ -146,6 +169,76 @@ class SimVehicle:
                 mavlink.MAV_TYPE_CAMERA, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
                 mavlink.MAV_STATE_ACTIVE)))
         return out
+
+    def _mission_reports(self, t_s: float, current_streamed: bool) -> list[Outgoing]:
+        """MISSION_CURRENT on a change, MISSION_ITEM_REACHED, ORBIT_EXECUTION_STATUS."""
+        out: list[Outgoing] = []
+        runner = self.autopilot.mission
+        if runner.changed:
+            runner.changed = False
+            if not current_streamed:
+                out.append(self._now(mavlink.MAVLINK_MSG_ID_MISSION_CURRENT, t_s)[0])
+        enc = self.telemetry._enc
+        for seq in runner.reached:
+            out.append((AUTOPILOT_COMPID, enc.mission_item_reached_encode(seq)))
+            if not self.policy.mission_rules.home_at_seq0:
+                self._reached_repeat = (seq, REACHED_REPEATS)
+        runner.reached.clear()
+        if current_streamed and self._reached_repeat is not None:
+            seq, left = self._reached_repeat
+            out.append((AUTOPILOT_COMPID, enc.mission_item_reached_encode(seq)))
+            self._reached_repeat = (seq, left - 1) if left > 1 else None
+        if self.autopilot.orbiting and t_s + 1e-9 >= self._next_orbit_status_s:
+            self._next_orbit_status_s = t_s + ORBIT_STATUS_INTERVAL_S
+            c = self.autopilot.loiter
+            lat, lon, alt = self.origin.to_geodetic(c.centre_north_m, c.centre_east_m, c.alt_m)
+            out.append((AUTOPILOT_COMPID, enc.orbit_execution_status_encode(
+                self.telemetry.unix_us(t_s), c.radius_m * c.direction, mavlink.MAV_FRAME_GLOBAL,
+                round(lat * 1e7), round(lon * 1e7), alt)))
+        return out
+
+    def _texts(self) -> list[Outgoing]:
+        texts = [*self.missions.texts,
+                 *((mavlink.MAV_SEVERITY_INFO, t) for t in self.autopilot.mission.texts if t),
+                 *self.autopilot.texts]
+        self.autopilot.texts.clear()
+        self.missions.texts.clear()
+        self.autopilot.mission.texts.clear()
+        enc = self.telemetry._enc
+        return [(AUTOPILOT_COMPID, enc.statustext_encode(sev, text.encode("ascii")[:50]))
+                for sev, text in texts]
+
+    # --- the mission lists --------------------------------------------------------------------
+
+    def _home_item(self) -> MissionItem:
+        """ArduPlane's item 0: home (absolute altitude), whatever was uploaded there."""
+        o = self.origin
+        return MissionItem(0, mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_CMD_NAV_WAYPOINT, 0, 1,
+                           0.0, 0.0, 0.0, 0.0, round(o.lat_deg * 1e7), round(o.lon_deg * 1e7),
+                           o.alt_m)
+
+    def _mission_changed(self, mission_type: int) -> None:
+        count = self.missions.count(mission_type)
+        totals = {MISSION: "MIS_TOTAL", FENCE: "FENCE_TOTAL", RALLY: "RALLY_TOTAL"}
+        name = totals[mission_type]
+        if name in self.params:
+            self.params.set(name, count)
+        if mission_type == FENCE:
+            self.autopilot.fence_items = count
+        elif mission_type == MISSION:
+            self.autopilot.load_mission([self._nav_item(it)
+                                         for it in self.missions.items(MISSION)])
+
+    def _nav_item(self, it: MissionItem) -> NavItem:
+        north: float | None = None
+        east: float | None = None
+        alt: float | None = None
+        if it.is_global:
+            alt = it.z - self.origin.alt_m if it.frame in ABSOLUTE_FRAMES else it.z
+            if it.x != 0 or it.y != 0:
+                north, east, _ = self.origin.to_local(it.lat_deg, it.lon_deg, self.origin.alt_m)
+        return NavItem(it.seq, it.command, north, east, alt, it.param1, it.param2, it.param3,
+                       it.param4)
 
     def detection_message(self, det: SensorDetection, down_m: float, sigma_down_m: float,
                           target_id: int) -> Outgoing:
@@ -265,7 +358,60 @@ class SimVehicle:
             return ap.guided_change(cmd, p, t_s, st), []
         if cmd == C.MAV_CMD_DO_REPOSITION:
             return self._reposition(p, msg, is_int, t_s), []
+        if cmd == C.MAV_CMD_DO_ORBIT and self.policy.modes.orbit_mode is not None:
+            return self._orbit(p, msg, is_int, t_s), []
+        if cmd == C.MAV_CMD_DO_SET_MISSION_CURRENT:
+            return self._set_mission_current(p, t_s)
+        if cmd == C.MAV_CMD_MISSION_START:
+            return self._mission_start(p, t_s), []
         return C.MAV_RESULT_UNSUPPORTED, []
+
+    def _set_mission_current(self, p: list[float], t_s: float) -> tuple[int, list[Outgoing]]:
+        seq = float_to_int(p[0])
+        home = self.policy.mission_rules.home_at_seq0
+        if seq < 0 or not self.autopilot.set_mission_current(max(seq, 1) if home else seq):
+            return (mavlink.MAV_RESULT_FAILED if home else mavlink.MAV_RESULT_DENIED), []
+        self.autopilot.mission.changed = False
+        return mavlink.MAV_RESULT_ACCEPTED, self._now(mavlink.MAVLINK_MSG_ID_MISSION_CURRENT, t_s)
+
+    def _mission_start(self, p: list[float], t_s: float) -> int:
+        """MAV_CMD_MISSION_START: the mission mode, from item param1 (0: the current one)."""
+        ap = self.autopilot
+        first = float_to_int(p[0], 0)
+        if first > 0 and not ap.set_mission_current(first):
+            return mavlink.MAV_RESULT_DENIED
+        mode = next(m for m, law in self.policy.modes.laws.items() if law is ControlLaw.MISSION)
+        return ap.set_mode(mode, t_s, self.state, reason="mission_start")
+
+    def _orbit(self, p: list[float], msg: Any, is_int: bool, t_s: float) -> int:
+        """PX4's DO_ORBIT: param1 radius (negative CCW; NaN: the current orbit's, else
+        NAV_LOITER_RAD clockwise), x/y the centre (NaN, or INT32_MAX in COMMAND_INT: here),
+        z the altitude (NaN: as now); param2 (speed) and param3 (yaw) are not flown."""
+        ap, st = self.autopilot, self.state
+        radius = p[0]
+        default_m = self.params[self.policy.params.names.loiter_radius_m]
+        if not math.isfinite(radius):
+            radius = ap.loiter.radius_m * ap.loiter.direction if ap.orbiting else default_m
+        elif abs(radius) < 0.5:
+            radius = default_m
+        if is_int:
+            given = int(msg.x) != INT32_MAX and int(msg.y) != INT32_MAX and (
+                int(msg.x) != 0 or int(msg.y) != 0)
+            lat, lon = p[4] * 1e-7, p[5] * 1e-7
+            frame = int(msg.frame)
+        else:
+            given = math.isfinite(p[4]) and math.isfinite(p[5])
+            lat, lon = p[4], p[5]
+            frame = mavlink.MAV_FRAME_GLOBAL
+        if given and (abs(lat) > 90.0 or abs(lon) > 180.0):
+            return mavlink.MAV_RESULT_DENIED
+        if given:
+            north, east, _ = self.origin.to_local(lat, lon, self.origin.alt_m)
+        else:
+            north, east = st.north_m, st.east_m
+        alt = st.alt_m if not math.isfinite(p[6]) else self._relative_alt(p[6], frame)
+        spec = LoiterSpec(north, east, abs(radius), -1 if radius < 0 else 1, alt)
+        return ap.orbit(spec, t_s, st)
 
     def _relative_alt(self, z: float, frame: int) -> float:
         """Altitude above home of a COMMAND_INT z in ``frame``."""
@@ -335,20 +481,82 @@ class SimVehicle:
         # The reply carries the value now in force (unchanged when the write was refused).
         return [(AUTOPILOT_COMPID, self._param_value(name))]
 
+    @staticmethod
+    def _from_autopilot(replies: list[Any]) -> list[Outgoing]:
+        return [(AUTOPILOT_COMPID, m) for m in replies]
+
     def _on_mission_request_list(self, msg: Any, t_s: float) -> list[Outgoing]:
-        return [(AUTOPILOT_COMPID, self.telemetry._enc.mission_count_encode(
-            msg.get_srcSystem(), msg.get_srcComponent(), 0, msg.mission_type))]
+        return self._from_autopilot(self.missions.handle_request_list(msg, t_s))
+
+    def _on_mission_request(self, msg: Any, t_s: float) -> list[Outgoing]:
+        return self._from_autopilot(self.missions.handle_request(msg, t_s))
 
     def _on_mission_count(self, msg: Any, t_s: float) -> list[Outgoing]:
-        # Mission upload is not emulated: refuse it at once rather than stall the client.
+        return self._from_autopilot(self.missions.handle_count(msg, t_s))
+
+    def _on_mission_item(self, msg: Any, t_s: float) -> list[Outgoing]:
+        if (self.policy.mission_rules.home_at_seq0 and int(msg.current) in (2, 3)
+                and int(getattr(msg, "mission_type", MISSION)) == MISSION):
+            return self._guided_item(msg, t_s)
+        return self._from_autopilot(self.missions.handle_item(msg, t_s))
+
+    def _guided_item(self, msg: Any, t_s: float) -> list[Outgoing]:
+        """ArduPlane's MISSION_ITEM with current = 2 (fly there in GUIDED) or 3 (altitude)."""
+        item = MissionItem.from_message(msg)
+        nav = self._nav_item(item)
+        ap, result = self.autopilot, mavlink.MAV_MISSION_ERROR
+        if ap.mode == "GUIDED":
+            result = mavlink.MAV_MISSION_ACCEPTED
+            if item.current == 3 and nav.alt_m is not None:
+                ap.guided_wp = replace(ap.guided_wp, alt_m=nav.alt_m)
+            elif item.current == 2 and nav.north_m is not None and nav.east_m is not None:
+                ap.reposition(0.0, math.nan, 0.0, nav.north_m, nav.east_m, nav.alt_m, t_s,
+                              self.state)
         return [(AUTOPILOT_COMPID, self.telemetry._enc.mission_ack_encode(
-            msg.get_srcSystem(), msg.get_srcComponent(), mavlink.MAV_MISSION_UNSUPPORTED,
-            msg.mission_type))]
+            msg.get_srcSystem(), msg.get_srcComponent(), result, MISSION))]
 
     def _on_mission_clear_all(self, msg: Any, t_s: float) -> list[Outgoing]:
-        return [(AUTOPILOT_COMPID, self.telemetry._enc.mission_ack_encode(
-            msg.get_srcSystem(), msg.get_srcComponent(), mavlink.MAV_MISSION_ACCEPTED,
-            msg.mission_type))]
+        return self._from_autopilot(self.missions.handle_clear_all(msg, t_s))
+
+    def _on_mission_ack(self, msg: Any, t_s: float) -> list[Outgoing]:
+        return self._from_autopilot(self.missions.handle_ack(msg, t_s))
+
+    def _on_mission_set_current(self, msg: Any, t_s: float) -> list[Outgoing]:
+        seq = int(msg.seq)
+        ap = self.autopilot
+        if self.policy.mission_rules.home_at_seq0:
+            # ArduPilot: item 0 is home, the next item is flown; MISSION_CURRENT echoes seq.
+            if ap.set_mission_current(max(seq, 1)):
+                ap.mission.changed = False
+                _seq, total, state, mode = ap.mission_current()
+                return [(AUTOPILOT_COMPID, self.telemetry._enc.mission_current_encode(
+                    seq, total, state, mode))]
+            return []
+        if self.missions.uploading:
+            ap.texts.append((mavlink.MAV_SEVERITY_CRITICAL, "WPM: IGN WP CURR CMD: Busy"))
+        elif not ap.set_mission_current(seq):
+            ap.texts.append((mavlink.MAV_SEVERITY_CRITICAL, "WPM: WP CURR CMD: Not in list"))
+        else:
+            ap.mission.changed = False
+            return self._now(mavlink.MAVLINK_MSG_ID_MISSION_CURRENT, t_s)
+        return []
+
+    def _on_file_transfer_protocol(self, msg: Any, t_s: float) -> list[Outgoing]:
+        """MAVFTP: every request is refused at once with a NAK (the emulator has no files),
+        so clients fall back to the parameter and mission protocols without a timeout."""
+        payload = bytes(msg.payload)
+        if len(payload) < 12 or payload[3] in (FTP_OPCODE_ACK, FTP_OPCODE_NAK):
+            return []
+        seq = (int.from_bytes(payload[0:2], "little") + 1) & 0xFFFF
+        reply = bytearray(251)
+        reply[0:2] = seq.to_bytes(2, "little")
+        reply[2] = payload[2]  # session
+        reply[3] = FTP_OPCODE_NAK
+        reply[4] = 1  # size: the error code
+        reply[5] = payload[3]  # req_opcode
+        reply[12] = self.policy.ftp_nak_error
+        return [(AUTOPILOT_COMPID, self.telemetry._enc.file_transfer_protocol_encode(
+            0, msg.get_srcSystem(), msg.get_srcComponent(), list(reply)))]
 
     def _on_timesync(self, msg: Any, t_s: float) -> list[Outgoing]:
         if msg.tc1 != 0:
@@ -367,7 +575,14 @@ _HANDLERS = {
     "PARAM_REQUEST_READ": SimVehicle._on_param_request_read,
     "PARAM_SET": SimVehicle._on_param_set,
     "MISSION_REQUEST_LIST": SimVehicle._on_mission_request_list,
+    "MISSION_REQUEST": SimVehicle._on_mission_request,
+    "MISSION_REQUEST_INT": SimVehicle._on_mission_request,
     "MISSION_COUNT": SimVehicle._on_mission_count,
+    "MISSION_ITEM": SimVehicle._on_mission_item,
+    "MISSION_ITEM_INT": SimVehicle._on_mission_item,
     "MISSION_CLEAR_ALL": SimVehicle._on_mission_clear_all,
+    "MISSION_ACK": SimVehicle._on_mission_ack,
+    "MISSION_SET_CURRENT": SimVehicle._on_mission_set_current,
+    "FILE_TRANSFER_PROTOCOL": SimVehicle._on_file_transfer_protocol,
     "TIMESYNC": SimVehicle._on_timesync,
 }

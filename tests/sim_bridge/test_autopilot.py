@@ -114,12 +114,18 @@ def test_arduplane_mode_names_agree_with_pymavlink(mode: str) -> None:
     assert mavutil.mode_mapping_apm[modes.ARDUPLANE_MODES[mode]] == mode
 
 
-@pytest.mark.parametrize("mode", sorted(modes.PX4_MODES))
+@pytest.mark.parametrize("mode", sorted(set(modes.PX4_MODES) - {"ORBIT"}))
 def test_px4_mode_names_agree_with_pymavlink(mode: str) -> None:
     hb = _hb_msg(modes.px4_heartbeat(mode, True))
     assert mavutil.mode_string_v10(hb) == mode
     _base, main, sub = mavutil.px4_map[mode]
     assert modes.PX4_MODES[mode] == (main, sub)
+
+
+def test_px4_orbit_is_posctl_with_the_orbit_sub_mode() -> None:
+    hb = _hb_msg(modes.px4_heartbeat("ORBIT", True))
+    assert hb.custom_mode == (3 << 16) | (1 << 24)  # type: ignore[attr-defined]
+    assert mavutil.mode_string_v10(hb) == "POSCTL"  # pymavlink does not name the sub-mode
 
 
 def test_arduplane_base_mode_flags() -> None:

@@ -72,8 +72,10 @@ def test_link_spec_parses_the_cli_forms() -> None:
     assert LinkSpec.parse("udpin://0.0.0.0:14550") == LinkSpec("udpin", "0.0.0.0", 14550)
     assert LinkSpec.parse("udpout://127.0.0.1:14550").with_offset(2).port == 14552
     assert LinkSpec.parse("udpin://127.0.0.1:0").with_offset(3).port == 0
-    with pytest.raises(ValueError):
-        LinkSpec.parse("serial:///dev/ttyS0")
+    assert LinkSpec.parse("serial:///dev/ttyS0") == LinkSpec("serial", "", 0, "/dev/ttyS0", 57600)
+    assert LinkSpec.parse("tcpout://127.0.0.1:5760").with_offset(1).port == 5761
+    with pytest.raises(ValueError, match="serves one vehicle"):
+        LinkSpec.parse("serial:///dev/ttyS0").with_offset(1)
 
 
 def test_heartbeats_from_autopilot_and_sensor_name_the_mode() -> None:
