@@ -58,6 +58,8 @@ from companion.core.step import CoordinationName, StepConfig, StepInputs, decide
 from companion.eval.closed_loop import EstimatorLoop, SensorConfig, to_detection
 from companion.eval.coordination_report import SETTLE_BAND_DEG, plot, report_markdown
 from companion.eval.metrics import settle_index
+from companion.eval.parallel import ParallelError, map_runs
+from companion.eval.parallel import add_arguments as add_parallel_arguments
 from sim_bridge.dynamics.fixed_wing import AircraftState, AirframeParams, Controls, step
 from sim_bridge.world.sensor import RangeBearingSensor
 from sim_bridge.world.target import TargetTruth, straight_target
@@ -372,6 +374,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--report", type=Path, default=None,
                         help="write the Markdown table here")
     parser.add_argument("--plot", type=Path, default=None, help="write a PNG plot here")
+    add_parallel_arguments(parser)
 
 
 def _mean(vals: list[Any]) -> Any:
@@ -381,18 +384,34 @@ def _mean(vals: list[Any]) -> Any:
     return float(np.mean(nums)) if nums else None
 
 
-def evaluate(base: CoordinationConfig, laws: tuple[CoordinationName, ...], runs: int, seed: int
+def run_task(task: tuple[CoordinationConfig, bool]) -> tuple[dict[str, Any],
+                                                        CoordinationResult | None]:
+    """One run (its seed in its config) and its metrics, in whichever process runs it."""
+    config, keep = task
+    res = run(config)
+    return metrics(res), res if keep else None
+
+
+def evaluate(base: CoordinationConfig, laws: tuple[CoordinationName, ...], runs: int, seed: int,
+             jobs: int = 1, scheduler: str | None = None, progress: bool = True
              ) -> tuple[dict[str, Any], dict[str, CoordinationResult]]:
+    """Every law over ``runs``; run ``i`` flies on the ``i``-th word of ``SeedSequence(seed)``.
+
+    The runs are gathered in order, so ``jobs`` (worker processes, 0: one per
+    CPU) and ``scheduler`` (a Dask scheduler's address) change the time only.
+    """
     seeds = np.random.SeedSequence(seed).generate_state(runs)
+    tasks = [(replace(base, law=law, seed=int(seeds[i])), i == 0)
+             for law in laws for i in range(runs)]
+    outcomes = map_runs(run_task, tasks, jobs, scheduler, "coordination", progress)
     out: dict[str, Any] = {}
     first: dict[str, CoordinationResult] = {}
-    for law in laws:
+    for j, law in enumerate(laws):
         ms = []
-        for i in range(runs):
-            res = run(replace(base, law=law, seed=int(seeds[i])))
-            if i == 0:
+        for m, res in outcomes[j * runs:(j + 1) * runs]:
+            if res is not None:
                 first[law] = res
-            ms.append(metrics(res))
+            ms.append(m)
         keys = [k for k in ms[0] if k != "settled"]
         out[law] = {**{k: _mean([m[k] for m in ms]) for k in keys},
                     "settled_runs": sum(bool(m["settled"]) for m in ms), "runs": runs,
@@ -415,7 +434,12 @@ def main(args: argparse.Namespace) -> int:
         gains=CoordinationGains(min_separation_m=args.min_separation, k_phase_1_s=args.k_phase,
                                 k_speed_1_s=args.k_speed))
     laws = COORD_LAWS if args.law == "all" else (args.law,)
-    out, first = evaluate(base, laws, args.runs, args.seed)
+    try:
+        out, first = evaluate(base, laws, args.runs, args.seed, jobs=args.jobs,
+                              scheduler=args.scheduler, progress=not args.no_progress)
+    except ParallelError as exc:
+        print(f"companion eval coordination: {exc}", file=sys.stderr)
+        return 2
     summary = {"scenario": args.scenario, "uavs": args.uavs, "estimator": args.estimator,
                "delay_s": args.delay_s, "loss": args.loss,
                "drop_uav": None if args.drop_uav is None else list(args.drop_uav),

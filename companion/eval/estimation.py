@@ -22,6 +22,8 @@ trajectories, which for these scenarios are one deterministic trajectory.
 
 Function API for other evaluations: :func:`scenario`, :func:`simulate_truth`,
 :func:`run_detections`, :func:`run_filter`, :func:`run_once`, :func:`evaluate`.
+:func:`run_task` is one Monte Carlo run reduced to its figures, as the worker
+processes of ``--jobs`` and ``--scheduler`` run it (``companion.eval.parallel``).
 """
 
 from __future__ import annotations
@@ -43,6 +45,8 @@ from companion.core.estimation.ckf import TurnRateStateModel
 from companion.core.geometry import FloatArray
 from companion.core.types import Detection
 from companion.eval.metrics import anees_band, nees, rmse, state_errors
+from companion.eval.parallel import ParallelError, iter_runs
+from companion.eval.parallel import add_arguments as add_parallel_arguments
 from companion.eval.pcrlb import pcrlb_position
 from sim_bridge.world.sensor import RangeBearingSensor
 from sim_bridge.world.target import TargetTruth, make_target, sample
@@ -211,6 +215,84 @@ def run_once(sc: EstimationScenario, filters: Sequence[str], seed: int, run: int
     return RunResult(truth, dets, {f: run_filter(f, dets, prior, config) for f in filters})
 
 
+@dataclass(frozen=True, slots=True)
+class RunFigures:
+    """One filter's share of the Monte Carlo figures from one run (``keep``: after skip_s).
+
+    What a worker sends back instead of the run's tracks: the squared position
+    error and NEES at every grid time, and the sums the summary needs.
+    """
+
+    pos_sq: FloatArray
+    nees: FloatArray
+    speed_sq: float
+    heading_sq: float
+    turn_sq: float
+    count: int
+    rejected: dict[str, int]
+    rmse_m: float
+    lost: bool
+
+    @classmethod
+    def of(cls, track: Track, truth: Truth, keep: npt.NDArray[np.bool_]) -> RunFigures:
+        err = state_errors(track.mean, truth.state[:, :4])
+        pos_sq = err[keep, 0] ** 2 + err[keep, 1] ** 2
+        return cls(
+            pos_sq=err[:, 0] ** 2 + err[:, 1] ** 2,
+            nees=nees(err, track.cov),
+            speed_sq=float(np.sum(err[keep, 3] ** 2)),
+            heading_sq=float(np.sum(err[keep, 2] ** 2)),
+            turn_sq=float(np.sum((track.turn_rate_rad_s[keep] - truth.state[keep, 4]) ** 2)),
+            count=int(keep.sum()),
+            rejected=dict(track.rejected),
+            rmse_m=math.sqrt(float(np.mean(pos_sq))),
+            # A run has lost the track when the gate turns away more than a tenth of
+            # its detections (a consistent filter rejects 0.1 %).
+            lost=sum(track.rejected.values()) > 0.1 * len(track.mean),
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class RunTask:
+    """One Monte Carlo run as a worker gets it; its seed is (``seed``, ``run``)."""
+
+    sc: EstimationScenario
+    filters: tuple[str, ...]
+    seed: int
+    run: int
+    config: EstimatorConfig | None = None
+    keep_run: bool = False  # send the whole run back (run 0: the plot and the bound)
+
+
+@dataclass(frozen=True, slots=True)
+class RunOutcome:
+    """One run's figures per filter, and the whole run when its task asked for it."""
+
+    figures: dict[str, RunFigures]
+    run: RunResult | None
+
+
+# The truth is a deterministic function of the scenario: each process computes it once.
+_TRUTHS: dict[str, Truth] = {}
+
+
+def _truth_of(sc: EstimationScenario) -> Truth:
+    key = repr(sc)
+    if key not in _TRUTHS:
+        _TRUTHS.clear()
+        _TRUTHS[key] = simulate_truth(sc)
+    return _TRUTHS[key]
+
+
+def run_task(task: RunTask) -> RunOutcome:
+    """One run of every filter, reduced to its figures (in whichever process runs it)."""
+    truth = _truth_of(task.sc)
+    res = run_once(task.sc, task.filters, task.seed, task.run, task.config, truth)
+    keep = truth.t_s > task.sc.skip_s
+    return RunOutcome({f: RunFigures.of(res.tracks[f], truth, keep) for f in task.filters},
+                      res if task.keep_run else None)
+
+
 @dataclass(slots=True)
 class _Accumulator:
     n_steps: int
@@ -228,21 +310,18 @@ class _Accumulator:
         self.pos_sq = np.zeros(self.n_steps)
         self.nees = np.zeros(self.n_steps)
 
-    def add(self, track: Track, truth: Truth, keep: npt.NDArray[np.bool_]) -> None:
-        err = state_errors(track.mean, truth.state[:, :4])
-        self.pos_sq += err[:, 0] ** 2 + err[:, 1] ** 2
-        self.nees += nees(err, track.cov)
-        self.speed_sq += float(np.sum(err[keep, 3] ** 2))
-        self.heading_sq += float(np.sum(err[keep, 2] ** 2))
-        self.turn_sq += float(np.sum((track.turn_rate_rad_s[keep] - truth.state[keep, 4]) ** 2))
-        self.count += int(keep.sum())
-        for k, v in track.rejected.items():
+    def add(self, fig: RunFigures) -> None:
+        """Add one run's figures; runs are added in run order, whoever computed them."""
+        self.pos_sq += fig.pos_sq
+        self.nees += fig.nees
+        self.speed_sq += fig.speed_sq
+        self.heading_sq += fig.heading_sq
+        self.turn_sq += fig.turn_sq
+        self.count += fig.count
+        for k, v in fig.rejected.items():
             self.rejected[k] = self.rejected.get(k, 0) + v
-        pos_sq = err[keep, 0] ** 2 + err[keep, 1] ** 2
-        self.run_rmse.append(math.sqrt(float(np.mean(pos_sq))))
-        # A run has lost the track when the gate turns away more than a tenth of
-        # its detections (a consistent filter rejects 0.1 %).
-        if sum(track.rejected.values()) > 0.1 * len(track.mean):
+        self.run_rmse.append(fig.rmse_m)
+        if fig.lost:
             self.lost_runs += 1
 
     def summary(self, runs: int, keep: npt.NDArray[np.bool_],
@@ -281,25 +360,27 @@ def _bound(sc: EstimationScenario, truth: Truth, track0: Track,
 
 
 def evaluate(sc: EstimationScenario, filters: Sequence[str], runs: int, seed: int,
-             config: EstimatorConfig | None = None, progress: bool = True
-             ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Monte Carlo over ``runs``; returns (JSON summary, series for plots)."""
-    from tqdm import tqdm
+             config: EstimatorConfig | None = None, progress: bool = True, jobs: int = 1,
+             scheduler: str | None = None) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Monte Carlo over ``runs``; returns (JSON summary, series for plots).
 
+    Run ``i`` draws from ``SeedSequence([seed, i])`` alone, and the runs are
+    reduced in run order, so ``jobs`` (worker processes, 0: one per CPU) and
+    ``scheduler`` (a Dask scheduler's address) change the time, not the figures.
+    """
     if runs < 1:
         raise ValueError("runs must be >= 1")
-    truth = simulate_truth(sc)
+    truth = _truth_of(sc)
     keep = truth.t_s > sc.skip_s
     acc = {f: _Accumulator(len(truth.t_s)) for f in filters}
     first: RunResult | None = None
-    bar = tqdm(range(runs), desc=f"{sc.name} runs", file=sys.stderr, unit="run",
-               disable=not (progress and sys.stderr.isatty()))
-    for run in bar:
-        res = run_once(sc, filters, seed, run, config, truth)
+    tasks = [RunTask(sc, tuple(filters), seed, run, config, keep_run=run == 0)
+             for run in range(runs)]
+    for outcome in iter_runs(run_task, tasks, jobs, scheduler, "estimation", progress):
         if first is None:
-            first = res
+            first = outcome.run
         for f in filters:
-            acc[f].add(res.tracks[f], truth, keep)
+            acc[f].add(outcome.figures[f])
     assert first is not None
     bound = _bound(sc, truth, first.tracks[filters[0]], config)
     band = anees_band(4, runs)
@@ -411,7 +492,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", type=Path, default=None, help="write the JSON summary here")
     parser.add_argument("--report", type=Path, default=None, help="write a Markdown table here")
     parser.add_argument("--plot", type=Path, default=None, help="write a PNG plot here")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_parallel_arguments(parser)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -425,8 +506,13 @@ def main(args: argparse.Namespace) -> int:
         print("companion eval estimation: --runs must be >= 1", file=sys.stderr)
         return 2
     sc = scenario(args.scenario)
-    summary, series = evaluate(sc, filters, args.runs, args.seed,
-                               progress=not args.no_progress)
+    try:
+        summary, series = evaluate(sc, filters, args.runs, args.seed,
+                                   progress=not args.no_progress, jobs=args.jobs,
+                                   scheduler=args.scheduler)
+    except ParallelError as exc:
+        print(f"companion eval estimation: {exc}", file=sys.stderr)
+        return 2
     report = markdown_report(summary)
     print(report)
     if args.json is not None:

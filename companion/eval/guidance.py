@@ -53,6 +53,8 @@ from companion.eval.closed_loop import (
     metrics,
     run,
 )
+from companion.eval.parallel import ParallelError, map_runs
+from companion.eval.parallel import add_arguments as add_parallel_arguments
 from sim_bridge.world.target import WeavingTarget, static_target
 from sim_bridge.world.wind import WindModel
 
@@ -144,43 +146,65 @@ def _worst(key: str, values: list[Any]) -> float | None:
         else float(max(nums))
 
 
+@dataclass(frozen=True, slots=True)
+class RunOutcome:
+    """One closed-loop run's metrics, and its time series when the plot keeps it."""
+
+    metrics: dict[str, float | bool | None]
+    detections: int
+    rejected: int
+    result: ClosedLoopResult | None
+
+
+def run_task(task: tuple[ClosedLoopConfig, bool]) -> RunOutcome:
+    """One run (its seed in its config) and its metrics, in whichever process runs it."""
+    config, keep = task
+    res = run(config)
+    return RunOutcome(metrics(res), res.detections, res.rejected, res if keep else None)
+
+
 def evaluate(scenario: str, laws: tuple[LawName, ...], runs: int, seed: int, opts: Options,
-             keep: int = 1) -> tuple[dict[str, Any], dict[str, list[ClosedLoopResult]]]:
-    """Run every case x run for each law; JSON-ready summary and up to ``keep`` runs per case."""
+             keep: int = 1, jobs: int = 1, scheduler: str | None = None,
+             progress: bool = True
+             ) -> tuple[dict[str, Any], dict[str, list[ClosedLoopResult]]]:
+    """Run every case x run for each law; JSON-ready summary and up to ``keep`` runs per case.
+
+    Run ``i`` of every case flies on the ``i``-th word of ``SeedSequence(seed)``,
+    and the runs are gathered in order, so ``jobs`` (worker processes, 0: one per
+    CPU) and ``scheduler`` (a Dask scheduler's address) change the time only.
+    """
     cases = scenario_cases(scenario, opts)
     seeds = np.random.SeedSequence(seed).generate_state(runs)
+    plan = [(law, case) for law in laws for case in cases if law in case.laws]
+    tasks = [(replace(case.config, law=law, seed=int(seeds[i])), i < keep)
+             for law, case in plan for i in range(runs)]
+    outcomes = map_runs(run_task, tasks, jobs, scheduler, "guidance", progress)
     out: dict[str, Any] = {}
-    kept: dict[str, list[ClosedLoopResult]] = {}
+    kept: dict[str, list[ClosedLoopResult]] = {law: [] for law in laws}
+    per_case: dict[str, list[dict[str, Any]]] = {law: [] for law in laws}
+    all_runs: dict[str, list[dict[str, Any]]] = {law: [] for law in laws}
+    for j, (law, case) in enumerate(plan):
+        bound_s = dubins_bound_s(case.config)
+        bound = bound_s if math.isfinite(bound_s) else None
+        case_runs = []
+        for o in outcomes[j * runs:(j + 1) * runs]:
+            case_runs.append({**o.metrics, "dubins_min_time_s": bound,
+                              "detections": o.detections, "rejected_detections": o.rejected})
+            if o.result is not None:
+                kept[law].append(o.result)
+        all_runs[law].extend(case_runs)
+        summary = {k: _mean([m[k] for m in case_runs]) for k in case_runs[0]
+                   if k != "converged"}
+        summary["converged_runs"] = sum(bool(m["converged"]) for m in case_runs)
+        per_case[law].append({"label": case.label, "runs": runs, **summary})
     for law in laws:
-        law_cases = [c for c in cases if law in c.laws]
-        per_case: list[dict[str, Any]] = []
-        all_runs: list[dict[str, Any]] = []
-        kept[law] = []
-        for case in law_cases:
-            bound_s = dubins_bound_s(case.config)
-            bound = bound_s if math.isfinite(bound_s) else None
-            case_runs = []
-            for i in range(runs):
-                res = run(replace(case.config, law=law, seed=int(seeds[i])))
-                m = metrics(res)
-                m["dubins_min_time_s"] = bound
-                m["detections"] = res.detections
-                m["rejected_detections"] = res.rejected
-                case_runs.append(m)
-                if i < keep:
-                    kept[law].append(res)
-            all_runs.extend(case_runs)
-            summary = {k: _mean([m[k] for m in case_runs]) for k in case_runs[0]
-                       if k != "converged"}
-            summary["converged_runs"] = sum(bool(m["converged"]) for m in case_runs)
-            per_case.append({"label": case.label, "runs": runs, **summary})
-        keys = [k for k in all_runs[0] if k != "converged"]
+        keys = [k for k in all_runs[law][0] if k != "converged"]
         out[law] = {
-            **{k: _mean([m[k] for m in all_runs]) for k in keys},
-            "converged_runs": sum(bool(m["converged"]) for m in all_runs),
-            "total_runs": len(all_runs),
-            "worst": {k: _worst(k, [m[k] for m in all_runs]) for k in keys},
-            "cases": per_case,
+            **{k: _mean([m[k] for m in all_runs[law]]) for k in keys},
+            "converged_runs": sum(bool(m["converged"]) for m in all_runs[law]),
+            "total_runs": len(all_runs[law]),
+            "worst": {k: _worst(k, [m[k] for m in all_runs[law]]) for k in keys},
+            "cases": per_case[law],
         }
     return out, kept
 
@@ -306,6 +330,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--report", type=Path, default=None,
                         help="write the Markdown table here")
     parser.add_argument("--plot", type=Path, default=None, help="write a PNG plot here")
+    add_parallel_arguments(parser)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -316,8 +341,13 @@ def main(args: argparse.Namespace) -> int:
     if args.runs < 1:
         print("companion eval guidance: --runs must be >= 1", file=sys.stderr)
         return 2
-    laws_out, kept = evaluate(args.scenario, laws, args.runs, args.seed, opts,
-                              keep=1 if args.plot else 0)
+    try:
+        laws_out, kept = evaluate(args.scenario, laws, args.runs, args.seed, opts,
+                                  keep=1 if args.plot else 0, jobs=args.jobs,
+                                  scheduler=args.scheduler, progress=not args.no_progress)
+    except ParallelError as exc:
+        print(f"companion eval guidance: {exc}", file=sys.stderr)
+        return 2
     summary = {
         "scenario": args.scenario, "estimator": args.estimator, "track_init": args.init,
         "wind_ne_m_s": list(args.wind),
