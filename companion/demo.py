@@ -58,12 +58,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(default 0,0)")
     parser.add_argument("--no-wind-estimate", action="store_true",
                         help="the service flies on calm air (tracking.wind_estimate = false)")
+    parser.add_argument("--live", nargs="?", const="127.0.0.1:8321", default=None,
+                        type=live_address, metavar="HOST:PORT",
+                        help="serve the live view during the flight (a web page of the "
+                             "aircraft, estimates, truth and status; docs/live.md) on "
+                             "HOST:PORT (default 127.0.0.1:8321; port 0: any free one); "
+                             "watch it with --speedup 1")
     parser.add_argument("--uavs", type=int, default=1,
                         help="2 or more: the swarm demo (paper-5.4, that many companions "
                              "coordinating over a private Mosquitto; companion.demo_swarm)")
     from companion import demo_swarm
 
     demo_swarm.add_arguments(parser)
+
+
+def live_address(text: str) -> tuple[str, int]:
+    """``--live``'s HOST:PORT, :PORT or PORT (loopback without a host)."""
+    from companion.adapters.live.address import AddressError, parse_address
+
+    try:
+        return parse_address(text)
+    except AddressError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from exc
+
+
+def announce_live(url: str) -> None:
+    print(f"live view at {url}", flush=True)
 
 
 def _wind(text: str) -> tuple[float, float]:
@@ -124,8 +144,13 @@ def _flight_figures(a: np.ndarray, winds: list[tuple[float, float]],
 
 async def fly(personality: str, duration_s: float, seed: int, speedup: float,
               out: Path, tracking: dict[str, Any] | None = None,
-              wind_ne_m_s: tuple[float, float] = (0.0, 0.0)) -> dict[str, Any]:
-    """One end-to-end flight; returns the summary and the sampled series."""
+              wind_ne_m_s: tuple[float, float] = (0.0, 0.0),
+              live: tuple[str, int] | None = None) -> dict[str, Any]:
+    """One end-to-end flight; returns the summary and the sampled series.
+
+    ``live``: serve the live view on that (host, port) during the flight.
+    """
+    from companion.service.live import LiveView, serving
     from companion.service.loop import TrackingService
     from companion.service.recorder import FlightRecorder
     from companion.service.settings import settings_from_dict
@@ -148,15 +173,18 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
             "engage": {"auto_engage": True}, "tracking": dict(tracking or {})})
         with FlightRecorder(out / "record", emu.clock.now_s()) as recorder:
             svc = TrackingService(settings, emu.clock, recorder=recorder)
-            task = asyncio.create_task(svc.run(duration_s))
-            while not task.done():
-                await emu.clock.sleep(0.1)
-                if engaged_s is None and svc.supervisor.state.value == "tracking":
-                    engaged_s = emu.clock.now_s()
-                w = svc.shaper.wind_ne_m_s(emu.clock.now_s())
-                winds.append((w[0] - emu.wind_ne_m_s[0], w[1] - emu.wind_ne_m_s[1]))
-                series.append(_sample(emu, svc))
-            stats = await task
+            view = LiveView([svc], lambda: (emu.target_truth.north_m, emu.target_truth.east_m),
+                            source="companion demo")
+            async with serving(view, live, announce_live):
+                task = asyncio.create_task(svc.run(duration_s))
+                while not task.done():
+                    await emu.clock.sleep(0.1)
+                    if engaged_s is None and svc.supervisor.state.value == "tracking":
+                        engaged_s = emu.clock.now_s()
+                    w = svc.shaper.wind_ne_m_s(emu.clock.now_s())
+                    winds.append((w[0] - emu.wind_ne_m_s[0], w[1] - emu.wind_ne_m_s[1]))
+                    series.append(_sample(emu, svc))
+                stats = await task
         await emu.clock.sleep(0.2)  # the emulator reads the last datagrams in flight
         emu_stats = emu.stats
         mode = emu.vehicles[1].mode_name
@@ -289,7 +317,8 @@ def main(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     result = run_bounded(fly(args.personality, args.duration, args.seed, args.speedup, out,
                              {"iclgl_inside": args.iclgl_inside,
-                              "wind_estimate": not args.no_wind_estimate}, args.wind))
+                              "wind_estimate": not args.no_wind_estimate}, args.wind,
+                             args.live))
     summary = result["summary"]
     off = None if args.no_offline else offline(args.duration, args.seed, args.iclgl_inside,
                                                     args.wind)

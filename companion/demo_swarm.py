@@ -172,8 +172,14 @@ def _sample_uav(state: Any, svc: Any, up: bool) -> dict[str, Any]:
             "peers": len(co.peers) if co is not None and up else 0}
 
 
-async def fly_swarm(cfg: SwarmRunConfig, broker: Any) -> SwarmRun:
-    """Fly the team against ``broker`` (a started MosquittoBroker with broker_users)."""
+async def fly_swarm(cfg: SwarmRunConfig, broker: Any,
+                    live: tuple[str, int] | None = None) -> SwarmRun:
+    """Fly the team against ``broker`` (a started MosquittoBroker with broker_users).
+
+    ``live``: serve the live view of every companion on that (host, port) meanwhile.
+    """
+    from companion.demo import announce_live
+    from companion.service.live import LiveView, serving
     from companion.service.loop import TrackingService
     from companion.service.swarm import OffsetClock
     from sim_bridge.endpoint import Emulator, EmulatorConfig
@@ -193,17 +199,21 @@ async def fly_swarm(cfg: SwarmRunConfig, broker: Any) -> SwarmRun:
             services.append(TrackingService(_settings(cfg, sysid, host, port, broker), clock))
             tasks.append(asyncio.create_task(services[-1].run(cfg.duration_s)))
         t0 = emu.clock.now_s()
-        while emu.clock.now_s() < t0 + cfg.duration_s and not all(t.done() for t in tasks):
-            await emu.clock.sleep(SAMPLE_PERIOD_S)
-            rel = emu.clock.now_s() - t0
-            faults.apply(rel, tasks, services)
-            tg = emu.target_truth
-            rows["t"].append(rel)
-            rows["tgt"].append((tg.north_m, tg.east_m))
-            uavs = [_sample_uav(emu.vehicles[i + 1].state, svc, not tasks[i].done())
-                    for i, svc in enumerate(services)]
-            for key in ("own", "alive", "tracking", "own_est", "fused", "va", "conn", "peers"):
-                rows[key].append([u[key] for u in uavs])
+        view = LiveView(services, lambda: (emu.target_truth.north_m, emu.target_truth.east_m),
+                        source=f"companion demo --uavs {cfg.uavs}")
+        async with serving(view, live, announce_live):
+            while emu.clock.now_s() < t0 + cfg.duration_s and not all(t.done() for t in tasks):
+                await emu.clock.sleep(SAMPLE_PERIOD_S)
+                rel = emu.clock.now_s() - t0
+                faults.apply(rel, tasks, services)
+                tg = emu.target_truth
+                rows["t"].append(rel)
+                rows["tgt"].append((tg.north_m, tg.east_m))
+                uavs = [_sample_uav(emu.vehicles[i + 1].state, svc, not tasks[i].done())
+                        for i, svc in enumerate(services)]
+                for key in ("own", "alive", "tracking", "own_est", "fused", "va", "conn",
+                            "peers"):
+                    rows[key].append([u[key] for u in uavs])
         await stop_tasks(tasks, what="companion")
         if faults.broker_down:
             broker.start()
@@ -358,7 +368,7 @@ def main(args: argparse.Namespace) -> int:
                          drop_uav=args.drop_uav, drop_crash=args.crash)
     try:
         with MosquittoBroker(broker_users(cfg.uavs)) as broker:
-            run = run_bounded(fly_swarm(cfg, broker))
+            run = run_bounded(fly_swarm(cfg, broker, getattr(args, "live", None)))
     except BrokerUnavailableError as exc:
         print(f"companion demo --uavs {cfg.uavs}: {exc}")
         return 1

@@ -7,7 +7,10 @@ until SIGINT or SIGTERM, holding the ``[realtime]`` host aids while it runs
 (an aid the host refuses is logged and the daemon flies on). SIGINT or
 SIGTERM stops it within ``SHUTDOWN_BOUND_S`` in every state, with the flight
 record flushed and closed. Under systemd (``Type=notify``) it reports READY
-and pings the watchdog from its loop (:mod:`companion.service.watchdog`).
+and pings the watchdog from its loop (:mod:`companion.service.watchdog`); in a
+container the loop renews ``status.alive_file`` for the image's healthcheck.
+With ``--live HOST:PORT`` (or ``[live]``) it also serves the live view, a web
+page of the aircraft, the estimate and the status (docs/live.md).
 Exit codes: 0 stopped cleanly, 2 bad settings, 1 the link could not be opened.
 """
 
@@ -34,7 +37,7 @@ from companion.service.realtime import (
     parse_cpu_list,
 )
 from companion.service.settings import Settings, SettingsError, load_settings, with_overrides
-from companion.service.watchdog import SystemdNotifier
+from companion.service.watchdog import AliveFile, SystemdNotifier
 
 LOG = logging.getLogger("companion.daemon")
 
@@ -57,6 +60,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "always reopened")
     parser.add_argument("--check", action="store_true",
                         help="validate the settings, print them and exit")
+    parser.add_argument("--live", type=_live_address, default=None, metavar="HOST:PORT",
+                        help="serve the live view (a web page of the aircraft, the estimate "
+                             "and the status) on HOST:PORT, or 127.0.0.1 with :PORT or PORT; "
+                             "port 0: any free one, logged (overrides [live]; docs/live.md)")
+
+
+def _live_address(text: str) -> tuple[str, int]:
+    from companion.adapters.live.address import AddressError, parse_address
+
+    try:
+        return parse_address(text)
+    except AddressError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from exc
 
 
 def build_settings(args: argparse.Namespace) -> Settings:
@@ -67,15 +83,19 @@ def build_settings(args: argparse.Namespace) -> Settings:
         vehicle["connection"] = args.connection
     if args.record is not None:
         record["directory"] = str(args.record)
-    if vehicle or record:
-        settings = with_overrides(settings, vehicle=vehicle, record=record)
+    live: dict[str, Any] = {}
+    if getattr(args, "live", None) is not None:
+        live = {"enabled": True, "host": args.live[0], "port": args.live[1]}
+    if vehicle or record or live:
+        settings = with_overrides(settings, vehicle=vehicle, record=record, live=live)
     return settings
 
 
 RECONNECT_S = 2.0
 STOP_GRACE_S = 0.5  # a signalled loop ends at its next wake; a link still opening, not
 # The shutdown bound (examples/companion.service's TimeoutStopSec is matched to it): the
-# grace above, the swarm's and the link's bounded stops (adapters.aio) and the close.
+# grace above, the swarm's and the link's bounded stops (adapters.aio), the live view's
+# (milliseconds; bounded at 0.5 s) and the close.
 SHUTDOWN_BOUND_S = 2.0
 
 
@@ -104,18 +124,26 @@ async def run_service(settings: Settings, duration_s: float | None = None,
         log_event(LOG, "recording", directory=str(folder))
     service = TrackingService(settings, clock, recorder=recorder)
     notifier = SystemdNotifier()
-    service.on_alive = notifier.alive
+    alive_file = AliveFile(settings.status.alive_file)
+
+    def alive(t_s: float) -> None:
+        notifier.alive(t_s)
+        alive_file.alive(t_s)
+
+    service.on_alive = alive
     end = clock.now_s() + duration_s if duration_s is not None else math.inf
     opened = False
     hold = RealtimeHold(realtime_request(settings))
+    live = None
     try:
         log_realtime(hold.acquire().status)
+        live = await start_live_view(settings, service)
         notifier.ready(f"connecting to {settings.vehicle.connection}")
         # The outer loop owns the reconnect policy: a TCP autopilot that restarts or a
         # serial adapter that is replugged is reopened; the track and the supervisor
         # (which has stopped commanding on the heartbeat timeout) carry over.
         while not stop.is_set() and clock.now_s() < end:
-            notifier.alive(clock.now_s())
+            alive(clock.now_s())
             try:
                 await run_until_stopped(service, None if math.isinf(end)
                                         else end - clock.now_s(), stop)
@@ -127,12 +155,14 @@ async def run_service(settings: Settings, duration_s: float | None = None,
                     return 1
             if stop.is_set() or clock.now_s() >= end:
                 break
-            notifier.alive(clock.now_s())
+            alive(clock.now_s())
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(stop.wait(), RECONNECT_S)
             log_event(LOG, "reconnecting", connection=settings.vehicle.connection)
     finally:
         notifier.status("stopping")
+        if live is not None:
+            await live.close()
         notifier.close()
         hold.release()
         if recorder is not None:
@@ -158,6 +188,24 @@ async def run_until_stopped(service: Any, duration_s: float | None,
         await stop_tasks([t for t in (task, stopper) if not t.done()], what="service")
     if not task.cancelled():
         task.result()  # the link's OSError to the reconnect policy
+
+
+async def start_live_view(settings: Settings, service: Any) -> Any:
+    """The ``[live]`` view of ``service`` when enabled (None otherwise, or if it cannot bind).
+
+    A ground-test aid: a port already taken is logged and the daemon flies on.
+    """
+    if not settings.live.enabled:
+        return None
+    from companion.service.live import LiveView, start_live
+
+    try:
+        return await start_live(LiveView([service], source="companion run"),
+                                settings.live.host, settings.live.port)
+    except OSError as exc:
+        log_event(LOG, "live_view_failed", logging.ERROR, host=settings.live.host,
+                  port=settings.live.port, reason=str(exc))
+        return None
 
 
 def realtime_request(settings: Settings) -> RealtimeRequest:

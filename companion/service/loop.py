@@ -22,6 +22,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -42,7 +43,7 @@ from companion.core.geometry import GeodeticOrigin
 from companion.core.step import GuidanceLaw
 from companion.core.types import Detection, GuidanceCommand, TargetEstimate, VehicleState
 from companion.service.clock import Clock
-from companion.service.health import HealthCounters, HealthLimits, InputHealth
+from companion.service.health import HealthCounters, HealthLimits, HealthWarning, InputHealth
 from companion.service.logs import log_event
 from companion.service.operator import OperatorFeedback
 from companion.service.recorder import FlightRecorder
@@ -124,6 +125,8 @@ class TrackingService:
                                                st.warn_fraction, st.warn_window_s),
                                   self.t_start_s)
         self.stats = ServiceStats(track=self.track.stats, health=self.health.counters)
+        # The last few warnings, with their service time, for the live view.
+        self.recent_warnings: deque[tuple[float, HealthWarning]] = deque(maxlen=8)
         self.period_s = 1.0 / t.rate_hz
         self.next_tick_t_s = self.t_start_s
         self.last_decision: Decision | None = None
@@ -277,6 +280,7 @@ class TrackingService:
         for w in self.health.close_window(t_s):
             log_event(LOG, w.kind, logging.WARNING, t_s=round(t_s, 3), **w.fields)
             self.operator.text(mavlink.MAV_SEVERITY_WARNING, w.text)
+            self.recent_warnings.append((t_s, w))
         self._record_health(t_s)
 
     def _record_health(self, t_s: float) -> None:

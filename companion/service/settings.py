@@ -195,6 +195,9 @@ class StatusSettings:
                                     "the pilot (STATUSTEXT and a log line)")
     warn_window_s: float = _setting(10.0, "s", _in(1.0, 600.0), "must be in (1, 600] s",
                                     "the window those shares are taken over")
+    alive_file: str = _setting("", "", None, "",
+                               "a file the loop touches every second while it turns, for a "
+                               "container healthcheck (empty: none)")
 
 
 @dataclass(frozen=True, slots=True)
@@ -287,6 +290,19 @@ class SwarmSettings:
 
 
 @dataclass(frozen=True, slots=True)
+class LiveSettings:
+    """The live view for ground tests (see companion.service.live)."""
+
+    enabled: bool = _setting(False, "", None, "",
+                             "serve the live view (a web page of the aircraft, the estimate "
+                             "and the status; companion run --live overrides)")
+    host: str = _setting("127.0.0.1", "", lambda v: bool(v), "must not be empty",
+                         "address the live view listens on (127.0.0.1: this computer only)")
+    port: int = _setting(8321, "", _in(0, 65535, lo_open=False), "must be in 0..65535",
+                         "TCP port of the live view (0: any free one, logged)")
+
+
+@dataclass(frozen=True, slots=True)
 class Settings:
     vehicle: VehicleSettings = field(default_factory=VehicleSettings)
     origin: OriginSettings = field(default_factory=OriginSettings)
@@ -299,6 +315,7 @@ class Settings:
     log: LogSettings = field(default_factory=LogSettings)
     swarm: SwarmSettings = field(default_factory=SwarmSettings)
     realtime: RealtimeSettings = field(default_factory=RealtimeSettings)
+    live: LiveSettings = field(default_factory=LiveSettings)
 
     def __post_init__(self) -> None:
         if self.tracking.lost_time_s <= self.tracking.coast_time_s:
@@ -345,7 +362,7 @@ SECTIONS: dict[str, type] = {
     "vehicle": VehicleSettings, "origin": OriginSettings, "tracking": TrackingSettings,
     "limits": LimitSettings, "command": CommandSettings, "engage": EngageSettings,
     "record": RecordSettings, "status": StatusSettings, "log": LogSettings,
-    "swarm": SwarmSettings, "realtime": RealtimeSettings,
+    "swarm": SwarmSettings, "realtime": RealtimeSettings, "live": LiveSettings,
 }
 
 

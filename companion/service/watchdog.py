@@ -16,8 +16,10 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import socket
 from collections.abc import Callable
+from pathlib import Path
 
 from systemd_watchdog.systemd_watchdog import WatchDog
 
@@ -79,4 +81,38 @@ class SystemdNotifier:
         return True
 
 
-__all__ = ["SystemdNotifier"]
+class AliveFile:
+    """A file the loop touches as it turns: the liveness a container healthcheck reads.
+
+    Where there is no systemd (a container), ``status.alive_file`` names a file
+    whose modification time the loop's own iterations renew every
+    ``period_s`` of the loop clock; a healthcheck compares it with the wall
+    clock. As with the watchdog pings, a stuck loop stops renewing it. An empty
+    path disables it; a file that cannot be written is logged once and the
+    daemon flies on.
+    """
+
+    def __init__(self, path: str, period_s: float = 1.0) -> None:
+        self.path = Path(path) if path else None
+        self.period_s = period_s
+        self._next_s = -math.inf
+        self.touches = 0
+        self._failed = False
+
+    def alive(self, t_s: float) -> None:
+        if self.path is None or t_s < self._next_s:
+            return
+        self._next_s = t_s + self.period_s
+        try:
+            self.path.touch()
+            os.utime(self.path)
+        except OSError as exc:
+            if not self._failed:
+                self._failed = True
+                log_event(LOG, "alive_file_failed", logging.WARNING, path=str(self.path),
+                          reason=str(exc))
+            return
+        self.touches += 1
+
+
+__all__ = ["AliveFile", "SystemdNotifier"]

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from companion.service.watchdog import SystemdNotifier
+from companion.service.watchdog import AliveFile, SystemdNotifier
 
 BIN = Path(sys.executable).parent
 
@@ -65,14 +65,37 @@ def test_outside_systemd_nothing_is_sent(monkeypatch: pytest.MonkeyPatch) -> Non
         assert not n.enabled and n.pings == 0
 
 
+def test_the_alive_file_is_renewed_on_the_loop_clock_and_a_failure_logged_once(
+        tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    path = tmp_path / "alive"
+    f = AliveFile(str(path), period_s=1.0)
+    for t_s in (0.0, 0.4, 0.99, 1.0, 1.5, 2.2):
+        f.alive(t_s)
+    assert path.exists() and f.touches == 3  # at 0, 1.0 and 2.2
+    os.utime(path, (0.0, 0.0))
+    f.alive(3.3)
+    assert path.stat().st_mtime > 1e9  # renewed to now, not left at the epoch
+    AliveFile("").alive(0.0)  # disabled: nothing to do
+    blocked = AliveFile(str(tmp_path / "no-such-dir" / "alive"), period_s=1.0)
+    for t_s in range(5):
+        blocked.alive(float(t_s))
+    assert blocked.touches == 0
+    assert sum("alive_file_failed" in r.getMessage() for r in caplog.records) == 1
+
+
 def test_the_daemon_says_ready_then_pings_from_its_loop(tmp_path: Path) -> None:
     sock = _notify_socket(tmp_path)
     env = {**os.environ, "NOTIFY_SOCKET": str(tmp_path / "notify"), "WATCHDOG_USEC": "1000000"}
-    proc = subprocess.Popen([str(BIN / "companion"), "run", "--connection",
-                             "udpin://127.0.0.1:0"], env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+    alive = tmp_path / "alive"
+    config = tmp_path / "companion.toml"
+    config.write_text(f'[status]\nalive_file = "{alive}"\n')
+    proc = subprocess.Popen([str(BIN / "companion"), "run", "--config", str(config),
+                             "--connection", "udpin://127.0.0.1:0"], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         got = _received(sock, 30.0, pings=10)
+        # The container healthcheck's view: renewed within the last 2 s of wall time.
+        assert time.time() - alive.stat().st_mtime < 2.0
     finally:
         proc.send_signal(signal.SIGTERM)
         rc = proc.wait(timeout=15.0)
