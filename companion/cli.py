@@ -69,8 +69,11 @@ def build_parser(argv: Sequence[str]) -> argparse.ArgumentParser:
             sub.add_parser(name, help=help_text)
     ev = sub.add_parser("eval", help="offline evaluation of the paper's scenarios")
     ev_sub = ev.add_subparsers(dest="evaluation", required=True)
+    # The evaluations' modules (numpy, scipy.optimize, the estimators) are imported only
+    # for ``companion eval ...`` or the top-level help: ``companion run`` starts without them.
     for name, (module, help_text) in EVALUATIONS.items():
-        if len(wanted) < 2 or wanted[0] != "eval" or wanted[1] == name or wanted[1].startswith("-"):
+        if not wanted or wanted[0].startswith("-") or (wanted[0] == "eval" and (
+                len(wanted) < 2 or wanted[1] == name or wanted[1].startswith("-"))):
             _add_module(ev_sub, name, module, help_text)
         else:
             ev_sub.add_parser(name, help=help_text)
