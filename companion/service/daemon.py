@@ -1,17 +1,23 @@
 """``companion run --config companion.toml``: the onboard tracking daemon.
 
 Loads and validates the settings (a bad one stops the daemon before it opens
-any link, naming the setting and why), configures structured logging, opens
+any link, naming the setting and why; so does one this host cannot honour, a
+record folder it cannot write or a CPU it does not have, each on its own line:
+:mod:`companion.service.preflight`), configures structured logging, opens
 the MAVLink link and runs the tracking service on the monotonic wall clock
 until SIGINT or SIGTERM, holding the ``[realtime]`` host aids while it runs
 (an aid the host refuses is logged and the daemon flies on). SIGINT or
 SIGTERM stops it within ``SHUTDOWN_BOUND_S`` in every state, with the flight
-record flushed and closed. Under systemd (``Type=notify``) it reports READY
-and pings the watchdog from its loop (:mod:`companion.service.watchdog`); in a
-container the loop renews ``status.alive_file`` for the image's healthcheck.
+record flushed and closed. The pilot's override is kept in ``engage.state_file``
+(default ``engage.state`` in ``record.directory``) and read back at start, so a
+restarted daemon never asks again for a mode the pilot left. Under systemd
+(``Type=notify``) it reports READY and pings the watchdog from its loop
+(:mod:`companion.service.watchdog`); in a container the loop renews
+``status.alive_file`` for the image's healthcheck.
 With ``--live HOST:PORT`` (or ``[live]``) it also serves the live view, a web
 page of the aircraft, the estimate and the status (docs/live.md).
-Exit codes: 0 stopped cleanly, 2 bad settings, 1 the link could not be opened.
+Exit codes: 0 stopped cleanly, 2 bad settings (or a record folder that could not be
+made), 1 the link could not be opened.
 """
 
 from __future__ import annotations
@@ -29,7 +35,9 @@ from typing import Any
 
 from companion.adapters.aio import run_bounded, stop_tasks
 from companion.service.clock import MonotonicClock
+from companion.service.engage_state import OverrideStore, state_path
 from companion.service.logs import configure_logging, log_event
+from companion.service.preflight import host_problems
 from companion.service.realtime import (
     RealtimeHold,
     RealtimeRequest,
@@ -120,9 +128,20 @@ async def run_service(settings: Settings, duration_s: float | None = None,
     rec = settings.record
     if rec.directory and (rec.tlog or rec.jsonl):
         folder = Path(rec.directory) / time.strftime("%Y%m%d-%H%M%S")
-        recorder = FlightRecorder(folder, clock.now_s(), tlog=rec.tlog, jsonl=rec.jsonl)
+        try:
+            recorder = FlightRecorder(folder, clock.now_s(), tlog=rec.tlog, jsonl=rec.jsonl)
+        except OSError as exc:  # checked at start; the host may have changed since
+            log_event(LOG, "record_failed", logging.ERROR, directory=str(folder),
+                      reason=str(exc))
+            return 2
         log_event(LOG, "recording", directory=str(folder))
-    service = TrackingService(settings, clock, recorder=recorder)
+    keep = state_path(settings.engage.state_file, rec.directory)
+    if keep is None and settings.engage.auto_engage:
+        log_event(LOG, "override_in_memory", logging.WARNING,
+                  reason="no engage.state_file or record.directory: a pilot override "
+                         "does not survive a restart")
+    service = TrackingService(settings, clock, recorder=recorder,
+                              override_store=OverrideStore(keep))
     notifier = SystemdNotifier()
     alive_file = AliveFile(settings.status.alive_file)
 
@@ -225,12 +244,13 @@ def log_realtime(status: RealtimeStatus) -> None:
 def main(args: argparse.Namespace) -> int:
     try:
         settings = build_settings(args)
-        if settings.swarm.enabled:
-            from companion.service.swarm import read_password
-
-            read_password(settings)  # an unreadable password file stops us here
     except SettingsError as exc:
         print(f"companion run: {exc}", file=sys.stderr)
+        return 2
+    problems = host_problems(settings)
+    for problem in problems:
+        print(f"companion run: {problem}", file=sys.stderr)
+    if problems:
         return 2
     configure_logging(settings.log.format, settings.log.level)
     if args.check:

@@ -7,14 +7,21 @@ detection's age on arrival, every refusal and every periodic tick's lateness is
 counted here, and at the end of each ``window_s`` the window's figures are held
 against the ``[status]`` thresholds; each breach becomes a :class:`HealthWarning`
 (a log line and a STATUSTEXT for the pilot; the same kind at most once every
-``REPEAT_WINDOWS`` windows). The cumulative :class:`HealthCounters` go into the
-flight record and the JSON summaries. Sans-io: every method takes the time.
+``REPEAT_WINDOWS`` windows). Refusals of what would steer the aircraft (an
+implausible detection, mode flapping, a frame from a foreign address, a replay:
+the ``refused`` counters of the service and the MAVLink adapter) are handed to
+:meth:`InputHealth.close_window` as cumulative counts by reason; any new one
+in a window warns, each reason at most once every ``REPEAT_WINDOWS`` windows,
+all in one text. They are reported, never acted on here. The cumulative
+:class:`HealthCounters` go into the flight record and the JSON summaries.
+Sans-io: every method takes the time.
 The operator's view of it: docs/mavlink.md ("Operator messages: `STATUSTEXT`").
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 REPEAT_WINDOWS = 3  # the same warning again only after this many windows
@@ -44,11 +51,12 @@ class HealthCounters:
     max_tick_late_s: float = 0.0
     max_tick_gap_s: float = 0.0  # longest time between two ticks of any kind
     warnings: int = 0
+    refused: dict[str, int] = field(default_factory=dict)  # by reason, every source
 
 
 @dataclass(frozen=True, slots=True)
 class HealthWarning:
-    kind: str  # "detections_late" | "detections_dropped" | "ticks_late"
+    kind: str  # "detections_late" | "detections_dropped" | "ticks_late" | "inputs_refused"
     text: str  # at most 50 characters: the STATUSTEXT
     fields: dict[str, float | int] = field(default_factory=dict)  # for the log line
 
@@ -78,6 +86,7 @@ class InputHealth:
         self._last_tick_s = math.nan
         self._last_warned: dict[str, int] = {}
         self._windows = 0
+        self._refused_before: dict[str, int] = {}  # the totals at the last window's end
 
     def arrived(self, age_s: float) -> None:
         """A detection decoded ``age_s`` after it was taken (service clock)."""
@@ -113,8 +122,12 @@ class InputHealth:
     def window_due(self, t_s: float) -> bool:
         return t_s >= self._window_end_s
 
-    def close_window(self, t_s: float) -> list[HealthWarning]:
-        """End the window: the warnings its figures call for (each kind rate-limited)."""
+    def close_window(self, t_s: float,
+                     refused: Mapping[str, int] | None = None) -> list[HealthWarning]:
+        """End the window: the warnings its figures call for (each kind rate-limited).
+
+        ``refused``: the cumulative refusals by reason of every source so far.
+        """
         w, lim = self._window, self.limits
         self._window = _Window()
         self._window_end_s = max(self._window_end_s + lim.window_s, t_s)
@@ -138,13 +151,36 @@ class InputHealth:
                 "ticks_late", f"TRK: loop late, {w.ticks_late} ticks, max {w.max_tick_late_s:.2f}s",
                 {"late": w.ticks_late, "of": w.ticks,
                  "max_late_s": round(w.max_tick_late_s, 3)}))
-        kept = [h for h in found
-                if self._windows - self._last_warned.get(h.kind, -REPEAT_WINDOWS)
-                >= REPEAT_WINDOWS]
+        kept = [h for h in found if self._due(h.kind)]
         for h in kept:
             self._last_warned[h.kind] = self._windows
+        refusal = self._refusals(refused or {})
+        if refusal is not None:
+            kept.append(refusal)
         self.counters.warnings += len(kept)
         return kept
+
+    def note_refused(self, totals: Mapping[str, int]) -> None:
+        """The cumulative refusals by reason into the counters (for the record), no warning."""
+        self.counters.refused = {r: n for r, n in sorted(totals.items()) if n}
+
+    def _due(self, kind: str) -> bool:
+        return self._windows - self._last_warned.get(kind, -REPEAT_WINDOWS) >= REPEAT_WINDOWS
+
+    def _refusals(self, totals: Mapping[str, int]) -> HealthWarning | None:
+        """The window's new refusals; one warning for the reasons due to be warned of."""
+        before = self._refused_before
+        new = {r: n - before.get(r, 0) for r, n in sorted(totals.items())
+               if n > before.get(r, 0)}
+        self._refused_before = dict(totals)
+        self.note_refused(totals)
+        due = sorted((r for r in new if self._due(f"refused:{r}")), key=lambda r: -new[r])
+        if not due:
+            return None
+        for r in due:
+            self._last_warned[f"refused:{r}"] = self._windows
+        text = "TRK: refused " + ", ".join(f"{new[r]} {r}" for r in due)
+        return HealthWarning("inputs_refused", text[:50], dict(new))
 
 
 __all__ = ["HealthCounters", "HealthLimits", "HealthWarning", "InputHealth"]

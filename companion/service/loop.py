@@ -10,7 +10,13 @@ committed), run the guidance law (ICLGL by default, paper eq. 21 on the relative
 eqs. 17-18), limit the bank (min(own limit, the autopilot's roll limit) and a
 rate limit), ask the safety supervisor, and send SET_ATTITUDE_TARGET in the
 personality's dialect. Detections update the estimate when they arrive
-(predicted to their own time first).
+(predicted to their own time first), unless they imply an impossible target
+speed. Mode changes beyond the flapping bound are refused as pilot intent and
+not logged one by one; the pilot's override is kept in ``override_store`` so
+it survives a restart. Every refusal, the service's and the MAVLink adapter's
+(their ``refused`` counters), is counted by reason into the health windows,
+the flight record and the ``service_stop`` line (docs/mavlink.md, "The safety
+supervisor").
 
 ``TrackingService`` is sans-io at its core: ``handle_message(msg, t_s)`` and
 ``tick(t_s)`` take time as an argument and hand messages to ``send``; ``run()``
@@ -22,7 +28,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -38,14 +44,16 @@ from companion.adapters.mavlink.connection import (
 )
 from companion.adapters.mavlink.detections import DetectionDecoder, Rejected
 from companion.adapters.mavlink.modes import Personality, external_control_mode_name
-from companion.adapters.mavlink.tracker import VehicleTracker
+from companion.adapters.mavlink.tracker import Plausibility, VehicleTracker
 from companion.core.geometry import GeodeticOrigin
 from companion.core.step import GuidanceLaw
 from companion.core.types import Detection, GuidanceCommand, TargetEstimate, VehicleState
 from companion.service.clock import Clock
+from companion.service.engage_state import OverrideStore
 from companion.service.health import HealthCounters, HealthLimits, HealthWarning, InputHealth
 from companion.service.logs import log_event
 from companion.service.operator import OperatorFeedback
+from companion.service.plausibility import ModeWatch
 from companion.service.recorder import FlightRecorder
 from companion.service.settings import Settings
 from companion.service.shaper import CommandShaper
@@ -95,7 +103,8 @@ class TrackingService:
                  recorder: FlightRecorder | None = None,
                  send: Callable[[Any], bool] | None = None,
                  guidance_law: GuidanceLaw | None = None,
-                 estimator: Any | None = None) -> None:
+                 estimator: Any | None = None,
+                 override_store: OverrideStore | None = None) -> None:
         self.settings = settings
         self.clock = clock
         self.recorder = recorder
@@ -107,17 +116,30 @@ class TrackingService:
             origin = GeodeticOrigin(math.radians(settings.origin.lat_deg),
                                     math.radians(settings.origin.lon_deg), settings.origin.alt_m)
         self.tracker = VehicleTracker(v.sysid, self.personality, origin, v.heartbeat_timeout_s,
-                                      wind_time_constant_s=t.wind_time_constant_s)
+                                      wind_time_constant_s=t.wind_time_constant_s,
+                                      plausibility=Plausibility(
+                                          max_ground_speed_m_s=v.max_ground_speed_m_s))
         self.decoder = DetectionDecoder(v.sysid, self.tracker.position_at, v.sensor_compid,
                                         t.detection_max_age_s)
         self.sender = CommandSender(self.personality, v.sysid, 1, settings.command.mode)
         e = settings.engage
+        self.override_store = override_store or OverrideStore(None)
+        restored = self.override_store.load()
         self.supervisor = SafetySupervisor(SupervisorConfig(
             personality=self.personality, auto_engage=e.auto_engage,
             reposition_on_entry=e.reposition_on_entry,
             set_airspeed=settings.command.airspeed_m_s > 0.0, coast_time_s=t.coast_time_s,
             lost_time_s=t.lost_time_s, prestream_s=e.prestream_s, retry_s=e.retry_s,
-            max_attempts=e.max_attempts))
+            max_attempts=e.max_attempts, handback_s=e.handback_s),
+            pilot_left=restored.override)
+        self._override_kept = restored.override
+        if restored.override:
+            log_event(LOG, "override_restored", logging.WARNING,
+                      path=str(self.override_store.path), mode=restored.mode,
+                      problem=restored.problem or "none")
+        self.modes = ModeWatch(e.mode_flap_max, e.mode_flap_window_s)
+        self._flapping_logged_t_s = -math.inf
+        self._closed_links_refused: Counter[str] = Counter()
         self.track = Track(t, estimator, self._record_detection)
         self.t_start_s = clock.now_s()
         st = settings.status
@@ -182,8 +204,7 @@ class TrackingService:
         was_fix_t = self.tracker.fixes[-1].t_s if before else None
         mode_changed = self.tracker.handle(msg, t_s)
         if mode_changed:
-            log_event(LOG, "mode", t_s=round(t_s, 3), mode=self.tracker.mode,
-                      external_control=self.tracker.in_external_control)
+            self._mode_changed(t_s)
             if not self.tracker.in_external_control:
                 # Stop at once, not at the next tick: the supervisor sees the mode now.
                 self._event(t_s)
@@ -191,6 +212,30 @@ class TrackingService:
         new_fix = bool(self.tracker.fixes) and self.tracker.fixes[-1].t_s != was_fix_t
         if new_fix and self.settings.tracking.tick_on_events:
             self._event(t_s)
+
+    def _mode_changed(self, t_s: float) -> None:
+        """Log a mode change, or, when flapping, one warning per flapping window."""
+        if self.modes.changed(t_s):
+            log_event(LOG, "mode", t_s=round(t_s, 3), mode=self.tracker.mode,
+                      external_control=self.tracker.in_external_control)
+        elif t_s - self._flapping_logged_t_s >= self.modes.window_s:
+            self._flapping_logged_t_s = t_s
+            log_event(LOG, "mode_flapping", logging.WARNING, t_s=round(t_s, 3),
+                      mode=self.tracker.mode, refused=self.modes.refused["mode_flapping"],
+                      max_changes=self.modes.max_changes, window_s=self.modes.window_s)
+
+    def refusals(self) -> Counter[str]:
+        """Every refusal so far by reason: the service's and the MAVLink adapter's."""
+        total: Counter[str] = Counter()
+        total.update(self.track.refused)
+        total.update(self.modes.refused)
+        total.update(self.supervisor.refused)
+        total.update(self._closed_links_refused)
+        for source in (self.tracker, self.link):
+            counts = getattr(source, "refused", None)
+            if counts:
+                total.update(counts)
+        return total
 
     def _event(self, t_s: float) -> None:
         """Something worth acting on at once: tick now, or after the batch being read.
@@ -252,7 +297,10 @@ class TrackingService:
             t_s=t_s, link_alive=self.tracker.link_alive(t_s),
             in_control_mode=self.tracker.in_external_control,
             has_estimate=est is not None, estimate_age_s=t_s - self.track.last_detection_t_s,
-            inputs_finite=finite, mode=self.tracker.mode, own_fresh=own_fresh))
+            inputs_finite=finite, mode=self.tracker.mode, own_fresh=own_fresh,
+            mode_steady_s=self.modes.steady_s(t_s), mode_flapping=self.modes.flapping(t_s)))
+        if self.supervisor.pilot_left != self._override_kept:
+            self._keep_override(t_s)
         if not finite:
             self._non_finite(t_s, own_finite, est_finite, accel)
         if self.last_decision is None or decision.state != self.last_decision.state:
@@ -275,15 +323,31 @@ class TrackingService:
             self._health_window(t_s)
         return decision
 
+    def _keep_override(self, t_s: float) -> None:
+        """The pilot took over or handed back: into the override file at once."""
+        taken = self.supervisor.pilot_left
+        try:
+            if taken:
+                self.override_store.save(self.tracker.mode)
+            else:
+                self.override_store.clear()
+        except OSError as exc:
+            log_event(LOG, "override_not_kept", logging.ERROR,
+                      path=str(self.override_store.path), reason=str(exc))
+        self._override_kept = taken
+        log_event(LOG, "override" if taken else "handback", t_s=round(t_s, 3),
+                  mode=self.tracker.mode, kept_in=str(self.override_store.path))
+
     def _health_window(self, t_s: float) -> None:
         """A health window ended: warn the pilot of what breached, record the counters."""
-        for w in self.health.close_window(t_s):
+        for w in self.health.close_window(t_s, self.refusals()):
             log_event(LOG, w.kind, logging.WARNING, t_s=round(t_s, 3), **w.fields)
             self.operator.text(mavlink.MAV_SEVERITY_WARNING, w.text)
             self.recent_warnings.append((t_s, w))
         self._record_health(t_s)
 
     def _record_health(self, t_s: float) -> None:
+        self.health.note_refused(self.refusals())
         if self.recorder is not None:
             self.recorder.record({"kind": "health", "t_s": t_s,
                                   **asdict(self.health.counters)})
@@ -416,7 +480,9 @@ class TrackingService:
                                on_batch_end=self.on_batch_end,
                                signing_key=signing_key_from_passphrase(v.signing_passphrase)
                                if v.signing_passphrase else None,
-                               signing_link_id=v.signing_link_id) as link:
+                               signing_link_id=v.signing_link_id,
+                               autopilot_address=v.autopilot_address or None,
+                               signing_timestamp_path=v.signing_timestamp_file or None) as link:
             self.link = link
             self.link_stats = link.stats
             self._send_fn = link.send
@@ -426,6 +492,7 @@ class TrackingService:
             finally:
                 if swarm_task is not None:
                     await stop_tasks([swarm_task], what="swarm")
+                self._closed_links_refused.update(getattr(link, "refused", None) or {})
         self.link = None
         return self.stats
 
@@ -478,7 +545,8 @@ class TrackingService:
                   detections_used=self.stats.detections_used, ticks=self.stats.ticks,
                   detections_late=h.late, detections_stale=h.stale,
                   detections_dropped=h.dropped, ticks_late=h.ticks_late,
-                  max_tick_late_s=round(h.max_tick_late_s, 3), health_warnings=h.warnings)
+                  max_tick_late_s=round(h.max_tick_late_s, 3), health_warnings=h.warnings,
+                  refused=",".join(f"{r}:{n}" for r, n in h.refused.items()) or "none")
 
 
 __all__ = ["ServiceStats", "State", "TrackingService"]

@@ -165,6 +165,14 @@ class RealtimeHold:
             self.status.refused["cpu_affinity"] = f"CPUs {listed}: {_reason(exc)}"
             return
         self._old_affinity = old
+        # The kernel keeps the CPUs of the set it has and drops the rest without an error.
+        got = os.sched_getaffinity(0)
+        if got != cpus:
+            os.sched_setaffinity(0, old)
+            self._old_affinity = None
+            missing = ",".join(map(str, sorted(cpus - got)))
+            self.status.refused["cpu_affinity"] = f"CPUs {missing}: not on this host"
+            return
         self.status.applied.append(f"cpu_affinity={','.join(map(str, sorted(cpus)))}")
 
     def _lock_memory(self) -> None:

@@ -16,7 +16,11 @@ from pathlib import Path
 from typing import Any, Literal, get_args, get_origin, get_type_hints
 
 from companion.adapters.mavlink.commands import CommandMode
-from companion.adapters.mavlink.connection import ConnectionStringError, parse_connection_string
+from companion.adapters.mavlink.connection import (
+    ConnectionStringError,
+    parse_address,
+    parse_connection_string,
+)
 from companion.adapters.mavlink.modes import Personality
 from companion.core.estimation.registry import EstimatorName
 from companion.core.guidance import OrbitDirection
@@ -34,6 +38,7 @@ LogLevel = Literal["debug", "info", "warning", "error"]
 
 
 _connection = _parses(parse_connection_string, ConnectionStringError)
+_address = _parses(parse_address, ConnectionStringError)
 _cpu_list = _parses(parse_cpu_list, ValueError)
 
 
@@ -62,6 +67,20 @@ class VehicleSettings:
                                        "was set up with (SHA-256, as MAVProxy/QGC); empty: off")
     signing_link_id: int = _setting(0, "", _in(0, 255, lo_open=False), "must be in 0..255",
                                     "MAVLink 2 signing link id of this companion's link")
+    signing_timestamp_file: str = _setting("", "", None, "",
+                                           "MAVLink 2 signing: file the link's signing "
+                                           "timestamp is kept in across restarts (restored "
+                                           "at start, written every 30 s and at stop); "
+                                           "empty: not kept")
+    autopilot_address: str = _setting("", "", lambda v: v == "" or _address(v),
+                                      "not HOST:PORT (IPv6 as [ADDR]:PORT; port 0: any port "
+                                      "of HOST)",
+                                      "udpin/tcpin: the only address the autopilot may speak "
+                                      "from; empty: the first that sends its heartbeat")
+    max_ground_speed_m_s: float = _setting(150.0, "m/s", _in(10.0, 1000.0),
+                                           "must be in (10, 1000] m/s",
+                                           "own fixes implying a faster ground speed are "
+                                           "refused (about 3x the top airspeed + wind)")
 
 
 @dataclass(frozen=True, slots=True)
@@ -118,6 +137,11 @@ class TrackingSettings:
                                     "starts (0: start on the first one)")
     tick_on_events: bool = _setting(True, "", None, "",
                                     "also run a tick at once on a new detection or position fix")
+    max_target_speed_m_s: float = _setting(40.0, "m/s", lambda v: v == 0.0 or 1.0 <= v <= 300.0,
+                                           "must be 0 (off) or in [1, 300] m/s",
+                                           "a detection that would have the target move "
+                                           "faster than this since the last detection used "
+                                           "(beyond 5 sigma of their noise) is refused")
 
 
 @dataclass(frozen=True, slots=True)
@@ -172,6 +196,20 @@ class EngageSettings:
                               "time between mode requests")
     max_attempts: int = _setting(3, "", _in(1, 100, lo_open=False), "must be in 1..100",
                                  "mode requests before giving up")
+    handback_s: float = _setting(2.0, "s", _in(0.0, 60.0, lo_open=False),
+                                 "must be in [0, 60] s",
+                                 "after the pilot left GUIDED/OFFBOARD: how long the heartbeat "
+                                 "must show it again, unchanged, before that is their "
+                                 "hand-back (0: at once)")
+    mode_flap_max: int = _setting(4, "", _in(1, 1000, lo_open=False), "must be in 1..1000",
+                                  "mode changes within mode_flap_window_s beyond which the "
+                                  "mode is flapping: refused as pilot intent, counted")
+    mode_flap_window_s: float = _setting(10.0, "s", _in(0.0, 600.0), "must be in (0, 600] s",
+                                         "the window mode changes are counted over")
+    state_file: str = _setting("", "", None, "",
+                               "file that keeps the pilot's override across a restart (empty: "
+                               "engage.state in record.directory; no record directory: "
+                               "memory only)")
 
 
 @dataclass(frozen=True, slots=True)
@@ -287,6 +325,18 @@ class SwarmSettings:
     airspeed_command_rate_hz: float = _setting(2.0, "Hz", _in(0.0, 20.0),
                                                "must be in (0, 20] Hz",
                                                "most DO_CHANGE_SPEED commands per second")
+    max_peers: int = _setting(16, "", _in(1, 255, lo_open=False), "must be in 1..255",
+                              "most peers known at once; a new id beyond them is refused while "
+                              "all are active (too_many_peers)")
+    inbound_queue_max: int = _setting(256, "", _in(1, 100_000, lo_open=False),
+                                      "must be in 1..100000",
+                                      "most MQTT messages waiting to be read; beyond, the topic "
+                                      "holding the most gives up its oldest (queue_full)")
+    topic_max_rate_hz: float = _setting(100.0, "Hz", _in(0.0, 10_000.0),
+                                        "must be in (0, 10000] Hz",
+                                        "most messages per second taken from one peer topic, "
+                                        "with a 1 s burst (rate_limited); keep above every "
+                                        "peer's publish_rate_hz")
 
 
 @dataclass(frozen=True, slots=True)

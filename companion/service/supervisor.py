@@ -10,7 +10,13 @@ loiter point). Rules (docs/mavlink.md, "The safety supervisor"):
   for OFFBOARD ourselves;
 - the first tick after a heartbeat shows another mode sends nothing, and once
   the pilot (or the autopilot's own failsafe) has left the mode the service
-  never asks for it again; the pilot may hand control back by selecting it;
+  never asks for it again, not even after a restart (the loop keeps the
+  decision in ``engage.state_file``; ``pilot_left`` starts from it); the pilot
+  may hand control back by selecting it, which counts once the heartbeat has
+  shown it unchanged for ``handback_s`` (a lone heartbeat is not a pilot);
+- mode flapping (``Inputs.mode_flapping``): nothing is sent and nothing is
+  taken as the pilot's intent, neither a hand-back nor an engagement; if it
+  starts while commanding, it counts as the pilot leaving;
 - estimate older than ``coast_time_s``: keep orbiting the prediction;
   older than ``lost_time_s``: reposition a loiter at the last estimate, stop;
 - no heartbeat for the link timeout: stop and wait;
@@ -21,6 +27,8 @@ It never reads a clock: time comes in with the inputs.
 from __future__ import annotations
 
 import enum
+import math
+from collections import Counter
 from dataclasses import dataclass
 
 
@@ -57,6 +65,7 @@ class SupervisorConfig:
     prestream_s: float = 1.0
     retry_s: float = 3.0
     max_attempts: int = 3
+    handback_s: float = 2.0  # the mode steady this long before a hand-back counts
 
     def __post_init__(self) -> None:
         if not 0.0 < self.coast_time_s < self.lost_time_s:
@@ -65,6 +74,8 @@ class SupervisorConfig:
             raise ValueError(f"personality {self.personality!r} not 'ardupilot' or 'px4'")
         if not (self.prestream_s > 0.0 and self.retry_s > 0.0 and self.max_attempts >= 1):
             raise ValueError("need prestream_s > 0, retry_s > 0, max_attempts >= 1")
+        if not (math.isfinite(self.handback_s) and self.handback_s >= 0.0):
+            raise ValueError("need handback_s >= 0")
 
 
 @dataclass(frozen=True, slots=True)
@@ -79,6 +90,8 @@ class Inputs:
     inputs_finite: bool  # own state, estimate and command finite
     mode: str = ""
     own_fresh: bool = True  # a recent own position fix exists
+    mode_steady_s: float = math.inf  # since the heartbeat's mode last changed
+    mode_flapping: bool = False  # more mode changes in the window than a pilot makes
 
 
 @dataclass(frozen=True, slots=True)
@@ -92,10 +105,13 @@ class Decision:
 class SafetySupervisor:
     """Plain state machine; ``step(inputs) -> Decision`` once per tick."""
 
-    def __init__(self, config: SupervisorConfig) -> None:
+    def __init__(self, config: SupervisorConfig, pilot_left: bool = False) -> None:
+        """``pilot_left``: an override kept from before a restart."""
         self.config = config
         self.state = State.WAIT_LINK
-        self.pilot_left = False
+        self.pilot_left = pilot_left
+        self.handback_pending = False  # the mode shown again, not yet for handback_s
+        self.refused: Counter[str] = Counter()  # hand-backs refused, by reason
         self.was_in_control = False
         self.lost_latched = False
         self.entry_reposition_pending = False
@@ -120,15 +136,30 @@ class SafetySupervisor:
             # Keep was_in_control: a link that comes back showing LOITER means the pilot left.
             return Decision(State.WAIT_LINK, False, (), "no_heartbeat")
         actions: list[Action] = []
-        if not i.in_control_mode:
+        if not i.in_control_mode or (i.mode_flapping and self.was_in_control):
             if self.was_in_control:
                 self.pilot_left = True
                 self.was_in_control = False
+            if self.handback_pending:
+                self.handback_pending = False
+                self.refused["handback_unsteady"] += 1
             self.prestream_start_t_s = self.prestream_start_t_s if not self.pilot_left else None
             if self.pilot_left:
-                return Decision(State.OVERRIDE, False, (), f"pilot_left_mode:{i.mode}")
+                reason = "mode_flapping" if i.mode_flapping else f"pilot_left_mode:{i.mode}"
+                return Decision(State.OVERRIDE, False, (), reason)
+            if i.mode_flapping:
+                self.prestream_start_t_s = None
+                return Decision(State.STANDBY, False, (), "mode_flapping")
             return self._engage(i)
         # In GUIDED / OFFBOARD.
+        if not self.was_in_control and (i.mode_flapping or (
+                self.pilot_left and i.mode_steady_s < c.handback_s)):
+            # Not (yet) the pilot's hand-back, nor an entry we can trust.
+            self.handback_pending = self.pilot_left
+            state = State.OVERRIDE if self.pilot_left else State.STANDBY
+            return Decision(state, False, (),
+                            "mode_flapping" if i.mode_flapping else "handback_pending")
+        self.handback_pending = False
         if not self.was_in_control:
             self.was_in_control = True
             self.pilot_left = False  # the pilot handed control back

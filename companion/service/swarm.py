@@ -21,6 +21,11 @@ and the service's frame and clock:
   :class:`Detection` values for the estimator, as on the MAVLink path;
 - the own state (phase, range, position, own-only estimate) is published at
   ``swarm.publish_rate_hz``.
+- what is refused on the way in (a flood beyond ``swarm.topic_max_rate_hz`` or
+  ``swarm.inbound_queue_max``, oversized or malformed payloads, a peer claiming
+  our ``uav_id`` or sysid, more peers than ``swarm.max_peers``) is counted by
+  reason in :attr:`SwarmLink.refused` and logged at most once per 10 s per
+  reason (``docs/swarm.md``, "Flood and identity defences").
 
 The coordination law (``swarm.law``): ``improved`` = ring consensus through
 airspeed (:func:`improved_airspeed`, flown with DO_CHANGE_SPEED, plus the
@@ -36,6 +41,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -129,7 +135,8 @@ def mqtt_settings(settings: Settings) -> MqttSettings:
         username=sw.username or uav_id, password=read_password(settings),
         tls_ca_file=sw.tls_ca_file or None, tls_cert_file=sw.tls_cert_file or None,
         tls_key_file=sw.tls_key_file or None, keepalive_s=sw.keepalive_s,
-        reconnect_min_s=min(0.2, sw.reconnect_max_s), reconnect_max_s=sw.reconnect_max_s)
+        reconnect_min_s=min(0.2, sw.reconnect_max_s), reconnect_max_s=sw.reconnect_max_s,
+        inbound_queue_max=sw.inbound_queue_max, topic_max_rate_hz=sw.topic_max_rate_hz)
 
 
 def coordination_gains(settings: Settings) -> CoordinationGains:
@@ -187,10 +194,13 @@ class SwarmLink:
         self._now = now_s
         self._origin = origin
         self._on_detection = on_detection
-        self.peers = PeerTable(self.uav_id, sw.peer_timeout_s)
+        self.peers = PeerTable(self.uav_id, sw.peer_timeout_s, max_peers=sw.max_peers,
+                               own_sysid=self.sysid)
         self.bus = MqttBus(mqtt_settings(settings), clock=now_s, on_state=self._state,
                            on_status=self.peers.on_status,
                            on_detection=self._detection if sw.mqtt_detections else None)
+        # Every message refused on the way in, by reason: the bus's counter itself.
+        self.refused: Counter[str] = self.bus.refused
         self.stats = SwarmStats()
         self.publish_period_s = 1.0 / sw.publish_rate_hz
         self.airspeed_period_s = 1.0 / sw.airspeed_command_rate_hz
@@ -215,8 +225,8 @@ class SwarmLink:
         return self.bus.connected
 
     # -- peers in ------------------------------------------------------------------
-    def _state(self, state: PeerState, now_s: float) -> None:
-        self.peers.on_state(state, now_s)
+    def _state(self, state: PeerState, now_s: float) -> str | None:
+        return self.peers.on_state(state, now_s)  # a refusal is counted by the bus
 
     def reports(self, t_s: float) -> list[PeerReport]:
         """Fresh peers as coordination inputs (ids = sysids, our clock, our NED frame)."""

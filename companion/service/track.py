@@ -10,9 +10,12 @@ estimator returns new states, so the last ``REPLAY_MAX`` are at hand), takes
 the late one and replays the newer ones over it. A detection older than all
 of those is refused (``older_than_estimate``). A detection after
 ``lost_time_s`` without one starts a new track (docs/estimation.md, "Detections
-out of sequence"). Every outcome (accepted, rejected and why,
-initiating) is counted and handed to ``on_outcome`` for the flight record;
-time is always an argument.
+out of sequence"). A detection that would have the target move faster than
+``max_target_speed_m_s`` from the last one the filter took (while a track
+starts: the newest of its window) is refused before the filter sees it
+(``target_speed``, :mod:`companion.service.plausibility`). Every outcome
+(accepted, rejected and why, initiating) is counted and handed to
+``on_outcome`` for the flight record; time is always an argument.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from __future__ import annotations
 import bisect
 import logging
 import math
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -33,6 +36,7 @@ from companion.core.estimation.base import Estimator, FilterState
 from companion.core.estimation.track_init import velocity_prior
 from companion.core.types import Detection, TargetEstimate
 from companion.service.logs import log_event
+from companion.service.plausibility import implied_speed_m_s
 from companion.service.settings import TrackingSettings
 
 LOG = logging.getLogger("companion.service")
@@ -65,6 +69,8 @@ class Track:
         self.posterior: TargetEstimate | None = None  # estimate at the last update
         self.last_detection_t_s = -math.inf
         self.stats = TrackStats()
+        self.refused: Counter[str] = Counter()  # implausible detections, by reason
+        self.reference: Detection | None = None  # the newest detection the filter took
         self._init_buffer: list[Detection] = []
         self._on_outcome = on_outcome
         # (detection, filter state before it) of the updates kept, oldest first
@@ -84,8 +90,29 @@ class Track:
         """Feed one detection; True when it changed the estimate."""
         fs = self.filter_state
         if fs is None or det.t_s - self.last_detection_t_s > self.settings.lost_time_s:
-            return self._initiate(det)
-        return self._update(fs, det)
+            buf = self._init_buffer
+            # While a track starts, against the newest of its window (a gap restarts it).
+            ref = (buf[-1] if buf and det.t_s - buf[-1].t_s <= self.settings.coast_time_s
+                   else None)
+            return self._plausible(det, ref) and self._initiate(det)
+        return self._plausible(det, self.reference) and self._update(fs, det)
+
+    def _plausible(self, det: Detection, ref: Detection | None) -> bool:
+        """False (counted, recorded) when the detection implies too fast a target."""
+        limit_m_s = self.settings.max_target_speed_m_s
+        if limit_m_s <= 0.0 or ref is None:
+            return True
+        speed_m_s = implied_speed_m_s(det, ref)
+        if speed_m_s <= limit_m_s:
+            return True
+        self.refused["target_speed"] += 1
+        self._count("target_speed")
+        self._outcome(det.t_s, det, "target_speed")
+        if self.refused["target_speed"] <= 3:  # the health window warns about the rest
+            log_event(LOG, "detection_refused", logging.WARNING, reason="target_speed",
+                      t_s=round(det.t_s, 3), implied_speed_m_s=round(speed_m_s, 1),
+                      max_target_speed_m_s=limit_m_s)
+        return False
 
     def reject(self, reason: str, t_s: float) -> None:
         """A detection refused before it reached the track (decoding, age, order)."""
@@ -97,6 +124,7 @@ class Track:
         self._set_filter_state(None)
         self._init_buffer = []
         self._history.clear()
+        self.reference = None
 
     # -- inside ----------------------------------------------------------------------
     def _initiate(self, det: Detection) -> bool:
@@ -118,6 +146,7 @@ class Track:
         window, self._init_buffer = list(buf), []
         try:
             self._set_filter_state(self.estimator.initialise(window[0], **kwargs))
+            self.reference = window[0]
         except ValueError as exc:
             self._count("initialise")
             log_event(LOG, "track_init_failed", logging.WARNING, reason=str(exc))
@@ -140,6 +169,7 @@ class Track:
         if state is None:
             return False
         self._history.append((det, fs))
+        self._took(det)
         self._set_filter_state(state)
         self.last_detection_t_s = max(self.last_detection_t_s, det.t_s)
         self.stats.used += 1
@@ -165,6 +195,7 @@ class Track:
                 state = after
                 self.stats.replayed += 1
         self._history = deque(history, maxlen=REPLAY_MAX)
+        self._took(det)
         self._set_filter_state(state)
         self.stats.used += 1
         self.stats.slotted_in += 1
@@ -190,6 +221,10 @@ class Track:
             return None, result.nis
         state: FilterState = result.state
         return state, result.nis
+
+    def _took(self, det: Detection) -> None:
+        if self.reference is None or det.t_s >= self.reference.t_s:
+            self.reference = det
 
     def _set_filter_state(self, state: FilterState | None) -> None:
         self.filter_state = state

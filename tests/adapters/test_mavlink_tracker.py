@@ -165,3 +165,73 @@ def test_stamp_mapper_never_maps_after_arrival() -> None:
     assert m.map(100.0, 5.0) == 5.0
     assert m.map(101.0, 5.9) == pytest.approx(5.9)  # faster path: offset shrinks
     assert m.map(102.0, 7.5) == pytest.approx(6.9)
+
+
+def _flying(tr: VehicleTracker, t0_s: float, t1_s: float, north0_m: float = 0.0) -> float:
+    """Genuine 10 Hz fixes flying north at 25 m/s from ``t0_s`` to ``t1_s``."""
+    t = t0_s
+    while t < t1_s - 1e-9:
+        tr.handle(global_position(north0_m + 25.0 * t, 0.0, 100.0, 25.0, 0.0), t)
+        t = round(t + 0.1, 6)
+    return t
+
+
+def test_position_jump_of_10_km_refused_while_genuine_fixes_go_on() -> None:
+    tr = VehicleTracker(sysid=1, origin=ORIGIN)
+    t = _flying(tr, 0.0, 2.0)
+    # A spoofed stream 10 km away, interleaved with the genuine one for 10 s.
+    for _ in range(100):
+        tr.handle(global_position(10_000.0 + 25.0 * t, 0.0, 100.0, 25.0, 0.0), t + 0.05)
+        t = _flying(tr, t, t + 0.1)
+    s = tr.state(t)
+    assert s is not None and s.north_m == pytest.approx(25.0 * t, abs=3.0)
+    assert tr.refused == {"position_jump": 100} and tr.position_resets == 0
+    # A reported speed no airframe flies is refused too.
+    tr.handle(global_position(25.0 * t, 0.0, 100.0, 300.0, 0.0), t)
+    assert tr.refused["speed_implausible"] == 1
+    assert tr.fixes[-1].vel_north_m_s == pytest.approx(25.0)
+
+
+def test_a_lasting_jump_alone_is_taken_as_a_new_start_after_position_reset_s() -> None:
+    # An EKF reset (or GPS back after a glitch): nothing else comes, so after 5 s
+    # of refusals the new position is believed, the history before it dropped.
+    tr = VehicleTracker(sysid=1, origin=ORIGIN)
+    t = _flying(tr, 0.0, 2.0)
+    t = _flying(tr, t, t + 4.9, north0_m=2000.0)
+    assert tr.position_resets == 0 and tr.fix_age_s(t) > 4.5
+    t = _flying(tr, t, t + 0.3, north0_m=2000.0)
+    assert tr.position_resets == 1 and tr.fix_age_s(t) < 0.2
+    assert tr.fixes[0].north_m == pytest.approx(2000.0 + 25.0 * 7.0, abs=0.1)
+
+
+def test_param_value_changing_the_roll_limit_mid_flight_is_refused() -> None:
+    tr = VehicleTracker(sysid=1)
+    tr.handle(heartbeat(15), 0.0)
+    tr.handle(param_value("ROLL_LIMIT_DEG", 45.0), 0.1)
+    tr.handle(param_value("ROLL_LIMIT_DEG", 45.0), 2.0)  # asked again: the same value
+    tr.handle(param_value("ROLL_LIMIT_DEG", 5.0), 30.0)  # a forged one lowering the limit
+    tr.handle(param_value("FW_THR_TRIM", math.nan), 31.0)
+    assert tr.roll_limit_rad() == pytest.approx(math.radians(45.0))
+    assert tr.refused == {"param_changed": 1, "param_non_finite": 1}
+    assert "FW_THR_TRIM" not in tr.params
+
+
+def test_future_stamped_detections_do_not_make_genuine_ones_stale() -> None:
+    # 10 Hz detections 50-150 ms late; five stamped 10 s in the future among them
+    # (the attack: a plain minimum took their offset and 135 genuine ones went stale).
+    dec = DetectionDecoder(sysid=1, observer_at=lambda t: (0.0, 0.0), max_age_s=1.0)
+    epoch_s = 1.7e9
+    results = []
+    for k in range(200):
+        results.append(dec.decode(target_relative(
+            300.0, 0.5, stamp_us=round((epoch_s + 0.1 * k) * 1e6)),
+            10.0 + 0.1 * k + 0.05 + 0.1 * ((k * 7) % 10) / 10))
+        if k in (20, 21, 60, 61, 150):
+            assert dec.decode(target_relative(300.0, 0.5, stamp_us=round(
+                (epoch_s + 0.1 * k + 10.0) * 1e6)), 10.0 + 0.1 * k + 0.06) == Rejected(
+                "stamp_outlier")
+    assert all(isinstance(r, Detection) for r in results)
+    assert dec.refused == {"stamp_outlier": 5} and dec.rejected == {"stamp_outlier": 5}
+    ages = [10.0 + 0.1 * k + 0.05 + 0.1 * ((k * 7) % 10) / 10 - r.t_s
+            for k, r in enumerate(results) if isinstance(r, Detection)]
+    assert max(ages) < 0.15

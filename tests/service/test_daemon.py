@@ -80,3 +80,38 @@ async def test_a_dropped_tcp_link_is_reopened(monkeypatch: pytest.MonkeyPatch) -
     server.close()
     await server.wait_closed()
     assert rc == 0 and len(connections) >= 3
+
+
+def test_check_reports_every_path_and_cpu_this_host_cannot_honour(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("\n".join([
+        "[record]", 'directory = "/proc/nope"',
+        "[realtime]", 'cpu_affinity = "0-999"',
+        "[swarm]", "enabled = true", f'password_file = "{tmp_path / "absent"}"',
+        "[status]", f'alive_file = "{tmp_path / "file" / "alive"}"']) + "\n")
+    (tmp_path / "file").write_text("")  # a file where a folder should be
+    for extra in (["--check"], ["--duration", "0.1"]):  # --check and the real start alike
+        assert main(["run", "--config", str(cfg), *extra]) == 2
+        err = capsys.readouterr().err.splitlines()
+        assert "Traceback" not in "\n".join(err)
+        assert [line.split(" = ")[0] for line in err] == [
+            "companion run: record.directory", "companion run: status.alive_file",
+            "companion run: swarm.password_file", "companion run: realtime.cpu_affinity"]
+        assert "cannot create files there" in err[0] and "cannot read" in err[2]
+        assert "are not available here" in err[3]
+    assert not Path("/proc/nope").exists()
+
+
+def test_check_creates_nothing_it_probes(tmp_path: Path) -> None:
+    from companion.service.preflight import folder_problem, host_problems
+
+    deep = tmp_path / "a" / "b" / "c"
+    assert folder_problem(deep) is None and not (tmp_path / "a").exists()
+    s = settings_from_dict({"record": {"directory": str(deep)},
+                            "realtime": {"cpu_affinity": "0"}})
+    assert host_problems(s, available_cpus=frozenset({0})) == []
+    s = settings_from_dict({"engage": {"state_file": str(tmp_path)}})
+    assert host_problems(s) == [f"engage.state_file = {str(tmp_path)!r}: {tmp_path} is a "
+                                "folder, not the override file"]
+    assert list(tmp_path.iterdir()) == []

@@ -172,6 +172,7 @@ def check_paper_flight(flight: Flight, svc: TrackingService, offline: tuple[floa
     assert unused == 0 if personality == "ardupilot" else 20 <= unused <= prestream
     assert svc.stats.detections_used >= 0.95 * stats.detections[1]
     assert svc.stats.non_finite == 0
+    assert svc.track.refused == {}  # no genuine detection refused as implausible
     assert s_rms <= 1.5 * offline[0] + 1.0 and s_worst <= 1.5 * offline[1] + 5.0
     # The issue's acceptance bounds, after capture (radial RMS <= 10 m, max < 30 m).
     assert rms <= 10.0 and worst < 30.0
@@ -395,6 +396,7 @@ async def test_crosswind_8_m_s_wind_estimated_from_telemetry() -> None:
     # The 20 s low-pass follows the gusts' slow part (calm air would be 8 m/s off).
     assert float(np.sqrt(np.mean(err**2))) < 2.0 and float(err.max()) < 4.0
     assert svc.stats.non_finite == 0
+    assert svc.track.refused == {}  # no genuine detection refused as implausible
     # On the settled orbit only: this flight engages while the autopilot's loiter
     # crosses the band flying downwind, and runs out to ~400 m before turning back
     # (the same with the estimate off: ICLGL flies on the ATTITUDE yaw and needs
@@ -416,6 +418,7 @@ async def test_crosswind_8_m_s_lvfg_flies_on_the_wind_estimate() -> None:
                         tracking={"guidance": "lvfg", "wind_estimate": estimate})
         svc, _ = await flight.fly(150.0)
         assert svc.stats.non_finite == 0
+        assert svc.track.refused == {}  # no genuine detection refused as implausible
         settled[estimate] = flight.settled()
     print(f"crosswind 8 m/s, LVFG from {SETTLED_S:g} s: with the wind estimate RMS "
           f"{settled[True][0]:.2f} m, max {settled[True][1]:.2f} m; calm assumed RMS "

@@ -145,3 +145,18 @@ def test_the_daemon_flies_on_when_the_host_refuses_an_aid(tmp_path: Path) -> Non
     refused = {e["setting"]: e["reason"] for e in events if e["event"] == "realtime_refused"}
     assert "Operation not permitted" in refused["realtime.sched_priority"]
     assert "mlockall" in refused["realtime.lock_memory"]
+
+
+def test_cpus_the_host_does_not_have_are_refused_not_logged_as_applied() -> None:
+    import os
+
+    from companion.service.realtime import RealtimeHold, RealtimeRequest
+
+    before = os.sched_getaffinity(0)
+    hold = RealtimeHold(RealtimeRequest(cpu_affinity=frozenset(range(1000)))).acquire()
+    try:
+        assert not any(a.startswith("cpu_affinity") for a in hold.status.applied)
+        assert "not on this host" in hold.status.refused["cpu_affinity"]
+        assert os.sched_getaffinity(0) == before
+    finally:
+        hold.release()

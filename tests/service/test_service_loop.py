@@ -113,6 +113,7 @@ async def test_weaving_target_px4_auto_engages_after_prestreaming(
     # One seed against the three-seed mean: a wider band.
     assert rms <= 1.5 * offline[0] + 1.0 and worst <= 1.5 * offline[1] + 5.0
     assert service.stats.mode_requests == 1
+    assert service.track.refused == {}  # a weaving target is never implausible
 
 
 async def test_pilot_switches_to_loiter_no_command_after_the_first_heartbeat_showing_it(

@@ -2,14 +2,15 @@
 
 Connection strings are MAVSDK 2's, exactly:
 
-- ``udpin://HOST:PORT``   listen on HOST:PORT; replies go to the last peer that
-  sent a good frame from our system id (what a companion does when the
-  autopilot or a router sends to it; garbage cannot redirect the replies);
+- ``udpin://HOST:PORT``   listen on HOST:PORT; replies go to the address the
+  autopilot's first heartbeat came from (what a companion does when the
+  autopilot or a router sends to it), which no other sender can move;
 - ``udpout://HOST:PORT``  send to HOST:PORT from an ephemeral port and accept
   what comes back to that port;
 - ``tcpout://HOST:PORT``  connect as a TCP client (ArduPilot SITL's 5760);
-- ``tcpin://HOST:PORT``   listen for a TCP client (a router's TCP client end);
-  one at a time, a new one replacing the last;
+- ``tcpin://HOST:PORT``   listen for TCP clients (a router's TCP client end):
+  the one that sends the autopilot's heartbeat first is the autopilot until
+  it closes, others cannot displace it;
 - ``serial:///dev/ttyX:BAUD``  a serial port (raw, 8N1) at BAUD.
 
 Other common spellings (MAVSDK 1's ``tcp://`` and ``udp://``, pymavlink's
@@ -18,10 +19,19 @@ write instead.
 
 Only pymavlink's codec is used (its ``mavutil`` connections block): one
 ``MAVLink`` object for what this node sends (its sysid/compid and sequence
-numbers) and one parser per remote peer, with ``robust_parsing`` so garbage is
-counted and skipped instead of raising. With a signing key (MAVLink 2 signing,
-as ArduPilot and PX4 do it) everything sent is signed and unsigned or wrongly
-signed frames are refused (RADIO_STATUS excepted) and counted as errors.
+numbers) and one parser per remote sender (at most ``MAX_PEERS``, the least
+recently heard dropped first, never the autopilot's), with ``robust_parsing``
+so garbage is counted and skipped instead of raising.
+
+Links under attack (docs/mavlink.md, "Links under attack"): the autopilot's
+address is learned once (or configured) and never moved by another sender;
+replies go only there, and frames from elsewhere claiming the vehicle's system
+id are refused and counted in ``MavlinkLink.refused``. With a signing key
+(MAVLink 2 signing, as ArduPilot and PX4 do it) everything sent is signed, and
+incoming frames are checked against one timestamp table per link, keyed by
+(system, component, link id) whatever address they come from
+(:class:`LinkSigning`): unsigned (RADIO_STATUS excepted), wrongly signed and
+replayed frames are refused and counted.
 """
 
 from __future__ import annotations
@@ -29,13 +39,17 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import hashlib
+import logging
+import math
 import os
 import re
 import socket
 import termios
 import time
+from collections import Counter, OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Literal
 
 from tracking_dialect import mavlink
@@ -131,6 +145,15 @@ def _other_spelling(text: str) -> str | None:
 RECV_BUFFER_BYTES = 4 * 1024 * 1024
 UDP_BATCH = 256
 TCP_CONNECT_TIMEOUT_S = 3.0  # then TimeoutError, an OSError: the caller's reconnect policy
+MAX_PEERS = 64  # senders with a parser (least recently heard evicted; never the autopilot)
+MAX_TCP_CLIENTS = 8  # tcpin: connections kept (least recently heard closed; never the autopilot)
+AUTOPILOT_COMPID = 1
+SIGNING_SAVE_PERIOD_S = 30.0  # the signing timestamp is written at least this often, and at close
+
+log = logging.getLogger("companion.mavlink")
+
+Peer = tuple[str, int] | str
+"""Who sent bytes: a UDP or TCP (host, port), or a serial device's path."""
 
 MessageHandler = Callable[[Any], None]
 """Called with each decoded pymavlink message (in the event loop's thread)."""
@@ -141,14 +164,21 @@ RawHandler = Callable[[bytes], None]
 
 @dataclass(slots=True)
 class LinkStats:
-    """Counters for link health and for the garbage-flood test."""
+    """Counters for link health and for the garbage-flood test.
+
+    ``peers`` holds the senders that have a parser now (at most ``MAX_PEERS``);
+    ``peers_seen`` counts every sender ever heard, ``peers_evicted`` those
+    whose parser was dropped to make room.
+    """
 
     rx_messages: int = 0
     rx_bytes: int = 0
     rx_errors: int = 0
     tx_messages: int = 0
     tx_dropped_no_peer: int = 0
-    peers: set[tuple[str, int] | str] = field(default_factory=set)
+    peers: set[Peer] = field(default_factory=set)
+    peers_seen: int = 0
+    peers_evicted: int = 0
 
 
 def new_codec(sysid: int, compid: int) -> Any:
@@ -158,8 +188,20 @@ def new_codec(sysid: int, compid: int) -> Any:
     return mav
 
 
+def parse_address(text: str) -> tuple[str, int]:
+    """``HOST:PORT`` (IPv6 in brackets) -> (host, port); port 0 means any port of HOST."""
+    m = re.fullmatch(r"(\[[0-9a-fA-F:]+\]|[^:/\[\]\s]+):(\d+)", text.strip())
+    if m is None:
+        raise ConnectionStringError(f"{text!r}: expected HOST:PORT (IPv6 as [ADDR]:PORT)")
+    port = int(m.group(2))
+    if not 0 <= port < 65536:
+        raise ConnectionStringError(f"{text!r}: port {port} not in 0..65535")
+    return m.group(1).strip("[]"), port
+
+
 SIGNING_EPOCH_S = 1_420_070_400.0  # 2015-01-01T00:00:00Z, MAVLink 2 signing's time origin
 UNSIGNED_ALLOWED = frozenset({mavlink.MAVLINK_MSG_ID_RADIO_STATUS})  # as the firmwares allow
+NEW_STREAM_BEHIND_10US = 60 * 100_000  # a new stream may be this far behind (one minute)
 
 
 def signing_key_from_passphrase(passphrase: str) -> bytes:
@@ -167,44 +209,115 @@ def signing_key_from_passphrase(passphrase: str) -> bytes:
     return hashlib.sha256(passphrase.encode("utf-8")).digest()
 
 
-def _sign(mav: Any, key: bytes, link_id: int, outgoing: bool) -> None:
-    """MAVLink 2 signing on one codec: sign what it packs, or verify what it parses
-    (unsigned frames refused except RADIO_STATUS)."""
-    mav.signing.secret_key = key
-    mav.signing.link_id = link_id
-    if outgoing:
-        mav.signing.sign_outgoing = True
-        # 10 us units since 2015 from the wall clock: later than any earlier session's.
-        mav.signing.timestamp = int((time.time() - SIGNING_EPOCH_S) * 1e5)
-    else:
-        mav.signing.allow_unsigned_callback = lambda _mav, msg_id: msg_id in UNSIGNED_ALLOWED
-        check = mav.check_signature
+def signing_timestamp_10us(unix_s: float) -> int:
+    """MAVLink 2 signing time: 10 us units since 2015-01-01 GMT."""
+    return max(int((unix_s - SIGNING_EPOCH_S) * 1e5), 0)
 
-        def signature_first(msgbuf: bytearray, src_system: int, src_component: int) -> bool:
-            # pymavlink 2.4.50 records a stream's timestamp before it compares the
-            # signature, so one forged frame with a late timestamp would make every
-            # genuine frame after it "old": compare the signature first.
-            digest = hashlib.sha256(key + bytes(msgbuf[:-6])).digest()[:6]
-            if digest != bytes(msgbuf[-6:]):
-                return False
-            return bool(check(msgbuf, src_system, src_component))
 
-        mav.check_signature = signature_first
+class LinkSigning:
+    """MAVLink 2 signing of incoming frames, one state per link (mavlink.io, "Message
+    Signing"), whichever sender address a frame comes from.
+
+    Each logical stream (system id, component id, link id) has one last
+    accepted timestamp; a frame is accepted only with a good signature and a
+    timestamp later than its stream's. A stream not seen before is accepted
+    only if its timestamp is at most a minute behind ``accepted_10us``, the
+    largest timestamp this link has accepted (or restored from an earlier
+    session). Every parser of the link checks through this one object, so a
+    frame replayed from a new source port meets the same table.
+
+    Refusals are counted in ``refused``: ``unsigned`` (unsigned, and not on the
+    allow-list), ``bad_signature``, ``replay`` (not later than its stream's
+    last), ``stale_stream`` (a new stream more than a minute behind).
+    """
+
+    def __init__(self, key: bytes, link_id: int, refused: Counter[str],
+                 allow_unsigned: frozenset[int] = UNSIGNED_ALLOWED) -> None:
+        if len(key) != 32:
+            raise ValueError("the MAVLink signing key must be 32 bytes")
+        self.key = key
+        self.link_id = link_id
+        self.allow_unsigned_ids = allow_unsigned
+        self.refused = refused
+        self.streams: dict[tuple[int, int, int], int] = {}
+        self.accepted_10us = 0
+        self._why: str | None = None  # the last check's refusal, until the verdict
+
+    def attach(self, parser: Any) -> None:
+        """Make ``parser`` verify through this state (its own stream table goes unused)."""
+        parser.signing.secret_key = self.key
+        parser.signing.link_id = self.link_id
+        parser.signing.allow_unsigned_callback = self.allow_unsigned
+        parser.check_signature = self.check
+
+    def check(self, msgbuf: bytearray, src_system: int, src_component: int) -> bool:
+        """pymavlink's ``check_signature``: signature first, then the stream's timestamp
+        (a forged frame must not move a stream's timestamp)."""
+        digest = hashlib.sha256(self.key + bytes(msgbuf[:-6])).digest()[:6]
+        if digest != bytes(msgbuf[-6:]):
+            self._why = "bad_signature"
+            return False
+        stream = (src_system, src_component, msgbuf[-13])
+        stamp = int.from_bytes(msgbuf[-12:-6], "little")
+        last = self.streams.get(stream)
+        if last is not None and stamp <= last:
+            self._why = "replay"
+            return False
+        if last is None and stamp + NEW_STREAM_BEHIND_10US < self.accepted_10us:
+            self._why = "stale_stream"
+            return False
+        self.streams[stream] = stamp
+        self.accepted_10us = max(self.accepted_10us, stamp)
+        self._why = None
+        return True
+
+    def allow_unsigned(self, _mav: Any, msg_id: int) -> bool:
+        """pymavlink's verdict on every frame that failed ``check`` or was unsigned."""
+        allowed = msg_id in self.allow_unsigned_ids
+        if not allowed:
+            self.refused[self._why or "unsigned"] += 1
+        self._why = None
+        return allowed
 
 
 class MavlinkLink:
     """One MAVLink link over UDP, TCP or serial, as an async context manager.
 
-    ``send(msg)`` packs ``msg`` with this node's codec and writes it;
-    ``on_message`` receives every good decoded message; ``on_raw`` (optional)
-    every good frame's bytes in both directions.
+    ``send(msg)`` packs ``msg`` with this node's codec and writes it to the
+    autopilot; ``on_message`` receives every good decoded message that passes
+    the checks below; ``on_raw`` (optional) every such frame's bytes, in both
+    directions.
+
+    The autopilot's address: on ``udpin`` and ``tcpin`` it is learned from the
+    first HEARTBEAT of system ``sysid``, component 1, from an autopilot (not a
+    GCS or onboard controller) — or fixed by ``autopilot_address`` ("HOST:PORT";
+    port 0: whichever port of HOST sends that heartbeat first) — and is never
+    moved by another sender; only a new link (the daemon reopening it) learns
+    again, and on ``tcpin`` the autopilot's connection closing. Replies go only
+    there (none before it is known). Frames from any other address claiming
+    ``sysid`` (any component: autopilot, sensor, ...) are refused before
+    anyone sees them. ``udpout``, ``tcpout`` and ``serial`` have one peer,
+    which is the autopilot.
+
+    ``refused`` counts the frames refused, by reason: ``foreign_address``,
+    ``before_autopilot`` (claiming ``sysid`` before the autopilot is known),
+    and with signing ``unsigned``, ``bad_signature``, ``replay``,
+    ``stale_stream`` (:class:`LinkSigning`).
+
+    With ``signing_timestamp_path`` the signing timestamp (the largest sent or
+    accepted) is restored at open and written every ``SIGNING_SAVE_PERIOD_S``
+    and at close, so a restart neither reopens old timestamps nor sends older
+    ones than the last session did.
     """
 
     def __init__(self, spec: ConnectionSpec | str, sysid: int, compid: int,
                  on_message: MessageHandler, on_raw: RawHandler | None = None,
                  on_batch_start: Callable[[], None] | None = None,
                  on_batch_end: Callable[[], None] | None = None,
-                 signing_key: bytes | None = None, signing_link_id: int = 0) -> None:
+                 signing_key: bytes | None = None, signing_link_id: int = 0,
+                 autopilot_address: str | tuple[str, int] | None = None,
+                 signing_timestamp_path: str | os.PathLike[str] | None = None,
+                 max_peers: int = MAX_PEERS) -> None:
         self.spec = parse_connection_string(spec) if isinstance(spec, str) else spec
         self.sysid = sysid
         self.compid = compid
@@ -214,14 +327,32 @@ class MavlinkLink:
         self.on_batch_start = on_batch_start
         self.on_batch_end = on_batch_end
         self.stats = LinkStats()
-        if signing_key is not None and len(signing_key) != 32:
-            raise ValueError("the MAVLink signing key must be 32 bytes")
+        self.refused: Counter[str] = Counter()
+        if max_peers < 1:
+            raise ValueError("max_peers must be >= 1")
+        self.max_peers = max_peers
         self.signing_key = signing_key
         self.signing_link_id = signing_link_id
+        self.signing: LinkSigning | None = None
         self._tx = new_codec(sysid, compid)
         if signing_key is not None:
-            _sign(self._tx, signing_key, signing_link_id, outgoing=True)
-        self._parsers: dict[object, Any] = {}
+            self.signing = LinkSigning(signing_key, signing_link_id, self.refused)
+            self._tx.signing.secret_key = signing_key
+            self._tx.signing.link_id = signing_link_id
+            self._tx.signing.sign_outgoing = True
+            # From the wall clock: later than any earlier session's (and see restore).
+            self._tx.signing.timestamp = signing_timestamp_10us(time.time())
+        self.signing_timestamp_path = (Path(signing_timestamp_path)
+                                       if signing_timestamp_path else None)
+        self._saved_mono_s = -math.inf
+        if isinstance(autopilot_address, str):
+            autopilot_address = parse_address(autopilot_address) if autopilot_address else None
+        self.autopilot_address = autopilot_address  # as configured
+        self._autopilot_rule: tuple[str, int] | None = None  # resolved at open
+        self.checks_address = self.spec.scheme in LISTENING
+        self.autopilot: Peer | None = None  # the pinned autopilot (udpin, tcpin)
+        self._parsers: OrderedDict[Peer, Any] = OrderedDict()
+        self._clients: OrderedDict[Peer, _Stream] = OrderedDict()  # tcpin
         self._udp: socket.socket | None = None
         self._stream: asyncio.Transport | None = None
         self._server: asyncio.Server | None = None  # tcpin
@@ -245,6 +376,11 @@ class MavlinkLink:
         sockname = self._stream.get_extra_info("sockname")
         return (str(sockname[0]), int(sockname[1])) if sockname else None
 
+    @property
+    def parser_count(self) -> int:
+        """Per-sender parsers held now (bounded by ``max_peers``)."""
+        return len(self._parsers)
+
     async def __aenter__(self) -> MavlinkLink:
         await self.open()
         return self
@@ -255,11 +391,16 @@ class MavlinkLink:
     async def open(self) -> None:
         loop = asyncio.get_running_loop()
         self._loop = loop
+        self._restore_signing_timestamp()
         s = self.spec
         if s.scheme in ("udpin", "udpout"):
             self._udp = await _open_udp(loop, s)
             if s.scheme == "udpout":
                 self._udp_peer = (s.host, s.port)
+            else:
+                await self._resolve_autopilot(self._udp.family)
+                if self._autopilot_rule is not None and self._autopilot_rule[1] != 0:
+                    self._pin(self._autopilot_rule)  # replies may go there before it speaks
             loop.add_reader(self._udp.fileno(), self._read_udp)
         elif s.scheme == "tcpout":
             # Bounded: an autopilot that does not answer the SYN would hold the caller
@@ -270,16 +411,30 @@ class MavlinkLink:
         elif s.scheme == "tcpin":
             self._server = await loop.create_server(lambda: _Stream(self, serving=True),
                                                     s.host, s.port, reuse_address=True)
+            await self._resolve_autopilot(self._server.sockets[0].family)
         else:
             self._fd = _open_serial(s.device, s.baud)
             loop.add_reader(self._fd, self._read_serial)
 
+    async def _resolve_autopilot(self, family: int) -> None:
+        """``autopilot_address`` as the numeric form the socket reports senders in."""
+        if self.autopilot_address is None or self._loop is None:
+            return
+        host, port = self.autopilot_address
+        infos = await self._loop.getaddrinfo(host, port or None, family=family)
+        self._autopilot_rule = (str(infos[0][4][0]), port)
+
     def close(self) -> None:
+        self.save_signing_timestamp()
         if self._udp is not None:
             if self._loop is not None:
                 self._loop.remove_reader(self._udp.fileno())
             self._udp.close()
             self._udp = None
+        for client in list(self._clients.values()):
+            if client.transport is not None:
+                client.transport.close()
+        self._clients.clear()
         if self._stream is not None:
             self._stream.close()
             self._stream = None
@@ -293,20 +448,127 @@ class MavlinkLink:
                 os.close(self._fd)
             self._fd = None
 
+    # -- the signing timestamp, across sessions ----------------------------
+    def signing_timestamp_10us(self) -> int:
+        """This link's signing time: the largest timestamp sent or accepted."""
+        if self.signing is None:
+            return 0
+        return max(int(self._tx.signing.timestamp), self.signing.accepted_10us)
+
+    def _restore_signing_timestamp(self) -> None:
+        path = self.signing_timestamp_path
+        if self.signing is None or path is None:
+            return
+        try:
+            text = path.read_text(encoding="ascii").strip()
+        except FileNotFoundError:
+            log.info("signing_timestamp_new path=%s", path)
+            return
+        except OSError as exc:
+            log.warning("signing_timestamp_unreadable path=%s error=%s", path, exc)
+            return
+        if not text.isdigit():
+            log.warning("signing_timestamp_bad path=%s content=%r: starting without it",
+                        path, text[:40])
+            return
+        restored = int(text)
+        self.signing.accepted_10us = max(self.signing.accepted_10us, restored)
+        self._tx.signing.timestamp = max(int(self._tx.signing.timestamp), restored + 1)
+        log.info("signing_timestamp_restored path=%s timestamp_10us=%d", path, restored)
+
+    def save_signing_timestamp(self) -> None:
+        """Write the signing timestamp (atomically) if a file is configured."""
+        path = self.signing_timestamp_path
+        if self.signing is None or path is None:
+            return
+        self._saved_mono_s = time.monotonic()
+        tmp = path.with_name(path.name + ".tmp")
+        try:
+            tmp.write_text(f"{self.signing_timestamp_10us()}\n", encoding="ascii")
+            os.replace(tmp, path)
+        except OSError as exc:
+            log.warning("signing_timestamp_unwritable path=%s error=%s", path, exc)
+
+    def _save_if_due(self) -> None:
+        if (self.signing_timestamp_path is not None
+                and time.monotonic() - self._saved_mono_s >= SIGNING_SAVE_PERIOD_S):
+            self.save_signing_timestamp()
+
+    # -- who speaks for the vehicle ----------------------------------------
+    def _pin(self, peer: Peer) -> None:
+        self.autopilot = peer
+        if self.spec.scheme == "udpin" and isinstance(peer, tuple):
+            self._udp_peer = peer
+        elif self.spec.scheme == "tcpin":
+            client = self._clients.get(peer)
+            self._stream = client.transport if client is not None else None
+        log.info("autopilot_address connection=%s address=%s", self.spec, _show(peer))
+
+    def _unpin(self, peer: Peer) -> None:
+        if self.autopilot == peer:
+            self.autopilot = None
+            self._stream = None
+            log.warning("autopilot_connection_closed connection=%s address=%s: learning "
+                        "again from the next autopilot heartbeat", self.spec, _show(peer))
+
+    def _rule_allows(self, peer: Peer) -> bool:
+        rule = self._autopilot_rule
+        if rule is None:
+            return True
+        return isinstance(peer, tuple) and peer[0] == rule[0] and rule[1] in (0, peer[1])
+
+    def _is_autopilot_heartbeat(self, msg: Any) -> bool:
+        return bool(msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == AUTOPILOT_COMPID
+                    and msg.type not in (mavlink.MAV_TYPE_GCS,
+                                         mavlink.MAV_TYPE_ONBOARD_CONTROLLER)
+                    and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID)
+
+    def _refusal(self, msg: Any, peer: Peer) -> str | None:
+        """Why a good frame from ``peer`` may not be handed on (None: it may)."""
+        if not self.checks_address or msg.get_srcSystem() != self.sysid:
+            return None
+        if self.autopilot is not None:
+            return None if peer == self.autopilot else "foreign_address"
+        if not self._rule_allows(peer):
+            return "foreign_address"
+        if self._is_autopilot_heartbeat(msg):
+            self._pin(peer)
+            return None
+        return "before_autopilot"
+
     # -- in --------------------------------------------------------------
-    def feed(self, data: bytes, peer: object, datagram: bool = False) -> None:
+    def _parser(self, peer: Peer) -> Any:
+        """The sender's parser; the least recently heard one is dropped past ``max_peers``
+        (never the autopilot's), so a flood of source ports leaves nothing behind."""
+        parser = self._parsers.get(peer)
+        if parser is not None:
+            self._parsers.move_to_end(peer)
+            return parser
+        parser = self._parsers[peer] = new_codec(self.sysid, self.compid)
+        if self.signing is not None:
+            self.signing.attach(parser)
+        self.stats.peers.add(peer)
+        self.stats.peers_seen += 1
+        while len(self._parsers) > self.max_peers:
+            old = next((k for k in self._parsers if k != self.autopilot and k != peer), None)
+            if old is None:
+                break
+            self._forget(old)
+            self.stats.peers_evicted += 1
+        return parser
+
+    def _forget(self, peer: Peer) -> None:
+        self._parsers.pop(peer, None)
+        self.stats.peers.discard(peer)
+
+    def feed(self, data: bytes, peer: Peer, datagram: bool = False) -> None:
         """Decode bytes that arrived from ``peer`` (one parser per peer).
 
         A datagram holds whole frames: what is left unparsed at its end is
         garbage, and is dropped so that it cannot swallow the next datagram's
         good frame (a stray 0xFD with a large length byte would).
         """
-        parser = self._parsers.get(peer)
-        if parser is None:
-            parser = self._parsers[peer] = new_codec(self.sysid, self.compid)
-            if self.signing_key is not None:
-                _sign(parser, self.signing_key, self.signing_link_id, outgoing=False)
-            self.stats.peers.add(peer)  # type: ignore[arg-type]
+        parser = self._parser(peer)
         self.stats.rx_bytes += len(data)
         errors_before = parser.total_receive_errors
         try:
@@ -325,10 +587,10 @@ class MavlinkLink:
         for msg in msgs:
             if msg.get_type() == "BAD_DATA":
                 continue
-            if (self.spec.scheme == "udpin" and msg.get_srcSystem() == self.sysid
-                    and isinstance(peer, tuple)):
-                # Reply to whoever speaks for our vehicle, never to a source of garbage.
-                self._udp_peer = peer
+            why = self._refusal(msg, peer)
+            if why is not None:
+                self.refused[why] += 1
+                continue
             self.stats.rx_messages += 1
             if self.on_raw is not None:
                 self.on_raw(bytes(msg.get_msgbuf()))
@@ -388,9 +650,38 @@ class MavlinkLink:
         if data:
             self.feed(data, self.spec.device)
 
+    # -- tcpin clients -----------------------------------------------------
+    def _client_connected(self, client: _Stream) -> None:
+        while len(self._clients) >= MAX_TCP_CLIENTS:
+            old = next((k for k in self._clients if k != self.autopilot), None)
+            if old is None:
+                break
+            stale = self._clients.pop(old)
+            self._forget(old)
+            if stale.transport is not None:
+                stale.transport.close()
+        self._clients[client.key] = client
+        self.stats.peers.add(client.key)
+
+    def _client_data(self, client: _Stream, data: bytes) -> None:
+        if client.key in self._clients:
+            self._clients.move_to_end(client.key)
+        self._batch(lambda: self.feed(data, client.key))
+
+    def _client_lost(self, client: _Stream) -> None:
+        if self._clients.get(client.key) is client:
+            del self._clients[client.key]
+        self._forget(client.key)
+        self._unpin(client.key)
+
     # -- out -------------------------------------------------------------
     def send(self, msg: Any) -> bool:
         """Pack and write ``msg``; False if there is nobody to send to yet."""
+        if self.signing is not None:
+            # Our signing time follows the largest accepted (mavlink.io, "Message Signing").
+            self._tx.signing.timestamp = max(int(self._tx.signing.timestamp),
+                                             self.signing.accepted_10us + 1)
+            self._save_if_due()
         frame = bytes(msg.pack(self._tx))
         if not self.write(frame):
             return False
@@ -400,7 +691,7 @@ class MavlinkLink:
         return True
 
     def write(self, frame: bytes) -> bool:
-        """Write raw bytes (already packed) to the peer."""
+        """Write raw bytes (already packed) to the autopilot."""
         if self._udp is not None:
             if self._udp_peer is None:
                 self.stats.tx_dropped_no_peer += 1
@@ -431,6 +722,12 @@ class MavlinkLink:
         return False
 
 
+def _show(peer: Peer) -> str:
+    if isinstance(peer, tuple):
+        return f"[{peer[0]}]:{peer[1]}" if ":" in peer[0] else f"{peer[0]}:{peer[1]}"
+    return peer
+
+
 async def _open_udp(loop: asyncio.AbstractEventLoop, spec: ConnectionSpec) -> socket.socket:
     """A non-blocking UDP socket, bound (udpin) or connected (udpout) to ``spec``."""
     infos = await loop.getaddrinfo(spec.host, spec.port, type=socket.SOCK_DGRAM)
@@ -459,24 +756,32 @@ class _Stream(asyncio.Protocol):
         self.link = link
         self.serving = serving
         self.transport: asyncio.Transport | None = None
+        self.key: Peer = "tcp"
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         assert isinstance(transport, asyncio.Transport)
         self.transport = transport
+        peername = transport.get_extra_info("peername")
+        if isinstance(peername, tuple) and len(peername) >= 2:
+            self.key = (str(peername[0]), int(peername[1]))
+        else:
+            self.key = f"tcp:{id(self)}"
         if self.serving:
-            old, self.link._stream = self.link._stream, transport
-            if old is not None:
-                old.close()  # the newest client is the autopilot (it reconnected)
-            self.link.stats.peers.add(str(transport.get_extra_info("peername")))
+            # Kept beside the others: a newcomer never displaces the autopilot, it has to
+            # send the autopilot's heartbeat while the autopilot's connection is closed.
+            self.link._client_connected(self)
 
     def data_received(self, data: bytes) -> None:
-        self.link._batch(lambda: self.link.feed(data, "tcp"))
+        if self.serving:
+            self.link._client_data(self, data)
+        else:
+            self.link._batch(lambda: self.link.feed(data, self.key))
 
     def connection_lost(self, exc: Exception | None) -> None:
         if not self.serving:
             self.link.lost = True  # the link's owner reopens it
-        elif self.link._stream is self.transport:
-            self.link._stream = None  # wait for the next client
+        else:
+            self.link._client_lost(self)
 
 
 def _open_serial(device: str, baud: int) -> int:

@@ -10,13 +10,16 @@ sigma_bearing_rad * r, sigma_down_m)`` (range, cross-range, down). So
 ``timestamp`` is the detection's UNIX time in microseconds, a clock the service
 does not share. :class:`StampMapper` maps it onto the service clock with the
 minimum, over a sliding window, of ``arrival - stamp`` (the least-delayed
-sample bounds the offset best); with no usable stamp the arrival time is used.
+sample bounds the offset best), refusing samples that one forged or wrong
+stamp from the future would otherwise capture it with (``stamp_outlier``: the
+stamp maps more than half of ``max_age_s`` after a typical sample's arrival);
+with no usable stamp the arrival time is used.
 """
 
 from __future__ import annotations
 
 import math
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -26,6 +29,9 @@ from companion.core.types import Detection
 from tracking_dialect import mavlink
 
 SENSOR_COMPID = mavlink.MAV_COMP_ID_CAMERA  # 100
+
+
+HOSTILE_REASONS = frozenset({"stamp_outlier"})
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,7 +63,9 @@ class OffsetDetections:
         self.observer_at = observer_at
         self.max_age_s = max_age_s
         self.min_range_m = min_range_m
-        self.mapper = StampMapper()
+        # One outlier may move the mapped clock by at most half the staleness budget,
+        # so it cannot make genuine detections (latency < max_age_s / 2) stale.
+        self.mapper = StampMapper(outlier_s=0.5 * max_age_s)
         self.last_t_s = -math.inf
         self._recent_t_s: deque[float] = deque(maxlen=64)
 
@@ -72,7 +80,11 @@ class OffsetDetections:
             return Rejected("too_close")  # bearing is singular at overflight
         if not (std_range_m > 0.0 and std_cross_m > 0.0):
             return Rejected("bad_std")
-        t_s = self.mapper.map(stamp_s, arrival_s) if stamp_s is not None else arrival_s
+        t_s: float | None = arrival_s
+        if stamp_s is not None:
+            t_s = self.mapper.map_or_refuse(stamp_s, arrival_s)
+        if t_s is None:
+            return Rejected("stamp_outlier")  # e.g. stamped in the future
         if arrival_s - t_s > self.max_age_s:
             return Rejected("stale")
         if t_s in self._recent_t_s:
@@ -101,7 +113,10 @@ class DetectionDecoder:
         self.sensor_compid = sensor_compid
         self.offsets = OffsetDetections(observer_at, max_age_s, min_range_m)
         self.accepted = 0
-        self.rejected: dict[str, int] = {}
+        self.rejected: dict[str, int] = {}  # every reason, counted
+        # The reasons that point at bad or hostile input rather than at the sensor's
+        # ordinary losses (stale, duplicate, ...), for the health warnings.
+        self.refused: Counter[str] = Counter()
 
     def is_detection(self, msg: Any) -> bool:
         return bool(msg.get_type() == "TARGET_RELATIVE" and msg.get_srcSystem() == self.sysid
@@ -115,6 +130,8 @@ class DetectionDecoder:
                 msg.timestamp * 1e-6 if msg.timestamp > 0 else None, arrival_s, int(msg.id))
         if isinstance(result, Rejected):
             self.rejected[result.reason] = self.rejected.get(result.reason, 0) + 1
+            if result.reason in HOSTILE_REASONS:
+                self.refused[result.reason] += 1
         else:
             self.accepted += 1
         return result

@@ -7,12 +7,25 @@ configured origin, or, when none is configured, around the vehicle's
 HOME_POSITION (nothing is reported until one of them is known). Degrees,
 1e7 lat/lon, millimetres, centidegrees and ``time_boot_ms`` stop here: what
 leaves this module is SI, radians and service-clock seconds.
+
+Everything that steers is checked for what an airframe can do
+(:class:`Plausibility`), refused when it cannot be true and counted in
+``refused`` by reason: a fix further from the last accepted one than the
+airframe can fly in the time between (``position_jump``), a reported ground or
+vertical speed beyond the airframe's (``speed_implausible``), a parameter
+whose value changes once read (``param_changed``: the first value is kept; the
+roll limit is read at start and a change in flight is suspect) or is not
+finite (``param_non_finite``). Fixes refused for ``position_reset_s`` in a row
+end with the next one taken as a new start (an EKF reset, GPS back after a
+glitch), counted in ``position_resets``: the service has not flown on them
+meanwhile (a fix older than 1 s is not flown on). Which link address may speak
+for the vehicle is the link's business (``connection.MavlinkLink``).
 """
 
 from __future__ import annotations
 
 import math
-from collections import deque
+from collections import Counter, deque
 from dataclasses import dataclass
 from typing import Any
 
@@ -66,6 +79,47 @@ class WindEstimate:
     t_s: float
 
 
+@dataclass(frozen=True, slots=True)
+class Plausibility:
+    """What the airframe can do, for refusing own telemetry that cannot be true.
+
+    ``max_ground_speed_m_s`` (m/s, > 0): fastest plausible ground speed, about
+    3x the maximum airspeed plus the wind (default 150 m/s); ``max_vertical_speed_m_s``
+    (m/s, > 0): fastest climb or sink (default 50 m/s); ``arrival_jitter_s`` (s,
+    >= 0): fixes are timed by their arrival, which a stalled read can bunch up,
+    so the distance allowed is for ``dt + arrival_jitter_s`` (default 1 s);
+    ``position_slack_m`` (m, >= 0): GPS noise and steps (default 30 m);
+    ``position_reset_s`` (s, > 0): refused this long in a row, the next fix
+    starts the history again (default 5 s).
+    """
+
+    max_ground_speed_m_s: float = 150.0
+    max_vertical_speed_m_s: float = 50.0
+    arrival_jitter_s: float = 1.0
+    position_slack_m: float = 30.0
+    position_reset_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        if not (self.max_ground_speed_m_s > 0.0 and self.max_vertical_speed_m_s > 0.0):
+            raise ValueError("the maximum speeds must be > 0 m/s")
+        if not (self.arrival_jitter_s >= 0.0 and self.position_slack_m >= 0.0):
+            raise ValueError("arrival_jitter_s and position_slack_m must be >= 0")
+        if not self.position_reset_s > 0.0:
+            raise ValueError("position_reset_s must be > 0 s")
+
+    def speed_plausible(self, fix: PositionFix) -> bool:
+        return (math.hypot(fix.vel_north_m_s, fix.vel_east_m_s) <= self.max_ground_speed_m_s
+                and abs(fix.vel_down_m_s) <= self.max_vertical_speed_m_s)
+
+    def reachable(self, last: PositionFix, fix: PositionFix) -> bool:
+        """Whether the airframe can fly from ``last`` to ``fix`` in the time between."""
+        dt_s = max(fix.t_s - last.t_s, 0.0) + self.arrival_jitter_s
+        horizontal_m = math.hypot(fix.north_m - last.north_m, fix.east_m - last.east_m)
+        vertical_m = abs(fix.down_m - last.down_m)
+        return (horizontal_m <= self.max_ground_speed_m_s * dt_s + self.position_slack_m
+                and vertical_m <= self.max_vertical_speed_m_s * dt_s + self.position_slack_m)
+
+
 # Triangle samples pair a fix with the latest VFR_HUD airspeed and ATTITUDE yaw
 # (companion.core.wind.WindFromTelemetry); older than this they are not paired.
 MAX_AIRSPEED_AGE_S = 2.0  # VFR_HUD comes at ~2 Hz
@@ -81,7 +135,8 @@ class VehicleTracker:
 
     def __init__(self, sysid: int, personality: Personality | None = None,
                  origin: GeodeticOrigin | None = None, heartbeat_timeout_s: float = 3.0,
-                 history: int = 64, wind_time_constant_s: float = 20.0) -> None:
+                 history: int = 64, wind_time_constant_s: float = 20.0,
+                 plausibility: Plausibility | None = None) -> None:
         if not heartbeat_timeout_s > 0.0:
             raise ValueError("heartbeat_timeout_s must be > 0")
         self.sysid = sysid
@@ -110,6 +165,10 @@ class VehicleTracker:
         self.airspeed_t_s = math.nan
         self.wind_telemetry = WindFromTelemetry(wind_time_constant_s)
         self.wind_cov: tuple[float, float, float] | None = None  # north, east, t_s
+        self.plausibility = plausibility if plausibility is not None else Plausibility()
+        self.refused: Counter[str] = Counter()  # implausible input, by reason
+        self.position_resets = 0
+        self._refusing_since_t_s: float | None = None  # first refused fix of a run
 
     # -- input -----------------------------------------------------------
     def handle(self, msg: Any, t_s: float) -> bool:
@@ -139,8 +198,7 @@ class VehicleTracker:
         elif mtype == "HOME_POSITION":
             self._home(msg)
         elif mtype == "PARAM_VALUE":
-            name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode()
-            self.params[name.rstrip("\x00")] = float(msg.param_value)
+            self._param(msg)
         elif mtype == "COMMAND_ACK":
             self.acks[int(msg.command)] = (int(msg.result), t_s)
         return False
@@ -168,6 +226,21 @@ class VehicleTracker:
         self.custom_mode = int(msg.custom_mode)
         return changed
 
+    def _param(self, msg: Any) -> None:
+        """Keep each parameter's first value: the roll limit is read at start, and a
+        different value later (a forged PARAM_VALUE lowering the bank limit) is refused."""
+        raw = msg.param_id
+        name = (raw if isinstance(raw, str) else raw.decode("ascii", "replace")).rstrip("\x00")
+        value = float(msg.param_value)
+        if not math.isfinite(value):
+            self.refused["param_non_finite"] += 1
+            return
+        first = self.params.get(name)
+        if first is None:
+            self.params[name] = value
+        elif value != first:
+            self.refused["param_changed"] += 1
+
     def _home(self, msg: Any) -> None:
         self.home = (math.radians(msg.latitude * 1e-7), math.radians(msg.longitude * 1e-7),
                      msg.altitude * 1e-3)
@@ -182,8 +255,33 @@ class VehicleTracker:
         fix = PositionFix(t_s, n, e, d, msg.vx * 0.01, msg.vy * 0.01, msg.vz * 0.01)
         if self.fixes and t_s < self.fixes[-1].t_s:
             return
+        if not self._plausible(fix):
+            return
         self.fixes.append(fix)
         self._wind_sample(fix)
+
+    def _plausible(self, fix: PositionFix) -> bool:
+        """Refuse (and count) a fix the airframe cannot have flown; see ``Plausibility``."""
+        p = self.plausibility
+        if not p.speed_plausible(fix):
+            reason = "speed_implausible"
+        elif self.fixes and not p.reachable(self.fixes[-1], fix):
+            reason = "position_jump"
+        else:
+            self._refusing_since_t_s = None
+            return True
+        since = self._refusing_since_t_s
+        if since is None:
+            self._refusing_since_t_s = fix.t_s
+        elif reason == "position_jump" and fix.t_s - since >= p.position_reset_s:
+            # Nothing believable for that long: start again from here (the history
+            # before the jump cannot be interpolated across).
+            self.fixes.clear()
+            self._refusing_since_t_s = None
+            self.position_resets += 1
+            return True
+        self.refused[reason] += 1
+        return False
 
     def _wind_sample(self, fix: PositionFix) -> None:
         """One wind triangle sample: the fix's ground velocity, the latest VFR_HUD airspeed

@@ -28,6 +28,9 @@ pattern write companion/v1/+/%u/#
 """
 
 
+MAX_PACKET_BYTES = 16384  # twice payloads.MAX_PAYLOAD_BYTES: room for the topic and header
+
+
 class BrokerUnavailableError(RuntimeError):
     """mosquitto is not installed or did not start."""
 
@@ -82,6 +85,9 @@ class MosquittoBroker:
             f"allow_anonymous false\n"
             f"password_file {pw}\n"
             f"acl_file {acl}\n"
+            # Refuse (and disconnect) a client sending a packet larger than any payload a
+            # companion accepts plus the topic and header, before it reaches the swarm.
+            f"max_packet_size {MAX_PACKET_BYTES}\n"
             f"persistence false\n"
             f"log_dest file {self.workdir / 'mosquitto.log'}\n"
             f"log_type error\nlog_type warning\nlog_type notice\n"

@@ -72,6 +72,7 @@ def test_peers_exchange_state(broker: MosquittoBroker) -> None:
             await _until(lambda: any(v.state.seq == 3 for v in t1.active(time.monotonic()))
                          and any(v.state.seq == 3 for v in t2.active(time.monotonic())))
             assert b1.stats.rejected == {} and b2.stats.rejected == {}
+            assert b1.refused == {} and b2.refused == {}  # own echoes and peers: all accepted
     asyncio.run(main())
 
 
