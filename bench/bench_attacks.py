@@ -55,6 +55,13 @@ def _rss_bytes() -> int:
 def _peer_main(port: int, stop: Any, window: Any) -> None:
     peer = Peer(stop, window)
     peer.service_addr = ("127.0.0.1", port)
+    # A heartbeat first: on udpin the service learns its autopilot from it, and refuses
+    # what claims the vehicle before (the peer's one HOME_POSITION included).
+    peer._send(mavlink.MAVLink_heartbeat_message(
+        mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+        mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_SAFETY_ARMED, 15,
+        mavlink.MAV_STATE_ACTIVE, 3).pack(peer.ap))
+    time.sleep(0.5)
     peer.run()
     peer.sock.close()
 
@@ -158,8 +165,12 @@ async def _run(count: int) -> dict[str, Any]:
                       "windows": len(rates), "rss_growth_mb": rss / 1e6},
             "refused_by_link": dict(refused), "refused_by_tracker": dict(tracker_refused),
             "refused_total": sum(refused.values()) + sum(tracker_refused.values()),
-            "bad_frames": link.stats.bad_frames if hasattr(link.stats, "bad_frames") else None,
+            "rx_errors": link.stats.rx_errors, "senders_seen": link.stats.peers_seen,
+            "senders_with_state": len(link.stats.peers),
             "supervisor_state": svc.supervisor.state.value,
+            "detections_used": svc.stats.detections_used,
+            "detections_rejected": dict(svc.stats.detections_rejected),
+            "service_refused": dict(svc.refusals()),
             "mode": svc.tracker.mode,
         }
     finally:
@@ -178,8 +189,10 @@ def main() -> int:
           f"{c['commands_per_s_min']:.1f} clean (target >= 19)")
     print(f"  RSS growth: {f['rss_growth_mb']:.2f} MB under flood, {c['rss_growth_mb']:.2f} MB "
           f"clean over {CLEAN_S:.0f} s (target < 5 MB)")
-    print(f"  refused: link {out['refused_by_link']}, tracker {out['refused_by_tracker']}")
-    print(f"  state at end: {out['supervisor_state']}, mode {out['mode']}")
+    print(f"  refused: link {out['refused_by_link']}, tracker {out['refused_by_tracker']}; "
+          f"{out['senders_seen']} senders seen, {out['senders_with_state']} with state at end")
+    print(f"  state at end: {out['supervisor_state']}, mode {out['mode']}; detections used "
+          f"{out['detections_used']}, rejected {out['detections_rejected']}")
     path = Path("out/bench/attacks.json")
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=2))

@@ -305,8 +305,10 @@ async def test_20k_source_ports_leave_a_bounded_parser_table() -> None:
             autopilot.sendto(_position().pack(_codec()), to)
         await _until(lambda: link.refused["foreign_address"] == 10_000
                      and sum(m.get_srcSystem() == 3 for m in got) == 10_000, 20.0)
-        # The kernel may hand a closed socket's port to a later one.
-        assert link.stats.peers_seen > 0.9 * len(flood)
+        # The kernel may hand a closed socket's port to a later one. The frames claiming
+        # our system are refused from their header (no parser made for their senders);
+        # the other system's senders each get a parser, which the bound then evicts.
+        assert link.stats.peers_seen > 0.9 * 10_000
         print(f"20k source ports: {link.parser_count} parsers held, "
               f"{link.stats.peers_evicted} evicted, {len(link.stats.peers)} peers listed")
         assert link.parser_count <= link.max_peers and len(link.stats.peers) <= link.max_peers

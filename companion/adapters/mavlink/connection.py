@@ -536,6 +536,27 @@ class MavlinkLink:
             return None
         return "before_autopilot"
 
+    def _foreign_claim(self, data: bytes, peer: Peer) -> bool:
+        """A datagram that is one whole frame claiming our system id from a sender that is
+        not the pinned autopilot: refused as :meth:`_refusal` would, from its header alone.
+
+        A flood of such frames (a radio or network anyone can send on) then costs a
+        header read each, not a parser and a decode: the loop keeps its rate. Only
+        once the autopilot is known, and on an unsigned link (with signing the
+        signature check decides, and counts replays as such); a datagram that is not
+        exactly one frame (several, or a broken one) goes through the parser as before.
+        """
+        if (self.autopilot is None or peer == self.autopilot or not self.checks_address
+                or self.signing is not None):
+            return False
+        n = len(data)
+        if n >= 12 and data[0] == 0xFD:  # MAVLink 2: 10-byte header, 2 CRC, 13 if signed
+            size = data[1] + 12 + (13 if data[2] & 0x01 else 0)
+            return n == size and data[5] == self.sysid
+        if n >= 8 and data[0] == 0xFE:  # MAVLink 1: 6-byte header, 2 CRC
+            return n == data[1] + 8 and data[3] == self.sysid
+        return False
+
     # -- in --------------------------------------------------------------
     def _parser(self, peer: Peer) -> Any:
         """The sender's parser; the least recently heard one is dropped past ``max_peers``
@@ -568,6 +589,10 @@ class MavlinkLink:
         garbage, and is dropped so that it cannot swallow the next datagram's
         good frame (a stray 0xFD with a large length byte would).
         """
+        if datagram and self._foreign_claim(data, peer):
+            self.stats.rx_bytes += len(data)
+            self.refused["foreign_address"] += 1
+            return
         parser = self._parser(peer)
         self.stats.rx_bytes += len(data)
         errors_before = parser.total_receive_errors
