@@ -19,12 +19,13 @@ RUN pip install --no-deps . && pip check && companion --version
 
 # Not root: the daemon needs no privilege beyond its sockets (and a serial
 # device on a real aircraft: add the container user to the device's group).
-# /credentials/uavN: where compose mounts each UAV's generated broker password; made
+# /credentials/uavN, /credentials/signing: where compose mounts each UAV's generated
+# broker password and the shared MAVLink signing passphrase; made
 # here, owned by the daemon's user, so a new named volume mounted there is writable
 # by the one-shot `credentials` service (which runs this image as the same user).
 RUN useradd --system --uid 10001 --home-dir /var/lib/companion --create-home companion && \
-    for i in 1 2 3 4 5 6 7 8; do \
-      install -d -o companion -g companion -m 0755 "/credentials/uav$i"; done
+    for d in uav1 uav2 uav3 uav4 uav5 uav6 uav7 uav8 signing; do \
+      install -d -o companion -g companion -m 0755 "/credentials/$d"; done
 USER companion
 WORKDIR /var/lib/companion
 

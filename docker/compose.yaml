@@ -3,7 +3,8 @@
 #   cd docker && docker compose up --build
 #
 # Services: credentials (one-shot, first start: a random broker password per UAV in
-# its own named volume, kept after), mosquitto (password file + ACL: each UAV writes
+# its own named volume, and the MAVLink 2 signing passphrase the emulator and the
+# companions share, kept after), mosquitto (password file + ACL: each UAV writes
 # only its own topics), emulator (paper-5.4: three vehicles, vehicle i on UDP
 # 14550 + i - 1, real time), uav1..uav3 (one `companion run` each, config in
 # companion/uavN.toml, broker password from its credentials volume). Every service
@@ -31,11 +32,12 @@ services:
       dockerfile: docker/companion.Dockerfile
     image: companion:0.1.0
     entrypoint: ["/bin/sh", "/opt/companion/docker/credentials.sh"]
-    command: ["/credentials", "uav1", "uav2", "uav3"]
+    command: ["/credentials", "uav1", "uav2", "uav3", "signing"]
     volumes:
       - uav1-credentials:/credentials/uav1
       - uav2-credentials:/credentials/uav2
       - uav3-credentials:/credentials/uav3
+      - signing-key:/credentials/signing
     restart: "no"
 
   mosquitto:
@@ -50,6 +52,7 @@ services:
       - uav1-credentials:/credentials/uav1:ro
       - uav2-credentials:/credentials/uav2:ro
       - uav3-credentials:/credentials/uav3:ro
+      - signing-key:/credentials/signing:ro
     ports:
       - "127.0.0.1:1883:1883"
     healthcheck:
@@ -68,7 +71,13 @@ services:
     image: sim-bridge:0.1.0
     command: ["--scenario", "paper-5.4", "--vehicles", "3",
               "--listen", "udpin://0.0.0.0:14550", "--gcs", "tcpin://0.0.0.0:5760",
+              "--signing-passphrase-file", "/credentials/signing/password",
               "--log-level", "INFO"]
+    depends_on:
+      credentials:
+        condition: service_completed_successfully
+    volumes:
+      - signing-key:/credentials/signing:ro
     ports:
       # A ground station on the host: vehicle i on TCP 5760 + i - 1 (as SITL's 5760), e.g.
       # QGroundControl's TCP link to 127.0.0.1:5760, or mavproxy.py --master=tcp:127.0.0.1:5760.
@@ -90,6 +99,7 @@ services:
     volumes:
       - ./companion/uav1.toml:/etc/companion/companion.toml:ro
       - uav1-credentials:/credentials/uav1:ro
+      - signing-key:/credentials/signing:ro
     ports:
       - "127.0.0.1:8321:8321"   # its live view (docs/live.md): http://127.0.0.1:8321/
 
@@ -99,6 +109,7 @@ services:
     volumes:
       - ./companion/uav2.toml:/etc/companion/companion.toml:ro
       - uav2-credentials:/credentials/uav2:ro
+      - signing-key:/credentials/signing:ro
     ports:
       - "127.0.0.1:8322:8321"   # its live view (docs/live.md): http://127.0.0.1:8322/
 
@@ -108,10 +119,12 @@ services:
     volumes:
       - ./companion/uav3.toml:/etc/companion/companion.toml:ro
       - uav3-credentials:/credentials/uav3:ro
+      - signing-key:/credentials/signing:ro
     ports:
       - "127.0.0.1:8323:8321"   # its live view (docs/live.md): http://127.0.0.1:8323/
 
 volumes:
+  signing-key:
   uav1-credentials:
   uav2-credentials:
   uav3-credentials:

@@ -1,13 +1,16 @@
 #!/bin/sh
-# First start: a random broker password for each UAV, kept across restarts.
+# First start: a random broker password for each UAV, and the MAVLink 2 signing
+# passphrase, kept across restarts.
 #
-#   credentials.sh DIR USER...
+#   credentials.sh DIR NAME...
 #
-# For each USER, DIR/USER/password is written once (24 random bytes, URL-safe
-# base64) and never overwritten: the compose file mounts one named volume per
-# UAV at DIR/USER, so a companion sees its own password only and the broker
-# (which mounts them all, read-only) builds its password file from them.
-# Passwords are made by Python's `secrets` (the image's own interpreter).
+# For each NAME (a UAV id, or "signing" for the signing passphrase the emulator
+# and the companions share), DIR/NAME/password is written once (24 random bytes,
+# URL-safe base64) and never overwritten: the compose file mounts one named
+# volume per name at DIR/NAME, so a companion sees its own broker password only
+# (and the signing passphrase), and the broker (which mounts the UAVs', read-only)
+# builds its password file from them. Made by Python's `secrets` (the image's own
+# interpreter).
 set -eu
 dir=$1
 shift

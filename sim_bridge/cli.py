@@ -23,6 +23,7 @@ import logging
 import signal
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from sim_bridge.autopilot.telemetry import DEFAULT_EPOCH_S
 from sim_bridge.endpoint import Emulator, EmulatorConfig
@@ -103,6 +104,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--signing-passphrase", default=None, metavar="TEXT",
                    help="sign MAVLink 2 traffic with SHA-256(TEXT) as the key (as MAVProxy's "
                         "'signing setup' does) and refuse unsigned frames except RADIO_STATUS")
+    p.add_argument("--signing-passphrase-file", default=None, metavar="PATH",
+                   help="as --signing-passphrase, the passphrase being the file's first line "
+                        "(kept off the command line)")
     p.add_argument("--physics-rate", type=float, default=50.0, metavar="HZ",
                    help="simulation steps per simulated second (default 50)")
     p.add_argument("--log-level", default="WARNING",
@@ -145,6 +149,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         listen = "udpin://0.0.0.0:14550"
     try:
         scenario = load_scenario(args.scenario)
+        passphrase = args.signing_passphrase
+        if args.signing_passphrase_file:
+            if passphrase:
+                raise ValueError("--signing-passphrase and --signing-passphrase-file: one")
+            lines = Path(args.signing_passphrase_file).read_text().splitlines()
+            passphrase = lines[0].strip() if lines else ""
+            if not passphrase:
+                raise ValueError(f"{args.signing_passphrase_file}: the first line is empty")
         config = EmulatorConfig(
             scenario=scenario, personality=args.personality, vehicles=args.vehicles,
             speedup=args.speedup, listen=listen, connect=args.connect,
@@ -153,8 +165,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             truth_path=args.truth, truth_rate_hz=args.truth_rate,
             physics_rate_hz=args.physics_rate, legacy_params=args.legacy_params,
             epoch_s=args.epoch,
-            signing_key=(Signing.from_passphrase(args.signing_passphrase).secret_key
-                         if args.signing_passphrase else None))
+            signing_key=(Signing.from_passphrase(passphrase).secret_key
+                         if passphrase else None))
         if args.duration is not None and not args.duration > 0:
             raise ValueError("--duration must be > 0")
         emulator = Emulator(config)

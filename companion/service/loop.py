@@ -55,7 +55,7 @@ from companion.service.logs import log_event
 from companion.service.operator import OperatorFeedback
 from companion.service.plausibility import ModeWatch
 from companion.service.recorder import FlightRecorder
-from companion.service.settings import Settings
+from companion.service.settings import Settings, signing_passphrase
 from companion.service.shaper import CommandShaper
 from companion.service.supervisor import (
     STATE_CODES,
@@ -474,12 +474,13 @@ class TrackingService:
                   stop: asyncio.Event | None = None) -> ServiceStats:
         """Own the link and run until ``stop`` is set or ``duration_s`` has passed."""
         v = self.settings.vehicle
+        passphrase = signing_passphrase(v)
         async with MavlinkLink(v.connection, v.sysid, v.compid, self.on_message,
                                self.on_raw if self.recorder is not None else None,
                                on_batch_start=self.on_batch_start,
                                on_batch_end=self.on_batch_end,
-                               signing_key=signing_key_from_passphrase(v.signing_passphrase)
-                               if v.signing_passphrase else None,
+                               signing_key=signing_key_from_passphrase(passphrase)
+                               if passphrase else None,
                                signing_link_id=v.signing_link_id,
                                autopilot_address=v.autopilot_address or None,
                                signing_timestamp_path=v.signing_timestamp_file or None) as link:

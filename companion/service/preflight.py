@@ -103,6 +103,9 @@ def host_problems(settings: Settings, available_cpus: frozenset[int] | None = No
     if settings.status.alive_file:
         folder("status.alive_file", settings.status.alive_file,
                Path(settings.status.alive_file).parent)
+    key_file = settings.vehicle.signing_passphrase_file
+    if key_file and (why := readable_problem(Path(key_file))) is not None:
+        out.append(f"vehicle.signing_passphrase_file = {key_file!r}: {why}")
     sw = settings.swarm
     if sw.enabled:
         for key in ("password_file", "tls_ca_file", "tls_cert_file", "tls_key_file"):

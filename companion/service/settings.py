@@ -65,6 +65,10 @@ class VehicleSettings:
     signing_passphrase: str = _setting("", "", None, "",
                                        "MAVLink 2 signing: the passphrase the autopilot's key "
                                        "was set up with (SHA-256, as MAVProxy/QGC); empty: off")
+    signing_passphrase_file: str = _setting("", "", None, "",
+                                            "MAVLink 2 signing: a file whose first line is "
+                                            "the passphrase (prefer it to signing_passphrase); "
+                                            "empty: none")
     signing_link_id: int = _setting(0, "", _in(0, 255, lo_open=False), "must be in 0..255",
                                     "MAVLink 2 signing link id of this companion's link")
     signing_timestamp_file: str = _setting("", "", None, "",
@@ -397,6 +401,9 @@ class Settings:
                 "personality 'px4' because the law flies airspeed, which on PX4 (OFFBOARD "
                 "attitude control ignores DO_CHANGE_SPEED) only the companion's thrust loop "
                 "can fly; leave command.thrust = -1")
+        if self.vehicle.signing_passphrase and self.vehicle.signing_passphrase_file:
+            raise SettingsError("vehicle.signing_passphrase and vehicle.signing_passphrase_file: "
+                                "set one, not both")
         if sw.password and sw.password_file:
             raise SettingsError("swarm.password and swarm.password_file: set one, not both")
         if bool(sw.tls_cert_file) != bool(sw.tls_key_file):
@@ -510,3 +517,23 @@ def describe() -> list[tuple[str, Any, str, str]]:
 
 __all__ = ["Settings", "SettingsError", "describe", "load_settings", "replace",
            "settings_from_dict", "with_overrides"]
+
+
+def signing_passphrase(v: VehicleSettings) -> str:
+    """The link's signing passphrase: ``signing_passphrase``, or the first line of
+    ``signing_passphrase_file`` (read when the link opens); "" when signing is off.
+
+    Raises :class:`SettingsError` when the file cannot be read or its first line is empty.
+    """
+    if not v.signing_passphrase_file:
+        return v.signing_passphrase
+    try:
+        text = Path(v.signing_passphrase_file).read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SettingsError(f"vehicle.signing_passphrase_file = {v.signing_passphrase_file!r}: "
+                            f"{exc}") from exc
+    first = text[0].strip() if text else ""
+    if not first:
+        raise SettingsError(f"vehicle.signing_passphrase_file = {v.signing_passphrase_file!r}: "
+                            "the first line is empty")
+    return first

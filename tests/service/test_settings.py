@@ -93,3 +93,26 @@ def test_files_errors_and_overrides(tmp_path: Path) -> None:
     s2 = with_overrides(s, tracking={"rate_hz": 50.0})
     assert s2.tracking.rate_hz == 50.0 and s2.origin == s.origin
     assert math.isnan(Settings().origin.lat_deg)
+
+
+def test_the_signing_passphrase_from_a_file(tmp_path: Path) -> None:
+    from companion.service.settings import signing_passphrase
+
+    key = tmp_path / "signing"
+    key.write_text("correct horse battery staple\nignored\n")
+    s = settings_from_dict({"vehicle": {"signing_passphrase_file": str(key)}})
+    assert signing_passphrase(s.vehicle) == "correct horse battery staple"
+    assert signing_passphrase(settings_from_dict({}).vehicle) == ""  # off
+    key.write_text("\n")
+    with pytest.raises(SettingsError, match="first line is empty"):
+        signing_passphrase(s.vehicle)
+    with pytest.raises(SettingsError, match="set one, not both"):
+        settings_from_dict({"vehicle": {"signing_passphrase": "x",
+                                        "signing_passphrase_file": str(key)}})
+
+
+def test_the_signed_example_turns_signing_on_with_the_key_out_of_the_file() -> None:
+    s = load_settings(Path(__file__).resolve().parents[2] / "examples" / "companion-signed.toml")
+    v = s.vehicle
+    assert v.signing_passphrase_file and v.signing_timestamp_file and not v.signing_passphrase
+    assert v.autopilot_address and s.engage.state_file

@@ -57,10 +57,14 @@ def test_each_companion_config_loads_and_points_at_its_vehicle(sysid: int) -> No
     assert sw.enabled and sw.uav_id == f"uav{sysid}" and sw.host == "mosquitto"
     assert sw.password_file == f"/credentials/uav{sysid}/password" and not sw.password
     assert s.status.alive_file == "/tmp/companion.alive"
+    # MAVLink 2 signing on, with the generated passphrase the emulator reads too.
+    assert s.vehicle.signing_passphrase_file == "/credentials/signing/password"
+    assert s.vehicle.signing_timestamp_file and not s.vehicle.signing_passphrase
     svc = _compose()["services"][f"uav{sysid}"]
-    # Its config, and its own credentials only (read-only): not another UAV's.
+    # Its config, its own credentials only (read-only; not another UAV's), the signing key.
     assert svc["volumes"] == [f"./companion/uav{sysid}.toml:/etc/companion/companion.toml:ro",
-                              f"uav{sysid}-credentials:/credentials/uav{sysid}:ro"]
+                              f"uav{sysid}-credentials:/credentials/uav{sysid}:ro",
+                              "signing-key:/credentials/signing:ro"]
 
 
 def test_no_password_is_committed_and_each_is_generated_once(tmp_path: Path) -> None:
@@ -82,10 +86,11 @@ def test_no_password_is_committed_and_each_is_generated_once(tmp_path: Path) -> 
     c = _compose()
     cred = c["services"]["credentials"]
     assert cred["entrypoint"] == ["/bin/sh", "/opt/companion/docker/credentials.sh"]
-    assert cred["command"] == ["/credentials", "uav1", "uav2", "uav3"]
+    assert cred["command"] == ["/credentials", "uav1", "uav2", "uav3", "signing"]
     assert c["services"]["mosquitto"]["depends_on"]["credentials"]["condition"] == \
         "service_completed_successfully"
-    assert set(c["volumes"]) == {"uav1-credentials", "uav2-credentials", "uav3-credentials"}
+    assert set(c["volumes"]) == {"uav1-credentials", "uav2-credentials", "uav3-credentials",
+                                 "signing-key"}
 
 
 def test_services_run_unprivileged_with_pinned_images_and_healthchecks() -> None:
@@ -191,6 +196,7 @@ def test_command_lines_parse_with_the_real_clis() -> None:
     a = emulator_parser().parse_args(emulator[0])
     assert (a.scenario, a.vehicles, a.listen) == ("paper-5.4", 3, "udpin://0.0.0.0:14550")
     assert a.gcs == "tcpin://0.0.0.0:5760"
+    assert a.signing_passphrase_file == "/credentials/signing/password"
     for c in companions:
         ns = companion_parser(["run", *c]).parse_args(["run", *c])
         assert ns.command == "run" and ns.wait_for_link

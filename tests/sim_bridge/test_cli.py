@@ -137,3 +137,17 @@ def test_cli_serves_two_vehicles_on_consecutive_ports_and_logs_truth(tmp_path: P
     assert {v["sysid"] for v in states[-1]["vehicles"]} == {1, 2}
     assert all(v["mode"] == "LOITER" for v in states[-1]["vehicles"])
     assert sum(r["kind"] == "detection" for r in records) >= 2 * 290
+
+
+def test_the_signing_passphrase_from_a_file(tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    key = tmp_path / "key"
+    key.write_text("\n")
+    args = ["--listen", "udpin://127.0.0.1:0", "--duration", "0.2", "--speedup", "10"]
+    assert main([*args, "--signing-passphrase-file", str(key)]) == 2
+    assert "first line is empty" in capsys.readouterr().err
+    assert main([*args, "--signing-passphrase-file", str(key),
+                 "--signing-passphrase", "x"]) == 2
+    key.write_text("correct horse battery staple\n")
+    assert main([*args, "--signing-passphrase-file", str(key)]) == 0
+    assert main([*args, "--signing-passphrase-file", str(tmp_path / "missing")]) == 2
