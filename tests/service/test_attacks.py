@@ -89,6 +89,7 @@ async def _fly(attack: bool) -> tuple[Flight, TrackingService, Any, Attacker | N
         await emu.clock.sleep(ATTACK_FROM_S)
         seen["link"] = svc.link
         seen["commands_at_attack"] = svc.stats.commands_sent
+        seen["refused_at_attack"] = Counter(svc.link.refused) if svc.link else Counter()
         k = 0
         while svc.link is not None:  # until the service has closed its link
             if attacker is not None:
@@ -102,7 +103,12 @@ async def _fly(attack: bool) -> tuple[Flight, TrackingService, Any, Attacker | N
         attacker.drain()
         attacker.sock.close()
     flight.commands_under_attack = svc.stats.commands_sent - seen["commands_at_attack"]
+    flight.refused_at_attack = seen["refused_at_attack"]
     return flight, svc, seen.get("link"), attacker
+
+
+def _engaged_s(flight: Flight) -> float:
+    return next(t for t, state, _ in flight.ticks if state == "tracking")
 
 
 def _modes_after(flight: Flight, t_s: float) -> list[str]:
@@ -135,14 +141,24 @@ async def test_an_attacker_claiming_system_1_steers_nothing() -> None:
     # No phantom detection reached the track: as many used as in the clean flight.
     used, clean_used = svc.stats.detections_used, clean_svc.stats.detections_used
     assert abs(used - clean_used) <= 0.02 * clean_used, (used, clean_used)
-    # The orbit held.
+    # The orbit held: as the clean flight's, compared like with like. The orbit after
+    # capture depends on when the service engaged (5.1 or 5.8 m RMS here for engagements
+    # ~1.5 s apart), which start-up on a loaded host moves, attack or not. So the clean
+    # reference is flown again (at most twice) until it engaged within 0.25 s of the
+    # attacked flight; the attacked flight itself is flown once.
+    for _ in range(2):
+        if abs(_engaged_s(clean) - _engaged_s(hit)) <= 0.25:
+            break
+        clean, clean_svc, _, _ = await _fly(attack=False)
     rms, worst = hit.radial()
     clean_rms, _ = clean.radial()
-    assert rms <= 1.10 * clean_rms, (rms, clean_rms)
+    assert rms <= 1.10 * clean_rms, (rms, clean_rms, _engaged_s(clean), _engaged_s(hit))
     assert worst < 30.0
     # Every hostile frame counted as refused (foreign address), none lost: all that were
     # sent before the link closed (the last volley may still be in flight then).
-    refused = link.refused
-    assert set(refused) == {"foreign_address"}, dict(refused)
+    # (Before the attack, the autopilot's own first frames, ahead of its first heartbeat,
+    # may have been refused as before_autopilot: nothing of that during the attack.)
+    refused = link.refused - hit.refused_at_attack
+    assert set(refused) == {"foreign_address"}, (dict(link.refused), dict(hit.refused_at_attack))
     assert sent - 4 <= refused["foreign_address"] <= sent, (dict(refused), dict(attacker.sent))
     assert not svc.tracker.refused, dict(svc.tracker.refused)  # none got as far as the tracker
