@@ -18,21 +18,11 @@ from mavsdk.asyncio.plugins.action import ActionAsync  # noqa: E402
 from mavsdk.asyncio.plugins.mission import MissionAsync  # noqa: E402
 from mavsdk.plugins.action import OrbitYawBehavior  # noqa: E402
 from mavsdk.plugins.mission import MissionItem, MissionPlan  # noqa: E402
+from test_mavsdk import _connect  # noqa: E402  (MAVSDK as a ground station on vehicle 1)
 
 from sim_bridge.endpoint import Emulator, EmulatorConfig  # noqa: E402
 
 SPEEDUP = 8.0
-
-
-async def _connect(emu: Emulator) -> tuple[Any, Any]:
-    _host, port = emu.address(1)
-    cfg = mavsdk_asyncio.Configuration.create_with_component_type(
-        mavsdk_asyncio.ComponentType.GROUND_STATION)
-    m = mavsdk_asyncio.Mavsdk(cfg)
-    await m.add_any_connection(f"udpout://127.0.0.1:{port}")
-    system = await m.first_autopilot(timeout_s=10.0)
-    assert system is not None, "MAVSDK found no autopilot"
-    return m, system
 
 
 def _item(lat_deg: float, lon_deg: float, alt_m: float) -> Any:
