@@ -225,9 +225,12 @@ class TrackingService:
                       max_changes=self.modes.max_changes, window_s=self.modes.window_s)
 
     def refusals(self) -> Counter[str]:
-        """Every refusal so far by reason: the service's and the MAVLink adapter's."""
+        """Every refusal so far by reason: the service's, the MAVLink adapter's and the
+        swarm bus's (its reasons prefixed ``mqtt_``)."""
         total: Counter[str] = Counter()
         total.update(self.track.refused)
+        if self.swarm is not None:
+            total.update({f"mqtt_{r}": n for r, n in self.swarm.refused.items()})
         total.update(self.modes.refused)
         total.update(self.supervisor.refused)
         total.update(self._closed_links_refused)
@@ -287,8 +290,7 @@ class TrackingService:
         accel = math.nan
         guide = est  # the swarm's fused estimate when enabled; ``est`` stays own-only
         if self.swarm is not None and est is not None and est_finite:
-            post = self.track.posterior
-            guide = self.swarm.guidance_estimate(t_s, est, post.t_s if post else math.nan)
+            guide = self.swarm.guidance_estimate(t_s, est)
         if vs is not None and own_finite and own_fresh and guide is not None and est_finite:
             cmd, accel = self.shaper.command(t_s, vs, guide)
         computable = vs is not None and own_fresh and est is not None

@@ -209,7 +209,6 @@ class SwarmLink:
         self._offsets = OffsetDetections(observer_at, DETECTION_MAX_AGE_S)
         self._fused: TargetEstimate | None = None
         self._fused_at_t_s = -math.inf
-        self._fused_own_t_s = math.nan
         self.last_fused: TargetEstimate | None = None
         self.last_output: CoordinationOutput | None = None
         self._airspeed_sent: tuple[float, float] | None = None  # (t_s, m/s)
@@ -261,17 +260,18 @@ class SwarmLink:
         return out
 
     # -- fusion --------------------------------------------------------------------
-    def guidance_estimate(self, t_s: float, own: TargetEstimate,
-                          own_posterior_t_s: float = math.nan) -> TargetEstimate:
+    def guidance_estimate(self, t_s: float, own: TargetEstimate) -> TargetEstimate:
         """Own estimate fused with the peers' (covariance intersection), or own alone.
 
-        Fused at most every ``FUSE_PERIOD_S`` and when our posterior changed; in
-        between the last fused estimate is carried to ``t_s`` along its own turn.
+        Fused every ``FUSE_PERIOD_S``, or at once when there is no fused estimate to
+        carry; in between the last fused estimate is carried to ``t_s`` along its own
+        turn, so our own newer detections (10 Hz) join the fused one at the next
+        fusion, at most one period later.
         """
         if not self.settings.swarm.fuse_estimates or not own.is_finite():
             return own
-        due = (t_s - self._fused_at_t_s >= FUSE_PERIOD_S
-               or own_posterior_t_s != self._fused_own_t_s)
+        # The tolerance: ticks a period apart on a float clock must count as due.
+        due = t_s - self._fused_at_t_s >= FUSE_PERIOD_S - 1e-6
         if not due and self._fused is not None:
             fused = (gd.extrapolate_estimate(self._fused, t_s) if t_s > self._fused.t_s
                      else self._fused)
@@ -303,7 +303,7 @@ class SwarmLink:
             return own
         self.stats.fusions += 1
         self.stats.peer_estimates_used += len(parts) - 1
-        self._fused, self._fused_at_t_s, self._fused_own_t_s = fused, t_s, own_posterior_t_s
+        self._fused, self._fused_at_t_s = fused, t_s
         self.last_fused = fused
         return fused
 

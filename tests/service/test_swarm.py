@@ -18,6 +18,7 @@ from companion.core.geometry import GeodeticOrigin
 from companion.core.types import Detection, TargetEstimate, VehicleState
 from companion.service.settings import SettingsError, settings_from_dict
 from companion.service.swarm import (
+    FUSE_PERIOD_S,
     SwarmLink,
     estimate_from_payload,
     mqtt_settings,
@@ -129,17 +130,20 @@ def test_fused_estimate_is_covariance_intersection_of_aligned_estimates() -> Non
     own = _est(20.0, 200.0, 300.0, sigma_m=6.0)
     peer = _est(19.5, 204.0, 301.0, sigma_m=3.0)
     _feed(link, 2, 19.6, 0.0, 0.0, 0.0, peer)
-    fused = link.guidance_estimate(20.0, own, 19.0)
+    fused = link.guidance_estimate(20.0, own)
     expect_x, expect_p = fuse_all([(own.mean, own.covariance),
                                    (predict_estimate(peer, 20.0).mean,
                                     predict_estimate(peer, 20.0).covariance)])
     np.testing.assert_allclose(fused.mean, expect_x, atol=1e-6)
     np.testing.assert_allclose(fused.covariance, expect_p, atol=1e-6)
     assert np.trace(fused.covariance[:2, :2]) < np.trace(own.covariance[:2, :2])
-    # Between fusions the fused mean is carried along (8 m/s east), not refused.
-    later = link.guidance_estimate(20.1, own, 19.0)
+    # Between fusions (5 Hz) the fused mean is carried along (8 m/s east), not fused
+    # again, even with a newer own estimate; the next fusion is a period later.
+    later = link.guidance_estimate(20.1, _est(20.1, 200.0, 300.8, sigma_m=6.0))
     assert later.east_m == pytest.approx(fused.east_m + 0.8, abs=1e-6)
     assert link.stats.fusions == 1
+    link.guidance_estimate(20.0 + FUSE_PERIOD_S, _est(20.2, 200.0, 301.6, sigma_m=6.0))
+    assert link.stats.fusions == 2
     # No peer estimate: own alone; fusion off: own alone.
     lone = _link(1, ORIGIN_A)
     assert lone.guidance_estimate(20.0, own) is own

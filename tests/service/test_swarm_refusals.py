@@ -120,3 +120,29 @@ def test_refusal_warnings_follow_the_service_clock() -> None:
     assert link.refused == {"bad_payload": 3000}
     assert link.bus.refusal_lines == 3
     assert link.bus.stats.rejected == {"bad_type": 3000}  # the payload check's own reason
+
+
+class _SimClock:
+    def __init__(self) -> None:
+        self.t_s = 0.0
+
+    def now_s(self) -> float:
+        return self.t_s
+
+
+def test_swarm_refusals_reach_the_pilot_and_the_record_beside_the_others() -> None:
+    """The bus's refusals are the service's too: in ``refusals()``, warned of and counted."""
+    from companion.service.loop import TrackingService
+
+    clock = _SimClock()
+    service = TrackingService(settings_from_dict({"status": {"rate_hz": 0.0}, "swarm": {
+        "enabled": True, "uav_id": "uav1", "password": USERS["uav1"]}}), clock)
+    assert service.swarm is not None
+    bad = json.dumps({"schema": "companion.peer_state", "version": 1}).encode()
+    for k in range(50):
+        clock.t_s = 0.1 * k
+        service.swarm.bus._dispatch(f"{PREFIX}/uav2/state", bad)
+    assert service.refusals()["mqtt_bad_payload"] == 50
+    warnings = service.health.close_window(10.0, service.refusals())
+    assert [w.text for w in warnings] == ["TRK: refused 50 mqtt_bad_payload"]
+    assert service.health.counters.refused == {"mqtt_bad_payload": 50}
