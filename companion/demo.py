@@ -56,6 +56,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--wind", type=_wind, default=(0.0, 0.0), metavar="N,E",
                         help="mean wind of the emulator's scenario, m/s toward north, east "
                              "(default 0,0)")
+    parser.add_argument("--dynamics", choices=("kinematic", "jsbsim"), default="kinematic",
+                        help="the emulator's aircraft: kinematic (fast) or jsbsim (the "
+                             "paper's UAV as a 6-DOF airframe with its autopilot loops) "
+                             "(default kinematic)")
     parser.add_argument("--no-wind-estimate", action="store_true",
                         help="the service flies on calm air (tracking.wind_estimate = false)")
     parser.add_argument("--live", nargs="?", const="127.0.0.1:8321", default=None,
@@ -145,7 +149,8 @@ def _flight_figures(a: np.ndarray, winds: list[tuple[float, float]],
 async def fly(personality: str, duration_s: float, seed: int, speedup: float,
               out: Path, tracking: dict[str, Any] | None = None,
               wind_ne_m_s: tuple[float, float] = (0.0, 0.0),
-              live: tuple[str, int] | None = None) -> dict[str, Any]:
+              live: tuple[str, int] | None = None,
+              dynamics: str = "kinematic") -> dict[str, Any]:
     """One end-to-end flight; returns the summary and the sampled series.
 
     ``live``: serve the live view on that (host, port) during the flight.
@@ -161,7 +166,8 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
     scenario = replace(scenario, wind=replace(scenario.wind, mean_north_m_s=wind_ne_m_s[0],
                                               mean_east_m_s=wind_ne_m_s[1]))
     cfg = EmulatorConfig(scenario=scenario, personality=personality,  # type: ignore[arg-type]
-                         speedup=speedup, seed=seed, truth_path=str(out / "truth.jsonl"))
+                         speedup=speedup, seed=seed, truth_path=str(out / "truth.jsonl"),
+                         dynamics=dynamics)  # type: ignore[arg-type]
     series: list[tuple[float, ...]] = []
     winds: list[tuple[float, float]] = []  # service's wind - truth
     engaged_s: float | None = None  # capture counts from here: the loiter before may cross
@@ -193,6 +199,7 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
     summary: dict[str, Any] = {
         "scenario": "paper-5.3", "personality": personality, "seed": seed,
         "duration_s": duration_s, "speedup": speedup, "radius_m": RADIUS_M,
+        "dynamics": dynamics,
         "iclgl_inside": settings.tracking.iclgl_inside,
         "wind_ne_m_s": list(wind_ne_m_s), "wind_estimate": settings.tracking.wind_estimate,
         **_flight_figures(a, winds, engaged_s),
@@ -210,7 +217,8 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
 
 
 def offline(duration_s: float, seed: int, inside: str = "symmetric",
-            wind_ne_m_s: tuple[float, float] = (0.0, 0.0)) -> dict[str, Any]:
+            wind_ne_m_s: tuple[float, float] = (0.0, 0.0),
+            dynamics: str = "kinematic") -> dict[str, Any]:
     """The same scenario and seed through ``companion eval``'s offline closed loop.
 
     ``inside`` is the service's ``tracking.iclgl_inside``: "paper" flies eval's
@@ -220,7 +228,8 @@ def offline(duration_s: float, seed: int, inside: str = "symmetric",
     from companion.eval.guidance import Options, scenario_cases
 
     case = scenario_cases("paper-5.3", Options(estimator="otsckf",
-                                               wind_ne_m_s=wind_ne_m_s))[0].config
+                                               wind_ne_m_s=wind_ne_m_s,
+                                               dynamics=dynamics))[0].config
     law: LawName = "iclgl" if inside == "paper" else "iclgl_sym"
     r = run(replace(case, seed=seed, duration_s=duration_s, law=law))
     return radial_metrics(r.t_s, r.range_m)
@@ -242,7 +251,7 @@ def table(summary: dict[str, Any], off: dict[str, Any] | None) -> str:
             ("radial error RMS after convergence (m)", "radial_error_rms_after_convergence_m")]
     lines = [f"## companion demo: paper-5.3, {summary['personality']}, seed {summary['seed']}, "
              f"{summary['duration_s']:g} s at x{summary['speedup']:g}, ICLGL inside "
-             f"{summary['iclgl_inside']}", "",
+             f"{summary['iclgl_inside']}, {summary.get('dynamics', 'kinematic')} aircraft", "",
              "| figure | end to end (MAVLink/UDP) | offline evaluation |", "|---|---|---|"]
     for label, key in rows:
         lines.append(f"| {label} | {_fmt(summary.get(key))} | "
@@ -318,17 +327,18 @@ def main(args: argparse.Namespace) -> int:
     result = run_bounded(fly(args.personality, args.duration, args.seed, args.speedup, out,
                              {"iclgl_inside": args.iclgl_inside,
                               "wind_estimate": not args.no_wind_estimate}, args.wind,
-                             args.live))
+                             args.live, args.dynamics))
     summary = result["summary"]
     off = None if args.no_offline else offline(args.duration, args.seed, args.iclgl_inside,
-                                                    args.wind)
+                                                    args.wind, args.dynamics)
     if off is not None:
         summary["offline"] = off
     text = table(summary, off)
     print(text)
     (out / "summary.md").write_text(text)
     plot(result["series"], out / "demo.png",
-         f"paper-5.3 over MAVLink ({args.personality}, seed {args.seed})")
+         f"paper-5.3 over MAVLink ({args.personality}, {args.dynamics} aircraft, "
+         f"seed {args.seed})")
     blob = json.dumps(summary, indent=2, default=str)
     (out / "demo.json").write_text(blob)
     if args.json is not None:

@@ -60,6 +60,7 @@ class SwarmRunConfig:
     drop_uav: tuple[int, float] | None = None  # (sysid, at), simulated s: its companion stops
     drop_crash: bool = False  # the dropped companion crashes (no goodbye: its last will)
     clock_offsets_s: tuple[float, ...] = CLOCK_OFFSETS_S
+    dynamics: str = "kinematic"  # the emulator's aircraft: or "jsbsim" (6-DOF)
 
     def __post_init__(self) -> None:
         if not 2 <= self.uavs <= len(CLOCK_OFFSETS_S):
@@ -185,7 +186,8 @@ async def fly_swarm(cfg: SwarmRunConfig, broker: Any,
     from sim_bridge.endpoint import Emulator, EmulatorConfig
 
     emu_cfg = EmulatorConfig(scenario="paper-5.4", personality=cfg.personality,  # type: ignore[arg-type]
-                             vehicles=cfg.uavs, speedup=cfg.speedup, seed=cfg.seed)
+                             vehicles=cfg.uavs, speedup=cfg.speedup, seed=cfg.seed,
+                             dynamics=cfg.dynamics)  # type: ignore[arg-type]
     rows: dict[str, list[Any]] = {k: [] for k in (
         "t", "own", "tgt", "alive", "tracking", "own_est", "fused", "va", "conn", "peers")}
     faults = _Faults(cfg, broker)
@@ -365,7 +367,8 @@ def main(args: argparse.Namespace) -> int:
     cfg = SwarmRunConfig(uavs=args.uavs, duration_s=args.duration, seed=args.seed,
                          speedup=args.speedup or 10.0, personality=args.personality, law=args.law,
                          fuse_estimates=not args.no_fusion, kill_broker=args.kill_broker,
-                         drop_uav=args.drop_uav, drop_crash=args.crash)
+                         drop_uav=args.drop_uav, drop_crash=args.crash,
+                         dynamics=getattr(args, "dynamics", "kinematic"))
     try:
         with MosquittoBroker(broker_users(cfg.uavs)) as broker:
             run = run_bounded(fly_swarm(cfg, broker, getattr(args, "live", None)))

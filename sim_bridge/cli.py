@@ -64,6 +64,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default: loiter)")
     p.add_argument("--personality", choices=("ardupilot", "px4"), default="ardupilot",
                    help="autopilot to mimic: ArduPlane or PX4 (default: ardupilot)")
+    p.add_argument("--dynamics", choices=("kinematic", "jsbsim"), default="kinematic",
+                   help="the aircraft: kinematic (a point mass with first-order lags, "
+                        "fast) or jsbsim (the paper's UAV as a JSBSim 6-DOF airframe flown "
+                        "by roll, energy and yaw loops) (default: kinematic)")
     p.add_argument("--vehicles", type=int, default=None, metavar="N",
                    help="number of vehicles (default: the scenario's); extra ones copy the "
                         "last, 150 m east and 10 m higher each")
@@ -164,7 +168,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             params=dict(args.param),
             truth_path=args.truth, truth_rate_hz=args.truth_rate,
             physics_rate_hz=args.physics_rate, legacy_params=args.legacy_params,
-            epoch_s=args.epoch,
+            epoch_s=args.epoch, dynamics=args.dynamics,
             signing_key=(Signing.from_passphrase(passphrase).secret_key
                          if passphrase else None))
         if args.duration is not None and not args.duration > 0:

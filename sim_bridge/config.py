@@ -1,8 +1,8 @@
 """How to run the emulator: :class:`EmulatorConfig` (validated; units in the names).
 
 Positions and altitudes come from the scenario (local NED about its origin,
-altitude above the origin); this is only how to run it: personality, clock,
-addresses, seeds, parameter overrides, logs and rates.
+altitude above the origin); this is only how to run it: personality, dynamics,
+clock, addresses, seeds, parameter overrides, logs and rates.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 from sim_bridge.autopilot.personality import PERSONALITIES, Personality
 from sim_bridge.autopilot.telemetry import DEFAULT_EPOCH_S
+from sim_bridge.dynamics.backend import DYNAMICS, DynamicsName
 from sim_bridge.scenario import Scenario
 from sim_bridge.transport import LinkSpec
 
@@ -39,6 +40,7 @@ class EmulatorConfig:
     stream_rates_hz: Mapping[int, float] | None = None  # default telemetry rates by msg id
     legacy_params: bool = False  # ArduPlane before 4.5: LIM_ROLL_CD, no GUIDED_TIMEOUT (3 s)
     signing_key: bytes | None = None  # 32 bytes: MAVLink 2 signing on every link
+    dynamics: DynamicsName = "kinematic"  # or "jsbsim": the 6-DOF aircraft
 
     def __post_init__(self) -> None:
         if self.personality not in PERSONALITIES:
@@ -56,5 +58,7 @@ class EmulatorConfig:
             raise ValueError("physics_rate_hz must be in [1, 1000]")
         if not 0.0 < self.truth_rate_hz <= self.physics_rate_hz:
             raise ValueError("truth_rate_hz must be in (0, physics_rate_hz]")
+        if self.dynamics not in DYNAMICS:
+            raise ValueError(f"dynamics must be one of {DYNAMICS}, got {self.dynamics!r}")
         if self.signing_key is not None and len(self.signing_key) != 32:
             raise ValueError("signing_key must be 32 bytes")

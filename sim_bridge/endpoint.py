@@ -156,7 +156,7 @@ class Emulator:
         cfg = self.config
         self.truth = TruthLog(cfg.truth_path)
         self.truth.write(header_record(self.scenario, cfg.personality, cfg.epoch_s,
-                                       len(self.vehicles)))
+                                       len(self.vehicles), cfg.dynamics))
         self._write_state()
         try:
             for sysid, handle in self.vehicles.items():

@@ -20,8 +20,10 @@ from sim_bridge.autopilot.core import Autopilot, Event
 from sim_bridge.autopilot.l1 import LoiterSpec
 from sim_bridge.autopilot.params import ParamTable
 from sim_bridge.autopilot.personality import personality_policy
+from sim_bridge.autopilot.telemetry import TelemetryBuilder
 from sim_bridge.autopilot.vehicle import SimVehicle, VehicleStats
 from sim_bridge.config import EmulatorConfig
+from sim_bridge.dynamics.backend import Dynamics
 from sim_bridge.dynamics.fixed_wing import GRAVITY_M_S2, AircraftState
 from sim_bridge.scenario import Scenario, SensorSpec, VehicleSpec
 from sim_bridge.transport import Link, LinkStats
@@ -58,6 +60,14 @@ class EmulatedVehicle:
     @property
     def autopilot(self) -> Autopilot:
         return self.sim.autopilot
+
+    @property
+    def dynamics(self) -> Dynamics:
+        return self.sim.dynamics
+
+    @property
+    def telemetry(self) -> TelemetryBuilder:
+        return self.sim.telemetry
 
     @property
     def params(self) -> ParamTable:
@@ -99,7 +109,7 @@ def make_vehicle(sysid: int, spec: VehicleSpec, config: EmulatorConfig, scenario
         param_overrides=overrides, sensor_sigma_range_m=sensor.sigma_range_m,
         sensor_sigma_bearing_rad=sensor.sigma_bearing_rad, sensor_rate_hz=sensor.rate_hz,
         stream_rates_hz=dict(config.stream_rates_hz) if config.stream_rates_hz else None,
-        legacy_params=config.legacy_params)
+        legacy_params=config.legacy_params, dynamics=config.dynamics)
     handle = EmulatedVehicle(sim, make_sensor(sim, sensor, config.seed, 0.0), now_s)
 
     def on_change(name: str, _value: float) -> None:

@@ -2,13 +2,15 @@
 
 One JSON object per line, each with ``kind`` and simulated ``t_s``:
 
-- ``header`` (first line): ``scenario``, ``personality``, ``origin``
+- ``header`` (first line): ``scenario``, ``personality``, ``dynamics``, ``origin``
   (``lat_deg``, ``lon_deg``, ``alt_m``), ``epoch_s`` (UNIX time of t_s = 0),
   ``format`` (1);
 - ``state`` (at the truth rate): ``target`` {north_m, east_m, heading_rad,
   speed_m_s, turn_rate_rad_s} and ``vehicles`` [{sysid, north_m, east_m, alt_m,
   lat_deg, lon_deg, alt_amsl_m, heading_rad, course_rad, airspeed_m_s,
-  groundspeed_m_s, roll_rad, pitch_rad, climb_rate_m_s, mode, armed}];
+  groundspeed_m_s, roll_rad, pitch_rad, climb_rate_m_s, mode, armed}, and with
+  the 6-DOF aircraft (``dynamics = "jsbsim"``) also yaw_rad and the actual
+  aileron_rad, elevator_rad, rudder_rad and throttle (0..1)];
 - ``detection``: sysid, range_m, bearing_rad, sigma_range_m, sigma_bearing_rad,
   observer_north_m, observer_east_m (what went out as TARGET_RELATIVE);
 - ``event``: sysid, event (mode | failsafe | guided_timeout | ...), detail.
@@ -67,11 +69,11 @@ class TruthLog:
 
 
 def header_record(scenario: Scenario, personality: str, epoch_s: float,
-                  vehicles: int) -> dict[str, Any]:
+                  vehicles: int, dynamics: str = "kinematic") -> dict[str, Any]:
     origin = scenario.origin
     return {
         "kind": "header", "t_s": 0.0, "format": 1, "scenario": scenario.name,
-        "personality": personality, "epoch_s": epoch_s,
+        "personality": personality, "dynamics": dynamics, "epoch_s": epoch_s,
         "origin": {"lat_deg": origin.lat_deg, "lon_deg": origin.lon_deg, "alt_m": origin.alt_m},
         "vehicles": vehicles, "target_id": scenario.target.target_id,
     }
@@ -90,7 +92,7 @@ def state_record(t_s: float, target: TargetTruth,
 def _vehicle_state(handle: EmulatedVehicle) -> dict[str, Any]:
     s = handle.sim.state
     lat, lon, alt = handle.sim.telemetry.geodetic(s)
-    return {
+    record = {
         "sysid": handle.sysid, "north_m": s.north_m, "east_m": s.east_m,
         "alt_m": s.alt_m, "lat_deg": lat, "lon_deg": lon, "alt_amsl_m": alt,
         "heading_rad": s.heading_rad, "course_rad": s.course_rad,
@@ -98,6 +100,12 @@ def _vehicle_state(handle: EmulatedVehicle) -> dict[str, Any]:
         "roll_rad": s.bank_rad, "pitch_rad": handle.sim.telemetry.pitch_rad(s),
         "climb_rate_m_s": s.climb_rate_m_s, "mode": handle.mode_name,
         "armed": handle.armed}
+    surfaces = handle.sim.dynamics.surfaces
+    if surfaces is not None:  # the 6-DOF aircraft: its yaw and control surfaces too
+        record.update(yaw_rad=s.yaw_rad, aileron_rad=surfaces.aileron_rad,
+                      elevator_rad=surfaces.elevator_rad, rudder_rad=surfaces.rudder_rad,
+                      throttle=surfaces.throttle)
+    return record
 
 
 def detection_record(t_s: float, sysid: int, det: SensorDetection) -> dict[str, Any]:

@@ -37,7 +37,9 @@ from companion.core.guidance import (
 )
 from companion.core.step import StepConfig, StepInputs, StepMemory, decide
 from companion.core.types import Detection, GuidanceCommand
-from sim_bridge.dynamics.fixed_wing import AircraftState, AirframeParams, Controls, step
+from sim_bridge.autopilot.geo import GeoOrigin
+from sim_bridge.dynamics.backend import DYNAMICS, DynamicsName, make_dynamics
+from sim_bridge.dynamics.fixed_wing import AircraftState, AirframeParams, Controls
 from sim_bridge.world.sensor import RangeBearingSensor, SensorDetection
 from sim_bridge.world.target import TargetScript, TargetTruth
 from sim_bridge.world.wind import WindModel, initial_gust, step_gust, wind_ne_m_s
@@ -89,8 +91,11 @@ class ClosedLoopConfig:
     estimator_config: Any = None  # an EstimatorConfig; None = the estimator's defaults
     sensor: SensorConfig = field(default_factory=SensorConfig)
     seed: int = 0
+    dynamics: DynamicsName = "kinematic"  # or "jsbsim": the 6-DOF aircraft and its loops
 
     def __post_init__(self) -> None:
+        if self.dynamics not in DYNAMICS:
+            raise ValueError(f"dynamics {self.dynamics!r} not in {DYNAMICS}")
         if self.law not in LAWS:
             raise ValueError(f"law {self.law!r} not in {LAWS}")
         if self.estimator not in ESTIMATORS:
@@ -131,6 +136,8 @@ class ClosedLoopResult:
     saturated: npt.NDArray[np.bool_]  # demand at or beyond the bank limit
     detections: int = 0
     rejected: int = 0
+    # Actual aileron deflection, rad (after the actuator); NaN with the kinematic model.
+    aileron_rad: FloatArray = field(default_factory=lambda: np.empty(0))
 
 
 def to_detection(d: SensorDetection) -> Detection:
@@ -228,11 +235,14 @@ def run(config: ClosedLoopConfig) -> ClosedLoopResult:
     ac = AircraftState(t0, cfg.own_north_m, cfg.own_east_m, cfg.alt_m, cfg.own_heading_rad,
                        cfg.airspeed_m_s, wind_north_m_s=wind_ne_m_s(cfg.wind, gust)[0],
                        wind_east_m_s=wind_ne_m_s(cfg.wind, gust)[1])
+    origin = GeoOrigin()
+    dynamics = make_dynamics(cfg.dynamics, ac, cfg.airframe, origin.lat_deg, origin.lon_deg,
+                             origin.alt_m)
     estimator = None if cfg.estimator == "truth" else EstimatorLoop(
         cfg.estimator, cfg.track_init, init_rng, cfg.estimator_config)
     sensor = _sensor(cfg.sensor, sensor_seed, t0) if estimator is not None else None
     n = round(cfg.duration_s / cfg.dt_s)
-    cols = np.empty((n, 12))
+    cols = np.empty((n, 13))
     sat = np.zeros(n, dtype=bool)
     prev_bank = math.nan
     step_cfg = cfg.step_config
@@ -252,12 +262,14 @@ def run(config: ClosedLoopConfig) -> ClosedLoopResult:
         prev_bank = cmd.bank_rad
         sat[i] = is_saturated(demand, cfg.limits)
         gust = step_gust(cfg.wind, gust, cfg.dt_s, gust_rng)
-        ac = step(ac, Controls(cmd.bank_rad, controls_speed, controls_alt),
-                  wind_ne_m_s(cfg.wind, gust), cfg.dt_s, cfg.airframe)
+        ac = dynamics.step(ac, Controls(cmd.bank_rad, controls_speed, controls_alt),
+                           wind_ne_m_s(cfg.wind, gust), cfg.dt_s)
+        surfaces = dynamics.surfaces
         truth = cfg.target.advance(truth, cfg.dt_s)
         cols[i] = (ac.t_s, ac.north_m, ac.east_m, truth.north_m, truth.east_m, seen_ne[0],
                    seen_ne[1], math.hypot(ac.north_m - truth.north_m, ac.east_m - truth.east_m),
-                   demand, cmd.bank_rad, ac.bank_rad, ac.roll_rate_rad_s)
+                   demand, cmd.bank_rad, ac.bank_rad, ac.roll_rate_rad_s,
+                   surfaces.aileron_rad if surfaces is not None else math.nan)
     return ClosedLoopResult(
         config=cfg, t_s=cols[:, 0].copy(), own_ne_m=cols[:, 1:3].copy(),
         target_ne_m=cols[:, 3:5].copy(), estimate_ne_m=cols[:, 5:7].copy(),
@@ -265,7 +277,8 @@ def run(config: ClosedLoopConfig) -> ClosedLoopResult:
         bank_cmd_rad=cols[:, 9].copy(), bank_rad=cols[:, 10].copy(),
         roll_rate_rad_s=cols[:, 11].copy(), saturated=sat,
         detections=0 if estimator is None else estimator.detections,
-        rejected=0 if estimator is None else estimator.rejected)
+        rejected=0 if estimator is None else estimator.rejected,
+        aileron_rad=cols[:, 12].copy())
 
 
 def converge_time_s(t_s: FloatArray, range_m: FloatArray, radius_m: float,
@@ -328,4 +341,14 @@ def metrics(result: ClosedLoopResult, band: float = 0.05) -> dict[str, float | b
         "roll_rate_p99_steady_deg_s": float(np.percentile(roll_deg_s[start:], 99)),
         "saturated_fraction": float(np.mean(result.saturated)),
         "accel_sq_integral_m2_s3": float(np.sum(accel_cmd**2) * dt),
+        **_aileron_metrics(result.aileron_rad, cap),
     }
+
+
+def _aileron_metrics(aileron_rad: FloatArray, cap: int) -> dict[str, float | None]:
+    """Aileron deflection RMS and max (deg) after capture; None without surfaces."""
+    after = np.degrees(aileron_rad[cap:])
+    if not after.size or not np.all(np.isfinite(after)):
+        return {"aileron_rms_deg": None, "aileron_max_deg": None}
+    return {"aileron_rms_deg": float(np.sqrt(np.mean(after**2))),
+            "aileron_max_deg": float(np.max(np.abs(after)))}

@@ -17,9 +17,12 @@ Laws: ``iclgl`` (paper eq. 21), ``iclgl_sym`` (eq. 21 with the symmetric
 inside branch, this project's variant, see ``companion.core.guidance.iclgl``),
 ``lvfg``, ``l1``.
 
-Airframe (documented defaults of ``sim_bridge``): first-order bank response,
-time constant 0.5 s, bank limit 45 deg, roll-rate limit 60 deg/s; the command's
-own bank-rate limiter is 60 deg/s. ``dubins_min_time_s`` is the turn-then-
+Aircraft (``--dynamics``): ``kinematic``, the documented defaults of ``sim_bridge``:
+first-order bank response, time constant 0.5 s, bank limit 45 deg, roll-rate
+limit 60 deg/s; or ``jsbsim``, the paper's UAV (section 5.3, Table 2) as a
+6-DOF JSBSim airframe flown by its roll, energy and yaw loops (``sim_bridge``'s
+``sixdof``), with the same bank limit; its aileron deflection is reported and
+plotted. The command's own bank-rate limiter is 60 deg/s. ``dubins_min_time_s`` is the turn-then-
 straight minimum time onto the circle at the bank limit in still air
 (``companion.core.guidance.dubins``); for a moving target it assumes the target
 keeps its initial velocity.
@@ -85,6 +88,7 @@ class Options:
     turn_feedforward: bool = False
     dt_s: float = 0.02
     duration_s: float | None = None
+    dynamics: str = "kinematic"
 
 
 def scenario_cases(name: str, opts: Options) -> list[Case]:
@@ -104,6 +108,7 @@ def scenario_cases(name: str, opts: Options) -> list[Case]:
         wind=WindModel(opts.wind_ne_m_s[0], opts.wind_ne_m_s[1], opts.gust_sigma_m_s),
         estimator=opts.estimator,
         track_init=opts.track_init,  # type: ignore[arg-type]
+        dynamics=opts.dynamics,  # type: ignore[arg-type]
     )
     if name == "paper-5.2":
         return [Case("heading 0 deg", base)]
@@ -215,7 +220,8 @@ _TABLE_COLS = (
     ("radial_error_mean_m", "mean m"), ("radial_error_rms_after_capture_m", "rms cap. m"),
     ("radial_error_max_after_capture_m", "max cap. m"), ("bank_max_deg", "bank max deg"),
     ("bank_rms_deg", "bank rms deg"), ("roll_rate_p99_deg_s", "p99 roll deg/s"),
-    ("saturated_fraction", "sat."),
+    ("saturated_fraction", "sat."), ("aileron_rms_deg", "ail. rms deg"),
+    ("aileron_max_deg", "ail. max deg"),
 )
 
 
@@ -231,7 +237,8 @@ def report_markdown(summary: dict[str, Any]) -> str:
     """Markdown tables: one row per law, and one per case for multi-case scenarios."""
     head = ["law", "converged"] + [t for _, t in _TABLE_COLS[1:] if t]
     lines = [f"### {summary['scenario']} (estimator {summary['estimator']}, wind "
-             f"{summary['wind_ne_m_s']} m/s, {summary['runs']} run(s), seed {summary['seed']})",
+             f"{summary['wind_ne_m_s']} m/s, {summary['runs']} run(s), seed {summary['seed']}, "
+             f"{summary.get('dynamics', 'kinematic')} aircraft)",
              "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for law, m in summary["laws"].items():
         row = [law, f"{m['converged_runs']}/{m['total_runs']}"]
@@ -241,6 +248,7 @@ def report_markdown(summary: dict[str, Any]) -> str:
     lines.append("Means over runs and cases. rms/max/mean: radial error r - R after "
                  "convergence (from which |r - R| stays within 5 % of R; second half of the "
                  "run when it never converges); 'cap.': from the first entry into that band. "
+                 "'ail.': aileron deflection after capture (6-DOF aircraft only). "
                  "Worst cases are in the JSON under `worst`.")
     for law, m in summary["laws"].items():
         if len(m["cases"]) <= 1:
@@ -256,13 +264,15 @@ def report_markdown(summary: dict[str, Any]) -> str:
 
 
 def plot(kept: dict[str, list[ClosedLoopResult]], path: Path, title: str) -> None:
-    """Paths in the plane, distance to the target and bank command over time, per law."""
+    """Per law, as the paper's Figs. 11-14: paths in the plane, distance to the target,
+    the bank command against the bank flown, and the aileron deflection (6-DOF only)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 3, figsize=(16, 5))
+    fig, grid = plt.subplots(2, 2, figsize=(14, 10))
+    axes = grid.ravel()
     colours = {"iclgl": "tab:blue", "iclgl_sym": "tab:purple", "lvfg": "tab:orange",
                "l1": "tab:green"}
     for law, results in kept.items():
@@ -273,6 +283,9 @@ def plot(kept: dict[str, list[ClosedLoopResult]], path: Path, title: str) -> Non
             axes[0].plot(res.own_ne_m[:, 1], res.own_ne_m[:, 0], color=c, lw=lw, label=label)
             axes[1].plot(res.t_s, res.range_m, color=c, lw=lw, label=label)
             axes[2].plot(res.t_s, np.degrees(res.bank_cmd_rad), color=c, lw=lw, label=label)
+            axes[2].plot(res.t_s, np.degrees(res.bank_rad), color=c, lw=lw, ls=":")
+            if res.aileron_rad.size and np.all(np.isfinite(res.aileron_rad)):
+                axes[3].plot(res.t_s, np.degrees(res.aileron_rad), color=c, lw=lw, label=label)
     first = next(iter(kept.values()))
     if first:
         tgt = first[0].target_ne_m
@@ -282,10 +295,16 @@ def plot(kept: dict[str, list[ClosedLoopResult]], path: Path, title: str) -> Non
         axes[1].axhspan(0.95 * r, 1.05 * r, color="k", alpha=0.08)
     axes[0].set(xlabel="east m", ylabel="north m", title="paths", aspect="equal")
     axes[1].set(xlabel="t s", ylabel="distance to target m", title="distance")
-    axes[2].set(xlabel="t s", ylabel="bank command deg", title="bank command")
+    axes[2].set(xlabel="t s", ylabel="bank deg",
+                title="bank command (solid) and bank flown (dotted)")
+    axes[3].set(xlabel="t s", ylabel="aileron deg", title="aileron deflection")
+    if not axes[3].lines:
+        axes[3].text(0.5, 0.5, "kinematic aircraft: no control surfaces",
+                     ha="center", va="center", transform=axes[3].transAxes)
     for ax in axes:
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -324,6 +343,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--feedforward", action="store_true",
                         help="ICLGL: feed forward the target's turn (V_t omega_t)")
     parser.add_argument("--duration", type=float, default=None, help="seconds (scenario default)")
+    parser.add_argument("--dynamics", choices=("kinematic", "jsbsim"), default="kinematic",
+                        help="the aircraft: kinematic (first-order lags) or jsbsim (the "
+                             "paper's UAV as a 6-DOF airframe with its autopilot loops; "
+                             "slower) (default kinematic)")
     parser.add_argument("--runs", type=int, default=1, help="Monte Carlo runs per case")
     parser.add_argument("--seed", type=int, default=1, help="first run's seed (default 1)")
     parser.add_argument("--json", type=Path, default=None, help="write the figures as JSON")
@@ -337,7 +360,8 @@ def main(args: argparse.Namespace) -> int:
     laws: tuple[LawName, ...] = LAWS if args.law == "all" else (args.law,)
     opts = Options(estimator=args.estimator, track_init=args.init, wind_ne_m_s=args.wind,
                    gust_sigma_m_s=args.gust, direction=args.direction, eps=args.eps, k=args.k,
-                   turn_feedforward=args.feedforward, duration_s=args.duration)
+                   turn_feedforward=args.feedforward, duration_s=args.duration,
+                   dynamics=args.dynamics)
     if args.runs < 1:
         print("companion eval guidance: --runs must be >= 1", file=sys.stderr)
         return 2
@@ -353,6 +377,7 @@ def main(args: argparse.Namespace) -> int:
         "wind_ne_m_s": list(args.wind),
         "gust_sigma_m_s": args.gust, "direction": args.direction, "runs": args.runs,
         "seed": args.seed, "radius_m": RADIUS_M, "dt_s": opts.dt_s,
+        "dynamics": args.dynamics,
         "iclgl": {"eps": args.eps, "k": args.k, "turn_feedforward": args.feedforward},
         "laws": laws_out,
     }
@@ -366,7 +391,8 @@ def main(args: argparse.Namespace) -> int:
         args.report.parent.mkdir(parents=True, exist_ok=True)
         args.report.write_text(text)
     if args.plot:
-        plot(kept, args.plot, f"{args.scenario}, estimator {args.estimator}")
+        plot(kept, args.plot, f"{args.scenario}, estimator {args.estimator}, "
+                              f"{args.dynamics} aircraft")
     return 0
 
 

@@ -56,7 +56,14 @@ DATA_STREAM_GROUPS: dict[int, tuple[int, ...]] = {
     MSG.MAV_DATA_STREAM_EXTRA2: (MSG.MAVLINK_MSG_ID_VFR_HUD,),
     MSG.MAV_DATA_STREAM_EXTRA3: (MSG.MAVLINK_MSG_ID_SYSTEM_TIME,
                                  MSG.MAVLINK_MSG_ID_EXTENDED_SYS_STATE),
+    # Only the 6-DOF aircraft has servos to report (no stream of it otherwise).
+    MSG.MAV_DATA_STREAM_RC_CHANNELS: (MSG.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,),
 }
+# SERVO_OUTPUT_RAW with the 6-DOF aircraft: its rate, and the PWM of each output
+# (ArduPlane's default SERVO1-4 functions: aileron, elevator, throttle, rudder;
+# SERVOn_MIN/TRIM/MAX 1100/1500/1900 us, the throttle from 1100 us at idle).
+SERVO_OUTPUT_RATE_HZ = 2.0
+PWM_TRIM_US, PWM_HALF_TRAVEL_US, PWM_MIN_US = 1500, 400, 1100
 DATA_STREAM_GROUPS[MSG.MAV_DATA_STREAM_ALL] = tuple(
     sorted({m for ms in DATA_STREAM_GROUPS.values() for m in ms}))
 
@@ -143,8 +150,15 @@ class TelemetryBuilder:
     """Builds one vehicle's outgoing messages from its truth state and autopilot."""
 
     def __init__(self, sysid: int, autopilot: Autopilot, origin: GeoOrigin,
-                 epoch_s: float = DEFAULT_EPOCH_S) -> None:
+                 epoch_s: float = DEFAULT_EPOCH_S,
+                 surfaces: Callable[[], Any] | None = None,
+                 surface_travel_rad: float = math.radians(25.0)) -> None:
+        """``surfaces``: the 6-DOF aircraft's actual deflections (aileron_rad,
+        elevator_rad, rudder_rad, throttle) for SERVO_OUTPUT_RAW, each surface's full
+        travel ``surface_travel_rad``; None: no servos (SERVO_OUTPUT_RAW not built)."""
         self.sysid = sysid
+        self._surfaces = surfaces
+        self._travel_rad = surface_travel_rad
         self.autopilot = autopilot
         self.origin = origin
         self.epoch_s = epoch_s
@@ -166,6 +180,8 @@ class TelemetryBuilder:
             MSG.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
             PROTOCOL_VERSION_MSG_ID: lambda s, t: ProtocolVersionMessage(),
         }
+        if surfaces is not None:
+            self._builders[MSG.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW] = self.servo_output_raw
 
     def can_build(self, msg_id: int) -> bool:
         return msg_id in self._builders
@@ -193,8 +209,17 @@ class TelemetryBuilder:
 
     @staticmethod
     def pitch_rad(state: AircraftState) -> float:
-        """Pitch ~ flight-path angle (the kinematic model has no angle of attack)."""
+        """The body pitch where the dynamics have it (6-DOF), else ~ the flight-path
+        angle (the kinematic model has no angle of attack)."""
+        if math.isfinite(state.pitch_rad):
+            return state.pitch_rad
         return math.asin(min(max(state.climb_rate_m_s / max(state.airspeed_m_s, 1.0), -1.0), 1.0))
+
+    @staticmethod
+    def yaw_rad(state: AircraftState) -> float:
+        """The body yaw where the dynamics have it (6-DOF: the heading a compass shows,
+        off the air-relative track by the sideslip), else the air-relative heading."""
+        return state.yaw_rad if math.isfinite(state.yaw_rad) else state.heading_rad
 
     # --- builders -----------------------------------------------------------------------------
 
@@ -227,7 +252,7 @@ class TelemetryBuilder:
 
     def global_position_int(self, state: AircraftState, t_s: float) -> Any:
         lat, lon, alt = self.geodetic(state)
-        hdg = round(math.degrees(state.heading_rad) % 360.0 * 100.0) % 36000
+        hdg = round(math.degrees(self.yaw_rad(state)) % 360.0 * 100.0) % 36000
         return self._enc.global_position_int_encode(
             self.boot_ms(t_s), round(lat * 1e7), round(lon * 1e7), round(alt * 1000.0),
             round(state.alt_m * 1000.0), round(state.vel_north_m_s * 100.0),
@@ -239,16 +264,35 @@ class TelemetryBuilder:
             state.vel_east_m_s, -state.climb_rate_m_s)
 
     def attitude(self, state: AircraftState, t_s: float) -> Any:
+        if math.isfinite(state.pitch_rate_rad_s):  # 6-DOF: the body rates
+            rates = (state.roll_rate_rad_s, state.pitch_rate_rad_s, state.yaw_rate_rad_s)
+        else:
+            rates = (state.roll_rate_rad_s, 0.0, state.heading_rate_rad_s)
         return self._enc.attitude_encode(
-            self.boot_ms(t_s), state.bank_rad, self.pitch_rad(state), state.heading_rad,
-            state.roll_rate_rad_s, 0.0, state.heading_rate_rad_s)
+            self.boot_ms(t_s), state.bank_rad, self.pitch_rad(state), self.yaw_rad(state),
+            *rates)
 
     def vfr_hud(self, state: AircraftState, t_s: float) -> Any:
         _, _, alt = self.geodetic(state)
-        heading = round(math.degrees(state.heading_rad)) % 360
+        heading = round(math.degrees(self.yaw_rad(state))) % 360
         throttle = 45 if self.autopilot.armed else 0
         return self._enc.vfr_hud_encode(state.airspeed_m_s, state.groundspeed_m_s, heading,
                                         throttle, alt, state.climb_rate_m_s)
+
+    def servo_output_raw(self, state: AircraftState, t_s: float) -> Any:
+        """The outputs as PWM: each surface's deflection over its travel about the trim."""
+        sf = self._surfaces() if self._surfaces is not None else None
+        if sf is None:
+            raise ValueError("no servos: SERVO_OUTPUT_RAW needs the 6-DOF aircraft")
+
+        def surface_us(deflection_rad: float) -> int:
+            share = min(max(deflection_rad / self._travel_rad, -1.0), 1.0)
+            return round(PWM_TRIM_US + PWM_HALF_TRAVEL_US * share)
+
+        throttle_us = round(PWM_MIN_US + 2 * PWM_HALF_TRAVEL_US * min(max(sf.throttle, 0.0), 1.0))
+        return self._enc.servo_output_raw_encode(
+            int(t_s * 1e6) & 0xFFFFFFFF, 0, surface_us(sf.aileron_rad),
+            surface_us(sf.elevator_rad), throttle_us, surface_us(sf.rudder_rad), 0, 0, 0, 0)
 
     def nav_controller_output(self, state: AircraftState, t_s: float) -> Any:
         nav = self.autopilot.nav

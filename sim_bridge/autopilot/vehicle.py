@@ -52,12 +52,15 @@ from sim_bridge.autopilot.personality import Personality, personality_policy
 from sim_bridge.autopilot.telemetry import (
     DATA_STREAM_GROUPS,
     DEFAULT_EPOCH_S,
+    DEFAULT_RATES_HZ,
     PROTOCOL_VERSION_MSG_ID,
+    SERVO_OUTPUT_RATE_HZ,
     ProtocolVersionMessage,
     StreamTable,
     TelemetryBuilder,
 )
-from sim_bridge.dynamics.fixed_wing import AircraftState, AirframeParams, step
+from sim_bridge.dynamics.backend import Dynamics, DynamicsName, make_dynamics
+from sim_bridge.dynamics.fixed_wing import AircraftState, AirframeParams
 from sim_bridge.world.sensor import SensorDetection
 from tracking_dialect import mavlink
 
@@ -104,6 +107,7 @@ class SimVehicle:
         sensor_rate_hz: float = 10.0,
         stream_rates_hz: dict[int, float] | None = None,
         legacy_params: bool = False,
+        dynamics: DynamicsName = "kinematic",
     ) -> None:
         if not 1 <= sysid <= 250:
             raise ValueError(f"sysid {sysid} outside 1..250")
@@ -117,11 +121,21 @@ class SimVehicle:
             sensor_rate_hz)
         self.params = ParamTable(defs, param_overrides)
         self.state = state
+        self.dynamics: Dynamics = make_dynamics(dynamics, state, self.airframe,
+                                                self.origin.lat_deg, self.origin.lon_deg,
+                                                self.origin.alt_m)
         self.autopilot = Autopilot(personality, sysid, self.params, state, mode=mode,
                                    initial_loiter=initial_loiter,
                                    altitude_time_constant_s=self.airframe.altitude_time_constant_s)
+        has_servos = self.dynamics.surfaces is not None
+        if has_servos and stream_rates_hz is None:
+            stream_rates_hz = {**DEFAULT_RATES_HZ,
+                               mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: SERVO_OUTPUT_RATE_HZ}
         self.streams = StreamTable(stream_rates_hz)
-        self.telemetry = TelemetryBuilder(sysid, self.autopilot, self.origin, epoch_s)
+        self.telemetry = TelemetryBuilder(
+            sysid, self.autopilot, self.origin, epoch_s,
+            surfaces=(lambda: self.dynamics.surfaces) if has_servos else None,
+            surface_travel_rad=self.dynamics.surface_travel_rad)
         self._cam = mavlink.MAVLink(None, sysid, SENSOR_COMPID)
         self._cam_next_hb_s = 0.0
         self.stats = VehicleStats()
@@ -148,7 +162,11 @@ class SimVehicle:
     def step(self, t_s: float, dt_s: float, wind_ne_m_s: tuple[float, float]) -> None:
         """Advance from ``t_s`` to ``t_s + dt_s`` under the autopilot's set-points."""
         controls = self.autopilot.update(self.state, t_s, dt_s)
-        self.state = step(self.state, controls, wind_ne_m_s, dt_s, self.airframe)
+        if self.dynamics.name != "kinematic" and self.state.alt_m <= 0.0:
+            # Down: the 6-DOF model has no ground handling either; it stays where it hit.
+            self.state = replace(self.state, t_s=self.state.t_s + dt_s)
+            return
+        self.state = self.dynamics.step(self.state, controls, wind_ne_m_s, dt_s)
         if self.state.alt_m < 0.0:
             # On the ground: the kinematic model stops there (no ground handling).
             self.state = replace(self.state, alt_m=0.0, climb_rate_m_s=0.0, airspeed_m_s=0.0)

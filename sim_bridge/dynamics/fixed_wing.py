@@ -63,6 +63,13 @@ class AircraftState:
     roll_rate_rad_s: float = 0.0
     wind_north_m_s: float = 0.0
     wind_east_m_s: float = 0.0
+    # Body attitude and rates where the dynamics have them (the 6-DOF model); NaN in
+    # the kinematic model, whose telemetry derives pitch from the climb and the yaw
+    # from the air-relative heading and the coordinated turn.
+    pitch_rad: float = math.nan
+    yaw_rad: float = math.nan
+    pitch_rate_rad_s: float = math.nan
+    yaw_rate_rad_s: float = math.nan
 
     @property
     def vel_north_m_s(self) -> float:

@@ -177,3 +177,26 @@ def test_weaving_target_in_gusts_1_5_m_s() -> None:
     m = metrics(res)
     assert m["capture_time_s"] is not None
     assert m["radial_error_rms_after_capture_m"] < 5.0  # type: ignore[operator]
+
+
+def test_weaving_target_on_the_six_dof_aircraft_holds_the_circle_and_reports_its_aileron(
+) -> None:
+    """Paper 5.3 as flown there: the 6-DOF UAV (JSBSim) under its own inner loops."""
+    cfg = ClosedLoopConfig(law="iclgl_sym", target=WeavingTarget(), duration_s=250.0,
+                           dynamics="jsbsim")
+    res = run(cfg)
+    m = metrics(res)
+    assert m["radial_error_max_after_capture_m"] < 30.0  # type: ignore[operator]  # paper
+    assert m["radial_error_rms_after_capture_m"] <= 10.0  # type: ignore[operator]
+    assert np.all(np.isfinite(res.aileron_rad))
+    assert 0.0 < m["aileron_rms_deg"] <= m["aileron_max_deg"] <= 25.0  # type: ignore[operator]
+    # The bank flown lags the command (roll dynamics), but follows it.
+    lag_err = np.degrees(res.bank_cmd_rad - res.bank_rad)[len(res.t_s) // 4:]
+    assert np.sqrt(np.mean(lag_err**2)) < 5.0
+    kin = metrics(run(replace(cfg, dynamics="kinematic")))
+    assert kin["aileron_rms_deg"] is None and kin["aileron_max_deg"] is None
+
+
+def test_unknown_dynamics_is_refused() -> None:
+    with pytest.raises(ValueError, match="dynamics"):
+        _static("iclgl", dynamics="rigid")
