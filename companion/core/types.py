@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TypeAlias
 
 import numpy as np
 
@@ -65,6 +66,66 @@ class Detection:
     observer_north_m: float
     observer_east_m: float
     sensor_id: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class LineOfSight:
+    """A gimbal camera's line of sight to the target: two angles, no range.
+
+    ``azimuth_rad`` is the NED azimuth of the ray (from north, clockwise),
+    ``depression_rad`` its angle below the horizontal (> 0 looking down). The
+    camera is at ``(camera_north_m, camera_east_m)``, ``camera_height_m`` (> 0)
+    above the terrain plane the target moves on, at the image time ``t_s``.
+    """
+
+    t_s: float
+    azimuth_rad: float
+    depression_rad: float
+    sigma_azimuth_rad: float
+    sigma_depression_rad: float
+    camera_north_m: float
+    camera_east_m: float
+    camera_height_m: float
+    sensor_id: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class PositionFix:
+    """A target position from a geolocating camera, with its stated covariance.
+
+    ``correlation`` in (-1, 1) is that of the north and east errors.
+    """
+
+    t_s: float
+    north_m: float
+    east_m: float
+    sigma_north_m: float
+    sigma_east_m: float
+    correlation: float = 0.0
+    sensor_id: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class GnssFix:
+    """A cooperative target's own GNSS position and ground velocity (NED).
+
+    ``sigma_position_m`` per horizontal axis, ``sigma_velocity_m_s`` per velocity
+    component. The velocity may be unknown: NaN velocity fields (or a NaN
+    ``sigma_velocity_m_s``) make it a position-only fix.
+    """
+
+    t_s: float
+    north_m: float
+    east_m: float
+    vel_north_m_s: float
+    vel_east_m_s: float
+    sigma_position_m: float
+    sigma_velocity_m_s: float
+    sensor_id: int = 0
+
+
+Measurement: TypeAlias = Detection | LineOfSight | PositionFix | GnssFix
+"""Every measurement kind an estimator takes (``Detection`` is the range-bearing kind)."""
 
 
 @dataclass(frozen=True, slots=True)

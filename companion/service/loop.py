@@ -44,10 +44,17 @@ from companion.adapters.mavlink.connection import (
 )
 from companion.adapters.mavlink.detections import DetectionDecoder, Rejected
 from companion.adapters.mavlink.modes import Personality, external_control_mode_name
+from companion.adapters.mavlink.sensors import CameraDecoder, CooperativeDecoder, GeoDecoder
 from companion.adapters.mavlink.tracker import Plausibility, VehicleTracker
 from companion.core.geometry import GeodeticOrigin
 from companion.core.step import GuidanceLaw
-from companion.core.types import Detection, GuidanceCommand, TargetEstimate, VehicleState
+from companion.core.types import (
+    Detection,
+    GuidanceCommand,
+    Measurement,
+    TargetEstimate,
+    VehicleState,
+)
 from companion.service.clock import Clock
 from companion.service.engage_state import OverrideStore
 from companion.service.health import HealthCounters, HealthLimits, HealthWarning, InputHealth
@@ -84,6 +91,7 @@ class ServiceStats:
     non_finite: int = 0
     mode_requests: int = 0
     repositions: int = 0
+    roi_commands: int = 0  # DO_SET_ROI_LOCATION sent (the camera pointed at the estimate)
     last_command_t_s: float = -math.inf
     health: HealthCounters = field(default_factory=HealthCounters)
 
@@ -122,6 +130,7 @@ class TrackingService:
         self.decoder = DetectionDecoder(v.sysid, self.tracker.position_at, v.sensor_compid,
                                         t.detection_max_age_s)
         self.sender = CommandSender(self.personality, v.sysid, 1, settings.command.mode)
+        self.sensor_decoder = sensor_decoder(settings, self.tracker)
         e = settings.engage
         self.override_store = override_store or OverrideStore(None)
         restored = self.override_store.load()
@@ -133,6 +142,8 @@ class TrackingService:
             max_attempts=e.max_attempts, handback_s=e.handback_s),
             pilot_left=restored.override)
         self._override_kept = restored.override
+        self._roi_next_t_s = -math.inf
+        self._roi_set = False
         if restored.override:
             log_event(LOG, "override_restored", logging.WARNING,
                       path=str(self.override_store.path), mode=restored.mode,
@@ -190,15 +201,10 @@ class TrackingService:
     # -- input -----------------------------------------------------------
     def handle_message(self, msg: Any, t_s: float) -> None:
         if self.decoder.is_detection(msg):
-            result = self.decoder.decode(msg, t_s)
-            if isinstance(result, Rejected):
-                if result.reason != "no_own_position" or self.tracker.fixes:
-                    self.health.refused(result.reason)  # not before the first own fix
-                self.track.reject(result.reason, t_s)
-                return
-            self.health.arrived(t_s - result.t_s)
-            if self.track.use(result) and self.settings.tracking.tick_on_events:
-                self._event(t_s)
+            if self.settings.sensor.kind == "range_bearing":
+                self._take(self.decoder.decode(msg, t_s), t_s)
+            return
+        if self.sensor_decoder is not None and self._sensor_message(msg, t_s):
             return
         before = len(self.tracker.fixes)
         was_fix_t = self.tracker.fixes[-1].t_s if before else None
@@ -211,6 +217,31 @@ class TrackingService:
                 return
         new_fix = bool(self.tracker.fixes) and self.tracker.fixes[-1].t_s != was_fix_t
         if new_fix and self.settings.tracking.tick_on_events:
+            self._event(t_s)
+
+    def _sensor_message(self, msg: Any, t_s: float) -> bool:
+        """A camera's, a geolocating camera's or a cooperative target's message: True if
+        it was one (taken, or refused with its reason)."""
+        dec = self.sensor_decoder
+        if isinstance(dec, CameraDecoder):
+            if dec.observe(msg, t_s):
+                return True
+            if not dec.is_image_point(msg):
+                return False
+        elif dec is None or not dec.is_fix(msg):
+            return False
+        self._take(dec.decode(msg, t_s), t_s)
+        return True
+
+    def _take(self, result: Measurement | Rejected, t_s: float) -> None:
+        """A decoded measurement into the track, or its refusal counted."""
+        if isinstance(result, Rejected):
+            if result.reason != "no_own_position" or self.tracker.fixes:
+                self.health.refused(result.reason)  # not before the first own fix
+            self.track.reject(result.reason, t_s)
+            return
+        self.health.arrived(t_s - result.t_s)
+        if self.track.use(result) and self.settings.tracking.tick_on_events:
             self._event(t_s)
 
     def _mode_changed(self, t_s: float) -> None:
@@ -267,7 +298,7 @@ class TrackingService:
         if self.track.use(det) and self.settings.tracking.tick_on_events:
             self._event(t_s)
 
-    def _record_detection(self, t_s: float, det: Detection | None, outcome: str,
+    def _record_detection(self, t_s: float, det: Measurement | None, outcome: str,
                           nis: float) -> None:
         if self.recorder is not None:
             self.recorder.record(detection_record(t_s, det, outcome, nis))
@@ -310,6 +341,7 @@ class TrackingService:
                       reason=decision.reason, mode=self.tracker.mode)
             self.operator.transition(t_s, decision.state, self.tracker.mode)
         self._actions(t_s, decision, vs, est)
+        self._point_camera(t_s, decision.send, guide)
         sent = decision.send and cmd is not None and vs is not None and self._send_command(
             t_s, vs, cmd)
         self.shaper.sent(t_s, cmd if sent else None)
@@ -401,6 +433,27 @@ class TrackingService:
                 log_event(LOG, "track_lost", logging.WARNING, t_s=round(t_s, 3),
                           age_s=round(t_s - self.track.last_detection_t_s, 2))
 
+    def _point_camera(self, t_s: float, tracking: bool, est: TargetEstimate | None) -> None:
+        """Keep a camera's region of interest on the estimate while tracking (at
+        ``sensor.roi_rate_hz``); hand the mount back once, when tracking ends."""
+        sensor = self.settings.sensor
+        if not sensor.point_camera or sensor.kind not in ("camera", "geo"):
+            return
+        origin = self.tracker.origin
+        if tracking and est is not None and est.is_finite() and origin is not None:
+            if t_s < self._roi_next_t_s:
+                return
+            lat, lon, alt = origin.to_geodetic(est.north_m, est.east_m, -sensor.terrain_alt_m)
+            if self.send(self.sender.roi_location(lat, lon, alt)):
+                self.stats.roi_commands += 1
+                self._roi_set = True
+            self._roi_next_t_s = t_s + 1.0 / sensor.roi_rate_hz
+        elif self._roi_set and not tracking:
+            self.send(self.sender.roi_none())
+            self._roi_set = False
+            self._roi_next_t_s = -math.inf
+            log_event(LOG, "roi_none", t_s=round(t_s, 3))
+
     def _reposition(self, t_s: float, where: TargetEstimate | None, vs: VehicleState | None,
                     why: str) -> None:
         origin = self.tracker.origin
@@ -450,6 +503,10 @@ class TrackingService:
                 self.send(self.sender.set_message_interval(msg_id, rate))
         if self.tracker.origin is None:
             self.send(self.sender.request_message(mavlink.MAVLINK_MSG_ID_HOME_POSITION))
+        cam = self.sensor_decoder
+        if isinstance(cam, CameraDecoder) and not cam.has_fov:
+            self.send(self.sender.request_message(mavlink.MAVLINK_MSG_ID_CAMERA_INFORMATION,
+                                                  cam.camera_compid))
         if self.tracker.roll_limit_rad() is None:
             for m in self.sender.request_roll_limit():
                 self.send(m)
@@ -552,4 +609,27 @@ class TrackingService:
                   refused=",".join(f"{r}:{n}" for r, n in h.refused.items()) or "none")
 
 
-__all__ = ["ServiceStats", "State", "TrackingService"]
+def sensor_decoder(settings: Settings, tracker: VehicleTracker
+                   ) -> CameraDecoder | GeoDecoder | CooperativeDecoder | None:
+    """The decoder of ``sensor.kind`` (None: range-bearing, TARGET_RELATIVE's own decoder)."""
+    s, v = settings.sensor, settings.vehicle
+    if s.kind == "camera":
+        return CameraDecoder(
+            v.sysid, v.sensor_compid, s.gimbal_compid, tracker.ned_at, tracker.yaw_at,
+            hfov_rad=math.radians(s.hfov_deg), vfov_rad=math.radians(s.vfov_deg),
+            latency_s=s.image_latency_s, sigma_pixel=s.sigma_pixel,
+            image_width_px=s.image_width_px, sigma_gimbal_rad=math.radians(s.sigma_gimbal_deg),
+            gimbal_max_age_s=s.gimbal_max_age_s, terrain_down_m=-s.terrain_alt_m)
+    if s.kind == "geo":
+        return GeoDecoder(v.sysid, v.sensor_compid, lambda: tracker.origin,
+                          latency_s=s.image_latency_s, accuracy_scale=s.geo_accuracy_scale,
+                          default_sigma_m=s.geo_sigma_m)
+    if s.kind == "cooperative":
+        return CooperativeDecoder(s.target_sysid, lambda: tracker.origin, sigma_m=s.gnss_sigma_m,
+                                  sigma_velocity_m_s=s.gnss_sigma_velocity_m_s,
+                                  max_age_s=settings.tracking.detection_max_age_s)
+    return None
+
+
+
+__all__ = ["ServiceStats", "State", "TrackingService", "sensor_decoder"]

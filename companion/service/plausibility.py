@@ -4,7 +4,8 @@ MAVLink without signing lets anyone on the link claim to be the sensor or the
 autopilot, so what would move the aircraft is held against what physics and a
 pilot can do (docs/mavlink.md, "The safety supervisor"):
 
-- A detection puts the target at ``z`` (observer + range along the bearing) at
+- A detection puts the target at ``z`` (observer + range along the bearing; a
+  camera's ray where it meets the ground; a geolocation or GNSS fix itself) at
   ``t``; the last detection the filter took put it at ``z0`` at ``t0``. To be
   at both it moved at least ``(|z - z0| - n * sigma) / |t - t0|`` on average,
   ``sigma`` the two detections' position sigmas combined (``n`` =
@@ -28,36 +29,42 @@ from __future__ import annotations
 
 import math
 from collections import Counter, deque
+from dataclasses import astuple
 
-from companion.core.types import Detection
+from companion.core.estimation.measurements import ground_position
+from companion.core.types import Measurement
 
 PLAUSIBLE_SIGMAS = 5.0  # measurement and estimate errors allowed before speed counts
 MIN_DT_S = 0.05  # below this the distance bound alone (the sigmas) decides
 
 
-def detection_position_ne_m(det: Detection) -> tuple[float, float]:
-    """Where a detection puts the target in the local NED frame (north, east), m."""
-    return (det.observer_north_m + det.range_m * math.cos(det.bearing_rad),
-            det.observer_east_m + det.range_m * math.sin(det.bearing_rad))
+def detection_position_ne_m(det: Measurement) -> tuple[float, float, float] | None:
+    """Where a measurement alone puts the target in the local NED frame (north, east,
+    and the root of the position covariance's trace, m); None if it cannot say."""
+    where = ground_position(det)
+    if where is None:
+        return None
+    n, e, cov = where
+    return n, e, math.sqrt(max(float(cov[0, 0] + cov[1, 1]), 0.0))
 
 
-def detection_sigma_m(det: Detection) -> float:
-    """The larger axis of a detection's position error, m (range and cross-range)."""
-    return math.hypot(det.sigma_range_m, det.range_m * det.sigma_bearing_rad)
-
-
-def implied_speed_m_s(det: Detection, reference: Detection,
+def implied_speed_m_s(det: Measurement, reference: Measurement,
                       n_sigma: float = PLAUSIBLE_SIGMAS) -> float:
-    """Least average target speed that puts it where both detections say.
+    """Least average target speed that puts it where both measurements say.
 
     The distance between the two positions, less ``n_sigma`` of their combined
     position sigma (never below zero), over the time between them (at least
-    ``MIN_DT_S``). Non-finite inputs give infinity: refused.
+    ``MIN_DT_S``). Non-finite inputs give infinity: refused. A finite measurement
+    that implies no position by itself (a camera ray at the horizon, which the
+    estimator refuses as singular) gives 0: not this check's to refuse.
     """
-    z_n, z_e = detection_position_ne_m(det)
-    r_n, r_e = detection_position_ne_m(reference)
-    dist_m = math.hypot(z_n - r_n, z_e - r_e)
-    sigma_m = math.hypot(detection_sigma_m(det), detection_sigma_m(reference))
+    z = detection_position_ne_m(det)
+    r = detection_position_ne_m(reference)
+    if z is None or r is None:
+        finite = all(math.isfinite(v) for m in (det, reference) for v in astuple(m))
+        return 0.0 if finite else math.inf
+    dist_m = math.hypot(z[0] - r[0], z[1] - r[1])
+    sigma_m = math.hypot(z[2], r[2])
     dt_s = max(abs(det.t_s - reference.t_s), MIN_DT_S)
     v = max(dist_m - n_sigma * sigma_m, 0.0) / dt_s
     return v if math.isfinite(v) else math.inf

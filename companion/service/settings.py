@@ -356,6 +356,70 @@ class LiveSettings:
                          "TCP port of the live view (0: any free one, logged)")
 
 
+SensorKind = Literal["range_bearing", "camera", "geo", "cooperative"]
+
+
+def _angle_or_nan(lo: float, hi: float) -> Any:
+    return lambda v: math.isnan(v) or lo < v <= hi
+
+
+@dataclass(frozen=True, slots=True)
+class SensorSettings:
+    """What detects the target, and how its messages become measurements."""
+
+    kind: SensorKind = _setting(
+        "range_bearing", "", None, "",
+        "range_bearing: TARGET_RELATIVE from vehicle.sensor_compid; camera: a tracking "
+        "gimbal camera's image point (CAMERA_TRACKING_IMAGE_STATUS) and the gimbal's "
+        "attitude (GIMBAL_DEVICE_ATTITUDE_STATUS) as a line of sight; geo: the camera's "
+        "geolocated target (CAMERA_TRACKING_GEO_STATUS); cooperative: the target's own "
+        "GLOBAL_POSITION_INT (or FOLLOW_TARGET) under sensor.target_sysid")
+    gimbal_compid: int = _setting(154, "", _in(1, 255, lo_open=False), "must be in 1..255",
+                                  "component id of the gimbal device (154 = MAV_COMP_ID_GIMBAL)")
+    hfov_deg: float = _setting(math.nan, "deg", _angle_or_nan(0.0, 179.0),
+                               "must be in (0, 179] deg or nan",
+                               "horizontal field of view (nan: from CAMERA_INFORMATION)")
+    vfov_deg: float = _setting(math.nan, "deg", _angle_or_nan(0.0, 179.0),
+                               "must be in (0, 179] deg or nan",
+                               "vertical field of view (nan: from CAMERA_INFORMATION)")
+    image_latency_s: float = _setting(0.05, "s", _in(0.0, 1.0, lo_open=False),
+                                      "must be in [0, 1] s",
+                                      "age of an image point when it arrives (the tracking "
+                                      "message carries no time stamp)")
+    sigma_pixel: float = _setting(2.0, "px", _in(0.0, 100.0), "must be in (0, 100] px",
+                                  "image point noise, in pixels of the image width")
+    image_width_px: int = _setting(1280, "px", _in(1, 100_000, lo_open=False),
+                                   "must be in 1..100000 px",
+                                   "image width the pixel noise refers to")
+    sigma_gimbal_deg: float = _setting(1.0, "deg", _in(0.0, 30.0), "must be in (0, 30] deg",
+                                       "gimbal attitude error (bias and noise), per axis")
+    gimbal_max_age_s: float = _setting(0.3, "s", _in(0.0, 5.0), "must be in (0, 5] s",
+                                       "a gimbal attitude older than this at the image time "
+                                       "refuses the image point (stale_gimbal)")
+    terrain_alt_m: float = _setting(0.0, "m", lambda v: math.isfinite(v) and abs(v) <= 10_000,
+                                    "must be finite, within +-10 km",
+                                    "height of the ground the target is on, above home")
+    geo_accuracy_scale: float = _setting(2.0, "", _in(0.0, 100.0), "must be in (0, 100]",
+                                         "factor on a geolocating camera's stated h_acc "
+                                         "(vendors are optimistic)")
+    geo_sigma_m: float = _setting(15.0, "m", _in(0.0, 10_000.0), "must be in (0, 10000] m",
+                                  "geolocation accuracy when the camera states none")
+    target_sysid: int = _setting(200, "", _in(1, 255, lo_open=False), "must be in 1..255",
+                                 "system id of a cooperative target")
+    gnss_sigma_m: float = _setting(3.0, "m", _in(0.0, 1000.0), "must be in (0, 1000] m",
+                                   "a cooperative target's GNSS position accuracy "
+                                   "(GLOBAL_POSITION_INT states none)")
+    gnss_sigma_velocity_m_s: float = _setting(0.3, "m/s", _in(0.0, 100.0),
+                                              "must be in (0, 100] m/s",
+                                              "its GNSS velocity accuracy")
+    point_camera: bool = _setting(True, "", None, "",
+                                  "while tracking, point the camera at the estimate "
+                                  "(DO_SET_ROI_LOCATION to the autopilot; DO_SET_ROI_NONE "
+                                  "when tracking ends)")
+    roi_rate_hz: float = _setting(1.0, "Hz", _in(0.0, 20.0), "must be in (0, 20] Hz",
+                                  "how often the region of interest is re-sent")
+
+
 @dataclass(frozen=True, slots=True)
 class Settings:
     vehicle: VehicleSettings = field(default_factory=VehicleSettings)
@@ -370,6 +434,7 @@ class Settings:
     swarm: SwarmSettings = field(default_factory=SwarmSettings)
     realtime: RealtimeSettings = field(default_factory=RealtimeSettings)
     live: LiveSettings = field(default_factory=LiveSettings)
+    sensor: SensorSettings = field(default_factory=SensorSettings)
 
     def __post_init__(self) -> None:
         if self.tracking.lost_time_s <= self.tracking.coast_time_s:
@@ -420,6 +485,7 @@ SECTIONS: dict[str, type] = {
     "limits": LimitSettings, "command": CommandSettings, "engage": EngageSettings,
     "record": RecordSettings, "status": StatusSettings, "log": LogSettings,
     "swarm": SwarmSettings, "realtime": RealtimeSettings, "live": LiveSettings,
+    "sensor": SensorSettings,
 }
 
 

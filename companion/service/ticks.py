@@ -13,7 +13,16 @@ from typing import Any
 import numpy as np
 
 from companion.adapters.mavlink.tracker import WindEstimate
-from companion.core.types import Detection, GuidanceCommand, TargetEstimate, VehicleState
+from companion.core.types import (
+    Detection,
+    GnssFix,
+    GuidanceCommand,
+    LineOfSight,
+    Measurement,
+    PositionFix,
+    TargetEstimate,
+    VehicleState,
+)
 from companion.service.supervisor import Decision
 
 
@@ -57,11 +66,27 @@ def tick_record(t_s: float, decision: Decision, mode: str, det_age_s: float,
     return rec
 
 
-def detection_record(t_s: float, det: Detection | None, outcome: str,
+def detection_record(t_s: float, det: Measurement | None, outcome: str,
                      nis: float = math.nan) -> dict[str, Any]:
-    """What became of one detection: accepted, initiating, or the reason it was refused."""
+    """What became of one detection: accepted, initiating, or the reason it was refused.
+
+    Its fields by kind: range_m, bearing_rad, observer_ne_m (range-bearing);
+    azimuth_rad, depression_rad, camera_ne_m, camera_height_m (a camera's line of
+    sight, ``measurement: "line_of_sight"``); north_m, east_m (a geolocation,
+    ``"position"``) and vel_ne_m_s (a cooperative target's GNSS, ``"gnss"``).
+    """
     rec: dict[str, Any] = {"kind": "detection", "t_s": t_s, "outcome": outcome, "nis": nis}
-    if det is not None:
+    if isinstance(det, Detection):
         rec.update(range_m=det.range_m, bearing_rad=det.bearing_rad,
                    observer_ne_m=[det.observer_north_m, det.observer_east_m])
+    elif isinstance(det, LineOfSight):
+        rec.update(measurement="line_of_sight", azimuth_rad=det.azimuth_rad,
+                   depression_rad=det.depression_rad,
+                   camera_ne_m=[det.camera_north_m, det.camera_east_m],
+                   camera_height_m=det.camera_height_m)
+    elif isinstance(det, PositionFix):
+        rec.update(measurement="position", north_m=det.north_m, east_m=det.east_m)
+    elif isinstance(det, GnssFix):
+        rec.update(measurement="gnss", north_m=det.north_m, east_m=det.east_m,
+                   vel_ne_m_s=[det.vel_north_m_s, det.vel_east_m_s])
     return rec

@@ -34,7 +34,7 @@ from companion.core import guidance as gd
 from companion.core.estimation import make_estimator
 from companion.core.estimation.base import Estimator, FilterState
 from companion.core.estimation.track_init import velocity_prior
-from companion.core.types import Detection, TargetEstimate
+from companion.core.types import Detection, Measurement, TargetEstimate
 from companion.service.logs import log_event
 from companion.service.plausibility import implied_speed_m_s
 from companion.service.settings import TrackingSettings
@@ -43,7 +43,7 @@ LOG = logging.getLogger("companion.service")
 
 REPLAY_MAX = 64  # updates kept for a late detection to be slotted in (6 s at 10 Hz)
 
-Outcome = Callable[[float, Detection | None, str, float], None]
+Outcome = Callable[[float, Measurement | None, str, float], None]
 """(t_s, detection or None, outcome, NIS) for the flight record."""
 
 
@@ -70,11 +70,11 @@ class Track:
         self.last_detection_t_s = -math.inf
         self.stats = TrackStats()
         self.refused: Counter[str] = Counter()  # implausible detections, by reason
-        self.reference: Detection | None = None  # the newest detection the filter took
-        self._init_buffer: list[Detection] = []
+        self.reference: Measurement | None = None  # the newest detection the filter took
+        self._init_buffer: list[Measurement] = []
         self._on_outcome = on_outcome
         # (detection, filter state before it) of the updates kept, oldest first
-        self._history: deque[tuple[Detection, FilterState]] = deque(maxlen=REPLAY_MAX)
+        self._history: deque[tuple[Measurement, FilterState]] = deque(maxlen=REPLAY_MAX)
 
     def estimate_at(self, t_s: float) -> TargetEstimate | None:
         """The last posterior moved to ``t_s`` along the filter's own constant-turn model.
@@ -86,7 +86,7 @@ class Track:
         post = self.posterior
         return None if post is None else gd.extrapolate_estimate(post, t_s)
 
-    def use(self, det: Detection) -> bool:
+    def use(self, det: Measurement) -> bool:
         """Feed one detection; True when it changed the estimate."""
         fs = self.filter_state
         if fs is None or det.t_s - self.last_detection_t_s > self.settings.lost_time_s:
@@ -97,7 +97,7 @@ class Track:
             return self._plausible(det, ref) and self._initiate(det)
         return self._plausible(det, self.reference) and self._update(fs, det)
 
-    def _plausible(self, det: Detection, ref: Detection | None) -> bool:
+    def _plausible(self, det: Measurement, ref: Measurement | None) -> bool:
         """False (counted, recorded) when the detection implies too fast a target."""
         limit_m_s = self.settings.max_target_speed_m_s
         if limit_m_s <= 0.0 or ref is None:
@@ -127,7 +127,7 @@ class Track:
         self.reference = None
 
     # -- inside ----------------------------------------------------------------------
-    def _initiate(self, det: Detection) -> bool:
+    def _initiate(self, det: Measurement) -> bool:
         """Collect ``init_window_s`` of detections, then start the filter (track_init)."""
         t = self.settings
         buf = self._init_buffer
@@ -157,12 +157,15 @@ class Track:
         for d in window[1:]:
             assert self.filter_state is not None
             self._update(self.filter_state, d)
-        log_event(LOG, "track_started", t_s=round(det.t_s, 3), range_m=round(det.range_m, 1),
-                  window=len(window), speed_prior_m_s=round(kwargs.get("speed_m_s", 0.0), 2),
-                  heading_prior_rad=round(kwargs.get("heading_rad", 0.0), 3))
+        where: dict[str, Any] = {"measurement": type(det).__name__}
+        if isinstance(det, Detection):
+            where["range_m"] = round(det.range_m, 1)
+        log_event(LOG, "track_started", t_s=round(det.t_s, 3), window=len(window),
+                  speed_prior_m_s=round(kwargs.get("speed_m_s", 0.0), 2),
+                  heading_prior_rad=round(kwargs.get("heading_rad", 0.0), 3), **where)
         return True
 
-    def _update(self, fs: FilterState, det: Detection) -> bool:
+    def _update(self, fs: FilterState, det: Measurement) -> bool:
         if det.t_s < fs.t_s:
             return self._slot_in(det)
         state, nis = self._apply(fs, det)
@@ -176,7 +179,7 @@ class Track:
         self._outcome(det.t_s, det, "accepted", nis)
         return True
 
-    def _slot_in(self, det: Detection) -> bool:
+    def _slot_in(self, det: Measurement) -> bool:
         """A detection older than the estimate: back to before the newer ones, then forward."""
         kept = list(self._history)
         i = next((k for k, (d, _) in enumerate(kept) if d.t_s > det.t_s), None)
@@ -202,7 +205,7 @@ class Track:
         self._outcome(det.t_s, det, "slotted_in", nis)
         return True
 
-    def _apply(self, fs: FilterState, det: Detection, quiet: bool = False
+    def _apply(self, fs: FilterState, det: Measurement, quiet: bool = False
                ) -> tuple[FilterState | None, float]:
         """Predict ``fs`` to the detection and update: (new state, NIS); the state is
         None (counted, unless ``quiet``) when refused."""
@@ -222,7 +225,7 @@ class Track:
         state: FilterState = result.state
         return state, result.nis
 
-    def _took(self, det: Detection) -> None:
+    def _took(self, det: Measurement) -> None:
         if self.reference is None or det.t_s >= self.reference.t_s:
             self.reference = det
 
@@ -239,7 +242,7 @@ class Track:
         r = self.stats.rejected
         r[reason] = r.get(reason, 0) + 1
 
-    def _outcome(self, t_s: float, det: Detection | None, outcome: str,
+    def _outcome(self, t_s: float, det: Measurement | None, outcome: str,
                  nis: float = math.nan) -> None:
         if self._on_outcome is not None:
             self._on_outcome(t_s, det, outcome, nis)

@@ -120,7 +120,9 @@ def test_manoeuvring_target_is_never_refused_and_false_detections_are() -> None:
     for d in _u_turn_detections(3, speed_m_s=20.0, radius_m=100.0):
         track.use(d)
         if d.t_s >= 20.0:
-            n, e = detection_position_ne_m(d)
+            where = detection_position_ne_m(d)
+            assert where is not None
+            n, e, _ = where
             track.use(_det(d.t_s + 0.01, n + 600.0, e, (d.observer_north_m,
                                                         d.observer_east_m)))
             fakes += 1

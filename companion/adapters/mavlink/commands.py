@@ -112,6 +112,21 @@ class CommandSender:
             0.0 if clockwise else 1.0, round(math.degrees(lat_rad) * 1e7),
             round(math.degrees(lon_rad) * 1e7), float(alt_m))
 
+    def roi_location(self, lat_rad: float, lon_rad: float, alt_amsl_m: float) -> Any:
+        """DO_SET_ROI_LOCATION (COMMAND_INT, global frame, AMSL): point the mount there.
+
+        Both autopilots honour it (ArduPilot's mount library, PX4's gimbal manager
+        in its legacy ROI mode); param1 0 = every gimbal."""
+        return mavlink.MAVLink_command_int_message(
+            self.target_sysid, self.target_compid, mavlink.MAV_FRAME_GLOBAL,
+            mavlink.MAV_CMD_DO_SET_ROI_LOCATION, 0, 0, 0.0, 0.0, 0.0, 0.0,
+            round(math.degrees(lat_rad) * 1e7), round(math.degrees(lon_rad) * 1e7),
+            float(alt_amsl_m))
+
+    def roi_none(self) -> Any:
+        """DO_SET_ROI_NONE: the mount back to its default (the pilot's or the tracker's)."""
+        return self._long(mavlink.MAV_CMD_DO_SET_ROI_NONE, 0.0)
+
     def change_airspeed(self, airspeed_m_s: float) -> Any:
         """DO_CHANGE_SPEED: param1 0 = airspeed, param3 -1 = throttle unchanged."""
         return self._long(mavlink.MAV_CMD_DO_CHANGE_SPEED, 0.0, float(airspeed_m_s), -1.0)
@@ -121,8 +136,12 @@ class CommandSender:
         interval_us = 1e6 / rate_hz if rate_hz > 0.0 else -1.0
         return self._long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, float(message_id), interval_us)
 
-    def request_message(self, message_id: int) -> Any:
-        return self._long(mavlink.MAV_CMD_REQUEST_MESSAGE, float(message_id))
+    def request_message(self, message_id: int, target_compid: int | None = None) -> Any:
+        """REQUEST_MESSAGE to the autopilot, or to another component of the vehicle."""
+        msg = self._long(mavlink.MAV_CMD_REQUEST_MESSAGE, float(message_id))
+        if target_compid is not None:
+            msg.target_component = target_compid
+        return msg
 
     def request_params(self, names: list[str]) -> list[Any]:
         return [mavlink.MAVLink_param_request_read_message(

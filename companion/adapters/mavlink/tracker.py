@@ -347,6 +347,24 @@ class VehicleTracker:
                         b.east_m + w * (a.east_m - b.east_m))
         return None  # pragma: no cover - the bracketing loop always finds a pair
 
+    def ned_at(self, t_s: float) -> tuple[float, float, float] | None:
+        """Own (north_m, east_m, down_m) at ``t_s``: :meth:`position_at` and the nearest
+        fix's height moved along its climb rate (a camera's position at its image time)."""
+        ne = self.position_at(t_s)
+        if ne is None:
+            return None
+        f = min(self.fixes, key=lambda fix: abs(fix.t_s - t_s))
+        return ne[0], ne[1], f.down_m + f.vel_down_m_s * (t_s - f.t_s)
+
+    def yaw_at(self, t_s: float) -> float | None:
+        """The ATTITUDE yaw moved to ``t_s`` along its yaw rate; None if none within
+        ``MAX_ATTITUDE_AGE_S``."""
+        if not abs(t_s - self.attitude_t_s) <= MAX_ATTITUDE_AGE_S or not math.isfinite(
+                self.yaw_rad):
+            return None
+        rate = self.yaw_rate_rad_s if math.isfinite(self.yaw_rate_rad_s) else 0.0
+        return wrap_angle(self.yaw_rad + rate * (t_s - self.attitude_t_s))
+
     WIND_COV_TIMEOUT_S = 3.0  # the autopilot's own estimate is preferred while this fresh
 
     def wind(self, t_s: float) -> WindEstimate:

@@ -2,7 +2,9 @@
 
 ``make_estimator(name, config)`` with names ``otsckf``, ``ckf_aug``, ``ckf_cv``,
 ``imm``; every estimator has ``initialise``, ``predict``, ``update`` and
-``estimate`` (see :mod:`companion.core.estimation.base`).
+``estimate`` (see :mod:`companion.core.estimation.base`), for every measurement
+kind (:data:`companion.core.types.Measurement`; models, validation and
+``ground_position`` in :mod:`companion.core.estimation.measurements`).
 """
 
 from companion.core.estimation.base import (
@@ -13,6 +15,7 @@ from companion.core.estimation.base import (
     UpdateResult,
 )
 from companion.core.estimation.config import EstimatorConfig
+from companion.core.estimation.measurements import ground_position
 from companion.core.estimation.registry import ESTIMATOR_NAMES, make_estimator
 
 __all__ = [
@@ -23,5 +26,6 @@ __all__ = [
     "Rejection",
     "RejectionReason",
     "UpdateResult",
+    "ground_position",
     "make_estimator",
 ]

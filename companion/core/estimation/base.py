@@ -2,20 +2,28 @@
 
 Frame: local NED; target mean ``[north_m, east_m, heading_rad, speed_m_s]``.
 
-Every estimator has ``initialise(detection, ...)``, ``predict(state, t_s)``
-(to an absolute time), ``update(state, detection) -> UpdateResult`` (which
-predicts to the detection's own time first) and ``estimate(state)``; none
-mutates its inputs. ``update`` validates the detection and, on rejection,
-returns the input state unchanged with a typed :class:`Rejection`:
+Every estimator has ``initialise(measurement, ...)``, ``predict(state, t_s)``
+(to an absolute time), ``update(state, measurement) -> UpdateResult`` (which
+predicts to the measurement's own time first) and ``estimate(state)``; none
+mutates its inputs. A measurement is any :data:`companion.core.types.Measurement`
+(range-bearing ``Detection``, camera ``LineOfSight``, geolocated ``PositionFix``,
+cooperative ``GnssFix``; their models are in
+:mod:`companion.core.estimation.measurements`). ``update`` validates the
+measurement and, on rejection, returns the input state unchanged with a typed
+:class:`Rejection`:
 
-* ``BAD_SIGMA``: a sigma that is zero, negative or not finite;
+* ``BAD_SIGMA``: a sigma that is zero, negative or not finite (or a
+  ``PositionFix`` correlation outside (-1, 1));
 * ``NON_FINITE``: any other field not finite;
 * ``NEGATIVE_RANGE``: ``range_m < 0``;
-* ``OUT_OF_ORDER``: the detection is older than the estimate;
+* ``OUT_OF_ORDER``: the measurement is older than the estimate;
 * ``SINGULAR``: range below ``min_range_m`` (overflight: the bearing is
-  undefined) or a predicted innovation covariance that is not positive definite;
+  undefined), a line of sight too near the horizon or the nadir or from a
+  camera not above the terrain, or a predicted innovation covariance that is
+  not positive definite;
 * ``GATED``: normalised innovation squared beyond the chi-square gate
-  (2 degrees of freedom, default probability 0.999, threshold ``-2 ln(1 - p)``).
+  (degrees of freedom those of the measurement kind: 2, or 4 for a GNSS fix
+  with velocity; default probability 0.999, threshold ``-2 ln(1 - p)`` at 2 dof).
 """
 
 from __future__ import annotations
@@ -23,12 +31,13 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Generic, Protocol, TypeVar
 
 import numpy as np
 
 from companion.core.geometry import FloatArray, wrap_angle
-from companion.core.types import Detection, TargetEstimate
+from companion.core.types import Detection, Measurement, TargetEstimate
 
 
 class RejectionReason(enum.Enum):
@@ -75,7 +84,7 @@ class Estimator(Protocol[S]):
     @property
     def name(self) -> str: ...
 
-    def initialise(self, detection: Detection, *, speed_m_s: float = 0.0,
+    def initialise(self, measurement: Measurement, *, speed_m_s: float = 0.0,
                    heading_rad: float = 0.0, speed_sigma_m_s: float = 10.0,
                    heading_sigma_rad: float = 1.0,
                    turn_rate_rad_s: float = 0.0,
@@ -83,16 +92,43 @@ class Estimator(Protocol[S]):
 
     def predict(self, state: S, t_s: float) -> S: ...
 
-    def update(self, state: S, detection: Detection) -> UpdateResult[S]: ...
+    def update(self, state: S, measurement: Measurement) -> UpdateResult[S]: ...
 
     def estimate(self, state: S) -> TargetEstimate: ...
 
 
 def gate_threshold(probability: float, dof: int = 2) -> float:
-    """Chi-square quantile for the gate; closed form for 2 dof, ``-2 ln(1 - p)``."""
-    if dof != 2:
-        raise ValueError("only the 2-dof range-bearing gate is closed-form here")
-    return -2.0 * math.log1p(-probability)
+    """Chi-square quantile ``x`` with ``P(chi2_dof <= x) = probability``, for even ``dof``.
+
+    At 2 dof the closed form ``-2 ln(1 - p)``. At ``dof = 2 j`` the survival
+    function is ``exp(-y) sum_{i<j} y^i / i!`` with ``y = x / 2``; Newton's method
+    on its logarithm (concave and decreasing in ``y``, so the iterates close in
+    from above after the first step) from the 2-dof root.
+    """
+    if not 0.0 < probability < 1.0:
+        raise ValueError(f"probability {probability} must be in (0, 1)")
+    if dof == 2:
+        return -2.0 * math.log1p(-probability)
+    if dof < 2 or dof % 2:
+        raise ValueError(f"the gate is closed-form only for even dof >= 2, not {dof}")
+    return _even_dof_quantile(probability, dof // 2)
+
+
+@lru_cache(maxsize=16)
+def _even_dof_quantile(probability: float, j: int) -> float:
+    log_tail = math.log1p(-probability)
+    y = -log_tail
+    for _ in range(100):
+        terms = [1.0]
+        for i in range(1, j):
+            terms.append(terms[-1] * y / i)
+        total = math.fsum(terms)
+        g = math.log(total) - y - log_tail
+        step = g / (terms[-1] / total)  # g' = -(y^(j-1) / (j-1)!) / total
+        y += step
+        if abs(step) <= 1e-14 * y:
+            break
+    return 2.0 * y
 
 
 def check_detection(detection: Detection, t_s: float, min_range_m: float) -> Rejection | None:
@@ -163,6 +199,11 @@ def check_initial(detection: Detection, min_range_m: float, **prior: float) -> N
     rej = check_detection(detection, -math.inf, min_range_m)
     if rej is not None:
         raise ValueError(f"cannot initialise from this detection: {rej.message}")
+    check_prior(**prior)
+
+
+def check_prior(**prior: float) -> None:
+    """Raise ``ValueError`` unless every prior value is finite and every sigma > 0."""
     for name, val in prior.items():
         if not math.isfinite(val):
             raise ValueError(f"{name} = {val} is not finite")

@@ -4,7 +4,11 @@ Frame: local NED, mean ``[n, e, psi, v]`` (+ ``omega`` for the augmented model).
 Arasaratnam & Haykin's CKF (paper section 3, eqs. 4-13) in covariance form:
 points are redrawn from the predicted covariance for the update, sums are
 centred, the heading is averaged circularly and its deviations wrapped, the
-bearing innovation and deviations are wrapped, covariances are symmetrised.
+angle components of a measurement (bearing, azimuth) are averaged circularly
+and their innovation and deviations wrapped, covariances are symmetrised.
+Every measurement kind goes through its model's ``h`` (:mod:`.measurements`):
+``z_hat = mean h(X_i)``, ``Pzz = sum w (Z_i - z_hat)(Z_i - z_hat)^T + R``,
+``Pxz = sum w (X_i - x)(Z_i - z_hat)^T``, ``K = Pxz Pzz^-1``.
 
 * ``ckf_aug``: state ``[n, e, psi, v, omega]``, exact constant-turn step,
   turn rate a random walk (``q_b``); the OTSCKF's oracle (docs/estimation.md,
@@ -25,29 +29,32 @@ from companion.core.estimation.base import (
     Rejection,
     RejectionReason,
     UpdateResult,
-    check_detection,
-    check_initial,
     check_predict_time,
-    detection_prior,
     gate_threshold,
 )
 from companion.core.estimation.config import EstimatorConfig
 from companion.core.estimation.cubature import (
     cubature_offsets,
-    inv_2x2,
+    inverse_if_positive_definite,
     mean_and_deviations,
+    mean_and_deviations_of,
     symmetrise,
+)
+from companion.core.estimation.measurements import (
+    MeasurementModel,
+    check_measurement,
+    initial_prior,
+    measurement_model,
 )
 from companion.core.estimation.models import (
     HEADING,
     constant_turn,
     non_negative_speed,
-    range_bearing,
     speed_heading_noise,
     turn_rate_noise,
 )
 from companion.core.geometry import FloatArray, wrap_angle, wrap_deviation
-from companion.core.types import Detection, TargetEstimate
+from companion.core.types import Measurement, TargetEstimate
 
 
 @dataclass(frozen=True, slots=True)
@@ -155,19 +162,26 @@ def ckf_predict(x: FloatArray, P: FloatArray, model: MotionModel,
 
 @dataclass(frozen=True, slots=True)
 class MeasurementStats:
-    """Predicted measurement statistics of a state for one detection."""
+    """Predicted measurement statistics of a state for one measurement."""
 
-    innovation: FloatArray  # wrapped y - z_hat
+    innovation: FloatArray  # y - z_hat, angle components wrapped
     Pzz: FloatArray  # includes R
     Pzz_inv: FloatArray
     Pxz: FloatArray
     nis: float
-    z_dev: FloatArray  # (m, 2) wrapped deviations of the predicted measurement points
+    z_dev: FloatArray  # (k, dim) deviations of the predicted measurement points (angles wrapped)
+    model: MeasurementModel
+
+    @property
+    def dof(self) -> int:
+        """Degrees of freedom of the NIS (the measurement's dimension)."""
+        return self.model.dof
 
 
-def measurement_stats(x: FloatArray, P: FloatArray | None, detection: Detection,
+def measurement_stats(x: FloatArray, P: FloatArray | None, measurement: Measurement,
                       offsets: FloatArray | None = None) -> MeasurementStats | None:
-    """Cubature measurement prediction (eqs. 36-38); None when Pzz is not PD.
+    """Cubature measurement prediction (eqs. 36-38) through the measurement's ``h``;
+    None when Pzz is not PD.
 
     Points are ``x + offsets``; ``offsets`` default to the cubature offsets of ``P``
     (a square-root filter passes its own, from its factor).
@@ -177,20 +191,18 @@ def measurement_stats(x: FloatArray, P: FloatArray | None, detection: Detection,
             raise ValueError("need P or offsets")
         offsets = cubature_offsets(P)
     offs = offsets
-    Z = range_bearing(x[:2] + offs[:, :2], detection.observer_north_m, detection.observer_east_m)
-    z_hat, Dz = mean_and_deviations(Z, 1)
-    m = offs.shape[0]
-    Pzz = Dz.T @ Dz / m
-    Pzz[0, 0] += detection.sigma_range_m**2
-    Pzz[1, 1] += detection.sigma_bearing_rad**2
-    Pzz = symmetrise(Pzz)
-    det = Pzz[0, 0] * Pzz[1, 1] - Pzz[0, 1] * Pzz[1, 0]
-    if not (math.isfinite(det) and det > 0.0 and Pzz[0, 0] > 0.0):
+    model = measurement_model(measurement)
+    z_hat, Dz = mean_and_deviations_of(model.h(x + offs), model.angles)
+    k = offs.shape[0]
+    Pzz = symmetrise(Dz.T @ Dz / k + model.R)
+    Pzz_inv = inverse_if_positive_definite(Pzz)
+    if Pzz_inv is None:
         return None
-    Pzz_inv = inv_2x2(Pzz)
-    nu = np.array([detection.range_m - z_hat[0], detection.bearing_rad - z_hat[1]])
-    nu[1] = wrap_deviation(float(nu[1]))
-    return MeasurementStats(nu, Pzz, Pzz_inv, offs.T @ Dz / m, float(nu @ Pzz_inv @ nu), Dz)
+    nu = model.z - z_hat
+    for i in model.angles:
+        nu[i] = wrap_deviation(float(nu[i]))
+    return MeasurementStats(nu, Pzz, Pzz_inv, offs.T @ Dz / k, float(nu @ Pzz_inv @ nu), Dz,
+                            model)
 
 
 def _rejected(state: CKFState, reason: RejectionReason, message: str,
@@ -206,25 +218,24 @@ class CubatureKalmanFilter:
     model: TurnRateStateModel | ConstantVelocityModel | PinnedTurnRateCVModel
     config: EstimatorConfig
 
-    def initialise(self, detection: Detection, *, speed_m_s: float = 0.0,
+    def initialise(self, measurement: Measurement, *, speed_m_s: float = 0.0,
                    heading_rad: float = 0.0, speed_sigma_m_s: float = 10.0,
                    heading_sigma_rad: float = 1.0, turn_rate_rad_s: float = 0.0,
                    turn_rate_sigma_rad_s: float = 0.05) -> CKFState:
-        """State from a first detection (:func:`detection_prior`); turn-rate prior if modelled."""
-        check_initial(detection, self.config.min_range_m, speed_m_s=speed_m_s,
-                      heading_rad=heading_rad, speed_sigma_m_s=speed_sigma_m_s,
-                      heading_sigma_rad=heading_sigma_rad, turn_rate_rad_s=turn_rate_rad_s,
-                      turn_rate_sigma_rad_s=turn_rate_sigma_rad_s)
-        x4, P4 = detection_prior(detection, speed_m_s=speed_m_s, heading_rad=heading_rad,
-                                 speed_sigma_m_s=speed_sigma_m_s,
-                                 heading_sigma_rad=heading_sigma_rad)
+        """State from a first measurement (:func:`measurements.initial_prior`); turn-rate
+        prior if modelled."""
+        x4, P4 = initial_prior(measurement, self.config.min_range_m, speed_m_s=speed_m_s,
+                               heading_rad=heading_rad, speed_sigma_m_s=speed_sigma_m_s,
+                               heading_sigma_rad=heading_sigma_rad,
+                               turn_rate_rad_s=turn_rate_rad_s,
+                               turn_rate_sigma_rad_s=turn_rate_sigma_rad_s)
         if self.model.dim == 4:
-            return CKFState(detection.t_s, x4, P4)
+            return CKFState(measurement.t_s, x4, P4)
         x = np.append(x4, turn_rate_rad_s)
         P = np.zeros((5, 5))
         P[:4, :4] = P4
         P[4, 4] = turn_rate_sigma_rad_s**2
-        return CKFState(detection.t_s, x, P)
+        return CKFState(measurement.t_s, x, P)
 
     def predict(self, state: CKFState, t_s: float) -> CKFState:
         dt = check_predict_time(state.t_s, t_s)
@@ -233,28 +244,28 @@ class CubatureKalmanFilter:
         x, P = ckf_predict(state.x, state.P, self.model, dt)
         return CKFState(t_s, x, P)
 
-    def update(self, state: CKFState, detection: Detection) -> UpdateResult[CKFState]:
-        rej = check_detection(detection, state.t_s, self.config.min_range_m)
+    def update(self, state: CKFState, measurement: Measurement) -> UpdateResult[CKFState]:
+        rej = check_measurement(measurement, state.t_s, self.config.min_range_m)
         if rej is not None:
             return UpdateResult(state, False, rej, math.nan)
-        prior = self.predict(state, detection.t_s)
+        prior = self.predict(state, measurement.t_s)
         try:
-            ms = measurement_stats(prior.x, prior.P, detection)
+            ms = measurement_stats(prior.x, prior.P, measurement)
         except np.linalg.LinAlgError:
             ms = None
         if ms is None:
             return _rejected(state, RejectionReason.SINGULAR,
                              "predicted covariance or innovation covariance not positive definite")
-        gate = gate_threshold(self.config.gate_probability)
+        gate = gate_threshold(self.config.gate_probability, ms.dof)
         if ms.nis > gate:
             return _rejected(state, RejectionReason.GATED,
                              f"NIS {ms.nis:.1f} beyond the {self.config.gate_probability:.3%} "
-                             f"gate {gate:.1f}", ms.nis)
+                             f"gate {gate:.1f} ({ms.dof} dof)", ms.nis)
         K = ms.Pxz @ ms.Pzz_inv
         x = prior.x + K @ ms.innovation
         x[HEADING] = wrap_angle(float(x[HEADING]))
         x, P = non_negative_speed(x, symmetrise(prior.P - K @ ms.Pzz @ K.T))
-        return UpdateResult(CKFState(detection.t_s, x, P), True, None, ms.nis)
+        return UpdateResult(CKFState(measurement.t_s, x, P), True, None, ms.nis)
 
     def estimate(self, state: CKFState) -> TargetEstimate:
         if self.model.dim == 5:

@@ -31,7 +31,8 @@ class EstimatorConfig:
     - ``turn_rate_noise_rad2_s3`` > 0: turn-rate random walk ``q_b`` (bias models).
     - ``heading_noise_rad2_s`` > 0: heading random walk of the CV CKF (large: it is
       the only way that model can follow a turn).
-    - ``gate_probability`` in (0, 1): chi-square gate on the 2-dof NIS.
+    - ``gate_probability`` in (0, 1): chi-square gate on the NIS (the measurement kind's
+      degrees of freedom: 2, or 4 for a GNSS fix with velocity).
     - ``min_range_m`` >= 0: detections closer than this are SINGULAR.
     - ``imm_cv_sojourn_s``, ``imm_ct_sojourn_s`` > 0: mean time in each IMM mode
       (continuous-time Markov switching, so any prediction interval works).

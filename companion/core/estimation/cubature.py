@@ -85,6 +85,40 @@ def mean_and_deviations(Y: FloatArray, angle_col: int | None) -> tuple[FloatArra
     return mean, D
 
 
+def mean_and_deviations_of(Y: FloatArray, angle_cols: tuple[int, ...]
+                           ) -> tuple[FloatArray, FloatArray]:
+    """:func:`mean_and_deviations` with any number of angle columns (same floats for one)."""
+    if len(angle_cols) <= 1:
+        return mean_and_deviations(Y, angle_cols[0] if angle_cols else None)
+    mean = Y.sum(axis=0) / Y.shape[0]
+    for c in angle_cols:
+        mean[c] = circular_mean(Y[:, c])
+    D = Y - mean
+    for c in angle_cols:
+        D[:, c] = wrap_deviations(D[:, c])
+    return mean, D
+
+
+def inverse_if_positive_definite(M: FloatArray) -> FloatArray | None:
+    """Inverse of a symmetric matrix, or None unless it is positive definite.
+
+    2x2 in closed form (``det > 0`` and ``M[0, 0] > 0``); larger through a
+    Cholesky factorisation (which fails unless PD) and its triangular inverse.
+    """
+    if M.shape[0] == 2:
+        det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
+        if not (math.isfinite(det) and det > 0.0 and M[0, 0] > 0.0):
+            return None
+        return inv_2x2(M)
+    if not bool(np.isfinite(M).all()):
+        return None
+    try:
+        L_inv = np.linalg.inv(np.linalg.cholesky(M))
+    except np.linalg.LinAlgError:
+        return None
+    return np.asarray(L_inv.T @ L_inv, dtype=np.float64)
+
+
 def symmetrise(P: FloatArray) -> FloatArray:
     return 0.5 * (P + P.T)
 

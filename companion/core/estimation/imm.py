@@ -9,10 +9,12 @@ so the transition matrix is exact for any prediction interval
 (Blom & Bar-Shalom, IEEE TAC 33(8), 1988; Bar-Shalom, Li & Kirubarajan,
 *Estimation with Applications to Tracking and Navigation*, section 11.6).
 
-``predict`` mixes and then predicts each mode; ``update`` updates each mode and
-re-weights by the Gaussian likelihoods (in logs, so no underflow). The gate is
-applied to the smallest mode NIS. Heading deviations are wrapped when mixing
-and combining.
+``predict`` mixes and then predicts each mode; ``update`` updates each mode
+with any measurement kind (:func:`ckf.measurement_stats`) and re-weights by the
+Gaussian likelihoods ``N(nu; 0, Pzz)`` (in logs, so no underflow; the
+``(2 pi)^dim`` factor is common to both modes and dropped). The gate, with the
+measurement's degrees of freedom, is applied to the smallest mode NIS. Heading
+deviations are wrapped when mixing and combining.
 """
 
 from __future__ import annotations
@@ -26,10 +28,7 @@ from companion.core.estimation.base import (
     Rejection,
     RejectionReason,
     UpdateResult,
-    check_detection,
-    check_initial,
     check_predict_time,
-    detection_prior,
     gate_threshold,
 )
 from companion.core.estimation.ckf import (
@@ -41,9 +40,10 @@ from companion.core.estimation.ckf import (
 )
 from companion.core.estimation.config import EstimatorConfig
 from companion.core.estimation.cubature import symmetrise
+from companion.core.estimation.measurements import check_measurement, initial_prior
 from companion.core.estimation.models import HEADING, non_negative_speed
 from companion.core.geometry import FloatArray, wrap_angle, wrap_deviations
-from companion.core.types import Detection, TargetEstimate
+from companion.core.types import Measurement, TargetEstimate
 
 
 @dataclass(frozen=True, slots=True)
@@ -70,6 +70,13 @@ def _combine(means: FloatArray, covs: FloatArray,
     return x, symmetrise(P)
 
 
+def _log_det(M: FloatArray) -> float:
+    """``ln det M`` of a positive definite matrix (2x2 in closed form)."""
+    if M.shape[0] == 2:
+        return math.log(float(M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]))
+    return float(np.linalg.slogdet(M)[1])
+
+
 @dataclass(frozen=True, slots=True)
 class IMM:
     """Two-mode IMM over cubature filters; mode 0 CV, mode 1 CT."""
@@ -94,19 +101,17 @@ class IMM:
         pi: FloatArray = np.array([[c + a * e, a * (1.0 - e)], [c * (1.0 - e), a + c * e]])
         return pi / (a + c)
 
-    def initialise(self, detection: Detection, *, speed_m_s: float = 0.0,
+    def initialise(self, measurement: Measurement, *, speed_m_s: float = 0.0,
                    heading_rad: float = 0.0, speed_sigma_m_s: float = 10.0,
                    heading_sigma_rad: float = 1.0, turn_rate_rad_s: float = 0.0,
                    turn_rate_sigma_rad_s: float = 0.05) -> IMMState:
-        """Both modes from :func:`detection_prior`; mode probabilities at the chain's
-        stationary distribution; CV mode's turn rate pinned at zero."""
-        check_initial(detection, self.config.min_range_m, speed_m_s=speed_m_s,
-                      heading_rad=heading_rad, speed_sigma_m_s=speed_sigma_m_s,
-                      heading_sigma_rad=heading_sigma_rad, turn_rate_rad_s=turn_rate_rad_s,
-                      turn_rate_sigma_rad_s=turn_rate_sigma_rad_s)
-        x4, P4 = detection_prior(detection, speed_m_s=speed_m_s, heading_rad=heading_rad,
-                                 speed_sigma_m_s=speed_sigma_m_s,
-                                 heading_sigma_rad=heading_sigma_rad)
+        """Both modes from :func:`measurements.initial_prior`; mode probabilities at the
+        chain's stationary distribution; CV mode's turn rate pinned at zero."""
+        x4, P4 = initial_prior(measurement, self.config.min_range_m, speed_m_s=speed_m_s,
+                               heading_rad=heading_rad, speed_sigma_m_s=speed_sigma_m_s,
+                               heading_sigma_rad=heading_sigma_rad,
+                               turn_rate_rad_s=turn_rate_rad_s,
+                               turn_rate_sigma_rad_s=turn_rate_sigma_rad_s)
         means = np.zeros((2, 5))
         covs = np.zeros((2, 5, 5))
         means[:, :4] = x4
@@ -116,7 +121,7 @@ class IMM:
         covs[1, 4, 4] = turn_rate_sigma_rad_s**2
         a = 1.0 / self.config.imm_cv_sojourn_s
         c = 1.0 / self.config.imm_ct_sojourn_s
-        return IMMState(detection.t_s, means, covs, np.array([c, a]) / (a + c))
+        return IMMState(measurement.t_s, means, covs, np.array([c, a]) / (a + c))
 
     def predict(self, state: IMMState, t_s: float) -> IMMState:
         dt = check_predict_time(state.t_s, t_s)
@@ -132,14 +137,14 @@ class IMM:
             means[j], covs[j] = ckf_predict(x0, P0, model, dt)
         return IMMState(t_s, means, covs, c)
 
-    def update(self, state: IMMState, detection: Detection) -> UpdateResult[IMMState]:
+    def update(self, state: IMMState, measurement: Measurement) -> UpdateResult[IMMState]:
         cfg = self.config
-        rej = check_detection(detection, state.t_s, cfg.min_range_m)
+        rej = check_measurement(measurement, state.t_s, cfg.min_range_m)
         if rej is not None:
             return UpdateResult(state, False, rej, math.nan)
         try:
-            prior = self.predict(state, detection.t_s)
-            stats = [measurement_stats(prior.means[j], prior.covs[j], detection)
+            prior = self.predict(state, measurement.t_s)
+            stats = [measurement_stats(prior.means[j], prior.covs[j], measurement)
                      for j in range(2)]
         except np.linalg.LinAlgError:
             stats = [None, None]
@@ -150,11 +155,12 @@ class IMM:
                 math.nan)
         ms = [s for s in stats if s is not None]
         nis = min(s.nis for s in ms)
-        gate = gate_threshold(cfg.gate_probability)
+        gate = gate_threshold(cfg.gate_probability, ms[0].dof)
         if nis > gate:
             return UpdateResult(state, False, Rejection(
                 RejectionReason.GATED,
-                f"NIS {nis:.1f} beyond the {cfg.gate_probability:.3%} gate {gate:.1f}"), nis)
+                f"NIS {nis:.1f} beyond the {cfg.gate_probability:.3%} gate {gate:.1f} "
+                f"({ms[0].dof} dof)"), nis)
         means = np.empty_like(prior.means)
         covs = np.empty_like(prior.covs)
         log_w = np.empty(2)
@@ -164,16 +170,15 @@ class IMM:
             means[j, HEADING] = wrap_angle(float(means[j, HEADING]))
             means[j], covs[j] = non_negative_speed(means[j],
                                                    symmetrise(prior.covs[j] - K @ s.Pzz @ K.T))
-            det = float(s.Pzz[0, 0] * s.Pzz[1, 1] - s.Pzz[0, 1] * s.Pzz[1, 0])
             log_w[j] = (math.log(max(prior.probs[j], 1e-300)) - 0.5 * s.nis
-                        - 0.5 * math.log(det))
+                        - 0.5 * _log_det(s.Pzz))
         log_w -= log_w.max()
         probs = np.exp(log_w)
         probs /= probs.sum()
         # Keep both modes alive: a probability of exactly 0 never recovers.
         probs = np.clip(probs, 1e-12, 1.0)
         probs /= probs.sum()
-        return UpdateResult(IMMState(detection.t_s, means, covs, probs), True, None, nis)
+        return UpdateResult(IMMState(measurement.t_s, means, covs, probs), True, None, nis)
 
     def estimate(self, state: IMMState) -> TargetEstimate:
         x, P = _combine(state.means, state.covs, state.probs)

@@ -25,6 +25,14 @@ Measurement update (points redrawn from N(xbar- + U b, Pbar-))::
 Output ``x = xbar + V b``, ``Px = Pbar + Pb V V^T``, ``Pxb = V Pb``. The bias is
 scalar, so every bias "matrix" is a number.
 
+Measurements: a range-bearing ``Detection`` takes the float fast path below
+(2x2 blocks in closed form). Every other kind (:data:`companion.core.types.Measurement`)
+takes :meth:`OTSCKF.update_generic`: the same recursion in numpy with ``m``
+measurement dimensions, ``h`` and ``R`` from :mod:`.measurements` (``S = H U``
+an ``m``-vector, ``Pzz``, ``C = Pzz + Pb S S^T`` and ``Kbar`` ``m``-wide, the
+update's Tria ``4 x (2n + m)``); on a detection both give the same state to
+round-off.
+
 Form: square root (Arasaratnam & Haykin 2009, section V). The state carries the
 lower-triangular factor ``Sbar`` of ``Pbar``; points are drawn from it without a
 Cholesky factorisation, and every covariance update is a QR (``Tria``) of a
@@ -60,13 +68,18 @@ from companion.core.estimation.base import (
     RejectionReason,
     UpdateResult,
     check_detection,
-    check_initial,
     check_predict_time,
-    detection_prior,
     gate_threshold,
 )
+from companion.core.estimation.ckf import MeasurementStats, measurement_stats
 from companion.core.estimation.config import EstimatorConfig
-from companion.core.estimation.cubature import solve_lower, tria
+from companion.core.estimation.cubature import (
+    cubature_offsets_from_factor,
+    inverse_if_positive_definite,
+    solve_lower,
+    tria,
+)
+from companion.core.estimation.measurements import check_measurement, initial_prior
 from companion.core.estimation.models import (
     HEADING,
     SPEED,
@@ -74,7 +87,7 @@ from companion.core.estimation.models import (
     turn_rate_noise,
 )
 from companion.core.geometry import FloatArray, circular_mean, wrap_angle, wrap_deviation
-from companion.core.types import Detection, TargetEstimate
+from companion.core.types import Detection, Measurement, TargetEstimate
 
 
 @dataclass(frozen=True, slots=True)
@@ -224,12 +237,12 @@ def _tria_2x(a: list[float], b: list[float], sigma_a: float, sigma_b: float
     return c_00, c_10, math.sqrt(max(_dot(b, b) + sigma_b * sigma_b - c_10 * c_10, 0.0))
 
 
-def _gated(state: OTSCKFState, nis: float, gate: float, probability: float
+def _gated(state: OTSCKFState, nis: float, gate: float, probability: float, dof: int = 2
            ) -> UpdateResult[OTSCKFState]:
-    """The rejection of a detection whose NIS is beyond the gate."""
+    """The rejection of a measurement whose NIS is beyond the gate."""
     return UpdateResult(state, False, Rejection(
-        RejectionReason.GATED, f"NIS {nis:.1f} beyond the {probability:.3%} gate {gate:.1f}"),
-        nis)
+        RejectionReason.GATED,
+        f"NIS {nis:.1f} beyond the {probability:.3%} gate {gate:.1f} ({dof} dof)"), nis)
 
 
 def _bias_free_update(xbar: list[float], U: list[float], S: list[list[float]],
@@ -291,6 +304,40 @@ def _singular(state: OTSCKFState) -> UpdateResult[OTSCKFState]:
         "predicted covariance or innovation covariance not positive definite"), math.nan)
 
 
+def _bias_sensitivity(prior: OTSCKFState, ms: MeasurementStats) -> FloatArray | None:
+    """``S = H U = Pxz^T Pbar^-1 U = Delta^T Sbar^-1 U`` (an ``m``-vector); None unless finite.
+
+    ``Pxz = Sbar Delta`` for the points ``x +- sqrt(n) Sbar e_k`` (see :func:`_plus_minus`).
+    """
+    delta = (ms.z_dev[:_N] - ms.z_dev[_N:]) * _HALF_INV_SQRT_N
+    s = np.asarray(delta.T @ np.array(solve_lower(prior.Sbar.tolist(), prior.V.tolist())),
+                   dtype=np.float64)
+    return s if bool(np.isfinite(s).all()) else None
+
+
+def _generic_bias_free_update(prior: OTSCKFState, offs: FloatArray, ms: MeasurementStats,
+                              s: FloatArray) -> tuple[list[float], list[float], FloatArray]:
+    """First stage: ``Kbar = Pxz Pzz^-1``, ``xbar = xbar- + Kbar (nu + S b)``,
+    ``V = U - Kbar S`` and ``Sbar = Tria([Xc - Kbar Zc, Kbar sqrt(R)])`` with
+    ``Xc = offs^T / sqrt(2n)``, ``Zc = Dz^T / sqrt(2n)`` (its Gram is
+    ``Pbar- - Kbar Pzz Kbar^T``). Returns ``(xbar, V, Sbar)``, the vectors as lists.
+    """
+    K = ms.Pxz @ ms.Pzz_inv
+    xbar = prior.xbar + K @ (ms.innovation + s * prior.b)
+    V = prior.V - K @ s
+    A = np.hstack(((offs.T - K @ ms.z_dev.T) * _INV_SQRT_M, K @ ms.model.R_factor))
+    return xbar.tolist(), V.tolist(), tria(A)
+
+
+def _two_stage_state(t_s: float, xbar: list[float], Sbar: FloatArray, b: float, Pb: float,
+                     V: list[float]) -> OTSCKFState:
+    """The updated state, its speed made non-negative and its heading wrapped (in place)."""
+    if xbar[SPEED] + V[SPEED] * b < 0.0:
+        _reverse_speed(xbar, V, Sbar)
+    xbar[HEADING] = _wrapped_heading_bar(xbar[HEADING], V[HEADING], b)
+    return OTSCKFState(t_s, np.array(xbar), Sbar, b, Pb, np.array(V))
+
+
 @dataclass(frozen=True, slots=True)
 class OTSCKF:
     """The OTSCKF (``otsckf``); see the module docstring for the recursion."""
@@ -298,24 +345,22 @@ class OTSCKF:
     config: EstimatorConfig
     name: str = "otsckf"
 
-    def initialise(self, detection: Detection, *, speed_m_s: float = 0.0,
+    def initialise(self, measurement: Measurement, *, speed_m_s: float = 0.0,
                    heading_rad: float = 0.0, speed_sigma_m_s: float = 10.0,
                    heading_sigma_rad: float = 1.0, turn_rate_rad_s: float = 0.0,
                    turn_rate_sigma_rad_s: float = 0.05) -> OTSCKFState:
-        """From a first detection (:func:`detection_prior`) and a turn-rate prior.
+        """From a first measurement (:func:`measurements.initial_prior`) and a turn-rate prior.
 
         Prior cross-covariance ``P_xb0 = 0``, so ``V0 = 0``, ``xbar0 = x0``,
         ``Pbar0 = Px0`` (docs/estimation.md, "Initialisation").
         """
-        check_initial(detection, self.config.min_range_m, speed_m_s=speed_m_s,
-                      heading_rad=heading_rad, speed_sigma_m_s=speed_sigma_m_s,
-                      heading_sigma_rad=heading_sigma_rad, turn_rate_rad_s=turn_rate_rad_s,
-                      turn_rate_sigma_rad_s=turn_rate_sigma_rad_s)
-        x, P = detection_prior(detection, speed_m_s=speed_m_s, heading_rad=heading_rad,
-                               speed_sigma_m_s=speed_sigma_m_s,
-                               heading_sigma_rad=heading_sigma_rad)
-        return OTSCKFState(detection.t_s, x, np.asarray(np.linalg.cholesky(P)), turn_rate_rad_s,
-                           turn_rate_sigma_rad_s**2, np.zeros(4))
+        x, P = initial_prior(measurement, self.config.min_range_m, speed_m_s=speed_m_s,
+                             heading_rad=heading_rad, speed_sigma_m_s=speed_sigma_m_s,
+                             heading_sigma_rad=heading_sigma_rad,
+                             turn_rate_rad_s=turn_rate_rad_s,
+                             turn_rate_sigma_rad_s=turn_rate_sigma_rad_s)
+        return OTSCKFState(measurement.t_s, x, np.asarray(np.linalg.cholesky(P)),
+                           turn_rate_rad_s, turn_rate_sigma_rad_s**2, np.zeros(4))
 
     def predict(self, state: OTSCKFState, t_s: float) -> OTSCKFState:
         dt = check_predict_time(state.t_s, t_s)
@@ -360,7 +405,15 @@ class OTSCKF:
         xbar[HEADING] = _wrapped_heading_bar(xbar[HEADING], U[HEADING], b)
         return OTSCKFState(t_s, np.array(xbar), Sbar, b, Pb_pred, np.array(U))
 
-    def update(self, state: OTSCKFState, detection: Detection) -> UpdateResult[OTSCKFState]:
+    def update(self, state: OTSCKFState, measurement: Measurement
+               ) -> UpdateResult[OTSCKFState]:
+        """A range-bearing detection on the float fast path, any other kind on the generic."""
+        if isinstance(measurement, Detection):
+            return self._update_range_bearing(state, measurement)
+        return self.update_generic(state, measurement)
+
+    def _update_range_bearing(self, state: OTSCKFState, detection: Detection
+                              ) -> UpdateResult[OTSCKFState]:
         c = self.config
         rej = check_detection(detection, state.t_s, c.min_range_m)
         if rej is not None:
@@ -400,6 +453,41 @@ class OTSCKF:
         xbar[HEADING] = _wrapped_heading_bar(xbar[HEADING], V[HEADING], b_new)
         return UpdateResult(OTSCKFState(detection.t_s, np.array(xbar), Sbar, b_new, Pb_new,
                                         np.array(V)), True, None, nis)
+
+    def update_generic(self, state: OTSCKFState, measurement: Measurement
+                       ) -> UpdateResult[OTSCKFState]:
+        """The two-stage update for any measurement kind (module docstring), in numpy.
+
+        ``H U = Delta^T Sbar^-1 U`` with ``Delta = (Dz_+ - Dz_-) / (2 sqrt n)`` (as on
+        the fast path); ``Kb = Pb S^T C^-1``, ``b += Kb nu``, ``Pb = (1 - Kb S) Pb-``.
+        """
+        c = self.config
+        rej = check_measurement(measurement, state.t_s, c.min_range_m)
+        if rej is not None:
+            return UpdateResult(state, False, rej, math.nan)
+        try:
+            prior = self.predict(state, measurement.t_s)
+            offs = cubature_offsets_from_factor(prior.Sbar)
+            ms = measurement_stats(prior.mean, None, measurement, offsets=offs)
+            s = None if ms is None else _bias_sensitivity(prior, ms)
+        except np.linalg.LinAlgError:
+            return _singular(state)
+        if ms is None or s is None:
+            return _singular(state)
+        C_inv = inverse_if_positive_definite(ms.Pzz + prior.Pb * np.outer(s, s))
+        if C_inv is None:
+            return _singular(state)
+        nu = ms.innovation
+        nis = float(nu @ C_inv @ nu)
+        gate = gate_threshold(c.gate_probability, ms.dof)
+        if nis > gate:
+            return _gated(state, nis, gate, c.gate_probability, ms.dof)
+        xbar, V, Sbar = _generic_bias_free_update(prior, offs, ms, s)
+        Kb = prior.Pb * (C_inv @ s)
+        b_new = prior.b + float(Kb @ nu)
+        Pb_new = (1.0 - float(Kb @ s)) * prior.Pb
+        return UpdateResult(_two_stage_state(measurement.t_s, xbar, Sbar, b_new, Pb_new, V),
+                            True, None, nis)
 
     def estimate(self, state: OTSCKFState) -> TargetEstimate:
         """``x = xbar + V b``, ``Px = Sbar Sbar^T + Pb V V^T`` (symmetric by construction).
