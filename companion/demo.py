@@ -60,6 +60,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the emulator's aircraft: kinematic (fast) or jsbsim (the "
                              "paper's UAV as a 6-DOF airframe with its autopilot loops) "
                              "(default kinematic)")
+    parser.add_argument("--sensor", choices=("range_bearing", "camera", "geo", "cooperative"),
+                        default="range_bearing",
+                        help="what detects the target (docs/sensors.md): the emulator's sensor "
+                             "and the service's sensor.kind; camera and geo start pointed at "
+                             "the target, as an operator's designation would (default "
+                             "range_bearing)")
     parser.add_argument("--no-wind-estimate", action="store_true",
                         help="the service flies on calm air (tracking.wind_estimate = false)")
     parser.add_argument("--live", nargs="?", const="127.0.0.1:8321", default=None,
@@ -150,7 +156,7 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
               out: Path, tracking: dict[str, Any] | None = None,
               wind_ne_m_s: tuple[float, float] = (0.0, 0.0),
               live: tuple[str, int] | None = None,
-              dynamics: str = "kinematic") -> dict[str, Any]:
+              dynamics: str = "kinematic", sensor: str = "range_bearing") -> dict[str, Any]:
     """One end-to-end flight; returns the summary and the sampled series.
 
     ``live``: serve the live view on that (host, port) during the flight.
@@ -159,6 +165,7 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
     from companion.service.loop import TrackingService
     from companion.service.recorder import FlightRecorder
     from companion.service.settings import settings_from_dict
+    from sim_bridge.autopilot.vehicle import RegionOfInterest
     from sim_bridge.endpoint import Emulator, EmulatorConfig
     from sim_bridge.scenario import load_scenario
 
@@ -167,7 +174,7 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
                                               mean_east_m_s=wind_ne_m_s[1]))
     cfg = EmulatorConfig(scenario=scenario, personality=personality,  # type: ignore[arg-type]
                          speedup=speedup, seed=seed, truth_path=str(out / "truth.jsonl"),
-                         dynamics=dynamics)  # type: ignore[arg-type]
+                         dynamics=dynamics, sensor_kind=sensor)  # type: ignore[arg-type]
     series: list[tuple[float, ...]] = []
     winds: list[tuple[float, float]] = []  # service's wind - truth
     engaged_s: float | None = None  # capture counts from here: the loiter before may cross
@@ -176,7 +183,13 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
         host, port = emu.address(1)
         settings = settings_from_dict({
             "vehicle": {"connection": f"udpout://{host}:{port}", "personality": personality},
-            "engage": {"auto_engage": True}, "tracking": dict(tracking or {})})
+            "engage": {"auto_engage": True}, "tracking": dict(tracking or {}),
+            "sensor": {"kind": sensor}})
+        if sensor in ("camera", "geo"):
+            # The operator designates the target at the start: the camera looks there and
+            # its tracker locks on; the service points it at its estimate from then on.
+            truth = emu.target_truth
+            emu.vehicles[1].sim.roi = RegionOfInterest(truth.north_m, truth.east_m, 0.0)
         with FlightRecorder(out / "record", emu.clock.now_s()) as recorder:
             svc = TrackingService(settings, emu.clock, recorder=recorder)
             view = LiveView([svc], lambda: (emu.target_truth.north_m, emu.target_truth.east_m),
@@ -199,7 +212,7 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
     summary: dict[str, Any] = {
         "scenario": "paper-5.3", "personality": personality, "seed": seed,
         "duration_s": duration_s, "speedup": speedup, "radius_m": RADIUS_M,
-        "dynamics": dynamics,
+        "dynamics": dynamics, "sensor": sensor, "roi_commands": stats.roi_commands,
         "iclgl_inside": settings.tracking.iclgl_inside,
         "wind_ne_m_s": list(wind_ne_m_s), "wind_estimate": settings.tracking.wind_estimate,
         **_flight_figures(a, winds, engaged_s),
@@ -251,7 +264,8 @@ def table(summary: dict[str, Any], off: dict[str, Any] | None) -> str:
             ("radial error RMS after convergence (m)", "radial_error_rms_after_convergence_m")]
     lines = [f"## companion demo: paper-5.3, {summary['personality']}, seed {summary['seed']}, "
              f"{summary['duration_s']:g} s at x{summary['speedup']:g}, ICLGL inside "
-             f"{summary['iclgl_inside']}, {summary.get('dynamics', 'kinematic')} aircraft", "",
+             f"{summary['iclgl_inside']}, {summary.get('dynamics', 'kinematic')} aircraft, "
+             f"{summary.get('sensor', 'range_bearing')} sensor", "",
              "| figure | end to end (MAVLink/UDP) | offline evaluation |", "|---|---|---|"]
     for label, key in rows:
         lines.append(f"| {label} | {_fmt(summary.get(key))} | "
@@ -327,10 +341,11 @@ def main(args: argparse.Namespace) -> int:
     result = run_bounded(fly(args.personality, args.duration, args.seed, args.speedup, out,
                              {"iclgl_inside": args.iclgl_inside,
                               "wind_estimate": not args.no_wind_estimate}, args.wind,
-                             args.live, args.dynamics))
+                             args.live, args.dynamics, args.sensor))
     summary = result["summary"]
-    off = None if args.no_offline else offline(args.duration, args.seed, args.iclgl_inside,
-                                                    args.wind, args.dynamics)
+    # The offline evaluation flies the range-bearing sensor only.
+    off = None if args.no_offline or args.sensor != "range_bearing" else offline(
+        args.duration, args.seed, args.iclgl_inside, args.wind, args.dynamics)
     if off is not None:
         summary["offline"] = off
     text = table(summary, off)

@@ -8,6 +8,8 @@ Examples::
         --speedup 10 --duration 600 --truth out/truth.jsonl
     sim-bridge --listen tcpout://127.0.0.1:5760       # reach a client listening (tcpin://)
     sim-bridge --listen serial:///dev/ttyUSB0:57600   # one vehicle on a serial port
+    sim-bridge --sensor camera                        # a gimbal camera instead (comps 100, 154)
+    sim-bridge --sensor cooperative                   # the target is MAVLink system 200
 
 Vehicle i (1-based) is MAVLink system i, on PORT + i - 1 (listen, and connect
 unless --connect-same-port). On start, one line per vehicle is printed:
@@ -27,7 +29,7 @@ from pathlib import Path
 
 from sim_bridge.autopilot.telemetry import DEFAULT_EPOCH_S
 from sim_bridge.endpoint import Emulator, EmulatorConfig
-from sim_bridge.scenario import PRESETS, load_scenario
+from sim_bridge.scenario import PRESETS, SENSOR_KINDS, load_scenario
 from sim_bridge.transport import Signing
 
 
@@ -55,9 +57,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="sim-bridge",
         description="A pure-Python MAVLink fixed-wing emulator (ArduPlane or PX4 personality) "
-                    "with a ground target, a range-bearing target sensor and wind.",
+                    "with a ground target, a target sensor (range-bearing, gimbal camera, "
+                    "geolocating camera, or the target's own GNSS) and wind.",
         epilog="Vehicle i is MAVLink system i: autopilot component 1, target sensor component "
-               "100 (TARGET_RELATIVE detections). Stamps come from simulated time.")
+               "100 (TARGET_RELATIVE detections; with --sensor camera/geo the camera's "
+               "tracking status, and the gimbal as component 154). Stamps come from "
+               "simulated time.")
     p.add_argument("--version", action="version", version=_version_text())
     p.add_argument("--scenario", default="loiter", metavar="PRESET_OR_FILE",
                    help=f"a preset ({', '.join(PRESETS)}) or a TOML scenario file "
@@ -68,6 +73,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the aircraft: kinematic (a point mass with first-order lags, "
                         "fast) or jsbsim (the paper's UAV as a JSBSim 6-DOF airframe flown "
                         "by roll, energy and yaw loops) (default: kinematic)")
+    p.add_argument("--sensor", choices=SENSOR_KINDS, default=None,
+                   help="the target sensor, replacing the scenario's kind (its other [sensor] "
+                        "fields stay): range_bearing (TARGET_RELATIVE from component 100), "
+                        "camera (a gimbal camera with a tracker: CAMERA_TRACKING_IMAGE_STATUS "
+                        "from 100, GIMBAL_DEVICE_ATTITUDE_STATUS from 154; point it with "
+                        "MAV_CMD_DO_SET_ROI_LOCATION), geo (the camera also sends "
+                        "CAMERA_TRACKING_GEO_STATUS), cooperative (the target is MAVLink system "
+                        "200 sending GLOBAL_POSITION_INT, relayed on every vehicle link) "
+                        "(default: the scenario's, range_bearing in every preset)")
     p.add_argument("--vehicles", type=int, default=None, metavar="N",
                    help="number of vehicles (default: the scenario's); extra ones copy the "
                         "last, 150 m east and 10 m higher each")
@@ -168,7 +182,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             params=dict(args.param),
             truth_path=args.truth, truth_rate_hz=args.truth_rate,
             physics_rate_hz=args.physics_rate, legacy_params=args.legacy_params,
-            epoch_s=args.epoch, dynamics=args.dynamics,
+            epoch_s=args.epoch, dynamics=args.dynamics, sensor_kind=args.sensor,
             signing_key=(Signing.from_passphrase(passphrase).secret_key
                          if passphrase else None))
         if args.duration is not None and not args.duration > 0:

@@ -2,7 +2,8 @@
 
 Positions and altitudes come from the scenario (local NED about its origin,
 altitude above the origin); this is only how to run it: personality, dynamics,
-clock, addresses, seeds, parameter overrides, logs and rates.
+clock, addresses, seeds, parameter overrides, logs and rates (and, to try
+another sensor on a scenario, its sensor kind).
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from dataclasses import dataclass, field
 from sim_bridge.autopilot.personality import PERSONALITIES, Personality
 from sim_bridge.autopilot.telemetry import DEFAULT_EPOCH_S
 from sim_bridge.dynamics.backend import DYNAMICS, DynamicsName
-from sim_bridge.scenario import Scenario
+from sim_bridge.scenario import SENSOR_KINDS, Scenario
 from sim_bridge.transport import LinkSpec
 
 
@@ -41,6 +42,9 @@ class EmulatorConfig:
     legacy_params: bool = False  # ArduPlane before 4.5: LIM_ROLL_CD, no GUIDED_TIMEOUT (3 s)
     signing_key: bytes | None = None  # 32 bytes: MAVLink 2 signing on every link
     dynamics: DynamicsName = "kinematic"  # or "jsbsim": the 6-DOF aircraft
+    # None: the scenario's; else replaces its SensorSpec.kind (range_bearing, camera, geo,
+    # cooperative), the other sensor fields staying the scenario's.
+    sensor_kind: str | None = None
 
     def __post_init__(self) -> None:
         if self.personality not in PERSONALITIES:
@@ -60,5 +64,7 @@ class EmulatorConfig:
             raise ValueError("truth_rate_hz must be in (0, physics_rate_hz]")
         if self.dynamics not in DYNAMICS:
             raise ValueError(f"dynamics must be one of {DYNAMICS}, got {self.dynamics!r}")
+        if self.sensor_kind is not None and self.sensor_kind not in SENSOR_KINDS:
+            raise ValueError(f"sensor_kind must be one of {SENSOR_KINDS}, got {self.sensor_kind!r}")
         if self.signing_key is not None and len(self.signing_key) != 32:
             raise ValueError("signing_key must be 32 bytes")

@@ -2,10 +2,21 @@
 
 Contract with clients (the companion service, GCSs, MAVSDK):
 
-- vehicle i (1-based) is system ``i``: autopilot component 1, target sensor
-  component 100 (MAV_COMP_ID_CAMERA, own HEARTBEAT of type MAV_TYPE_CAMERA),
-  which sends TARGET_RELATIVE detections (range/cross-range ``pos_std``; see
+- vehicle i (1-based) is system ``i``: autopilot component 1 and, by the
+  scenario's ``SensorSpec.kind`` (:mod:`sim_bridge.scenario`):
+  ``range_bearing`` (the default): target sensor component 100
+  (MAV_COMP_ID_CAMERA, own HEARTBEAT of type MAV_TYPE_CAMERA), which sends
+  TARGET_RELATIVE detections (range/cross-range ``pos_std``; see
   :mod:`sim_bridge.autopilot.vehicle` for the exact encoding);
+  ``camera`` / ``geo``: a gimbal camera, component 100 (CAMERA_TRACKING_IMAGE_STATUS,
+  and with geo CAMERA_TRACKING_GEO_STATUS) and gimbal device component 154
+  (GIMBAL_DEVICE_ATTITUDE_STATUS), pointed by the autopilot's region of
+  interest (see :mod:`sim_bridge.world.camera_payload`);
+  ``cooperative``: no sensor component; the target is system
+  ``SensorSpec.coop_sysid`` (200), whose HEARTBEAT and GLOBAL_POSITION_INT (or
+  FOLLOW_TARGET) frames go out on every link of every vehicle, unchanged, as
+  the vehicles' telemetry radios would relay them
+  (:mod:`sim_bridge.world.cooperative`);
 - each vehicle has its own socket: ``listen="udpin://HOST:PORT"`` puts
   vehicle i on PORT + i - 1 (PORT 0: each an ephemeral port, see
   :meth:`Emulator.address`); ``connect="udpout://HOST:PORT"`` sends vehicle i
@@ -23,6 +34,8 @@ Python API (tests and the one-process demo)::
         emu.vehicles[1].set_mode("GUIDED")   # a pilot's RC switch (keys are sysids)
         emu.vehicles[1].state                # truth AircraftState
         emu.vehicles[1].sensor = None        # blind the target sensor (RangeBearingSensor)
+        emu.vehicles[1].camera               # the gimbal camera (kinds camera, geo), or None
+        emu.cooperative                      # the target as a MAVLink system (cooperative)
         emu.target_truth                     # truth TargetTruth
         emu.stats.bad_frames, emu.stats.set_attitude_target[1]
 
@@ -39,7 +52,7 @@ import contextlib
 import logging
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -51,34 +64,40 @@ from sim_bridge.scenario import load_scenario
 from sim_bridge.transport import LinkSpec, Peer, Signing, open_link
 from sim_bridge.truth import (
     TruthLog,
+    camera_frame_record,
+    cooperative_record,
     detection_record,
     event_record,
+    gimbal_record,
     header_record,
     state_record,
 )
+from sim_bridge.world.camera import TrackStatus
+from sim_bridge.world.cooperative import CooperativeTarget, GnssReceiver
 from sim_bridge.world.target import TargetScript, TargetTruth, make_target
 from sim_bridge.world.wind import GustState, initial_gust, step_gust, wind_ne_m_s
 
-# The components the emulator is on each system: the autopilot and the target sensor.
+# The components the emulator is on each system with the default (range-bearing) sensor: the
+# autopilot and the target sensor; a gimbal camera adds 154 (EmulatedVehicle.components).
 OWN_COMPONENTS = (1, 100)  # MAV_COMP_ID_AUTOPILOT1, MAV_COMP_ID_CAMERA
 
 
-def _routed_on(msg: Any, sysid: int) -> bool:
+def _routed_on(msg: Any, sysid: int, own: tuple[int, ...] = OWN_COMPONENTS) -> bool:
     """Whether an autopilot forwards ``msg`` to its other channels.
 
-    Everything except what is addressed to one of its own components: broadcasts
-    (no target, or target system 0), and what is for another system or for
-    another component of this one. A message that the vehicle itself sent (its
-    own system and component, echoed back) is not forwarded.
+    Everything except what is addressed to one of its own components ``own``:
+    broadcasts (no target, or target system 0), and what is for another system
+    or for another component of this one. A message that the vehicle itself
+    sent (its own system and component, echoed back) is not forwarded.
     """
-    if msg.get_srcSystem() == sysid and msg.get_srcComponent() in OWN_COMPONENTS:
+    if msg.get_srcSystem() == sysid and msg.get_srcComponent() in own:
         return False
     target = getattr(msg, "target_system", 0)
     if target == 0:
         return True
     if target != sysid:
         return True
-    return getattr(msg, "target_component", 0) not in OWN_COMPONENTS
+    return getattr(msg, "target_component", 0) not in own
 
 
 # Names other modules import from here.
@@ -121,6 +140,8 @@ class Emulator:
                     else config.scenario)
         if config.vehicles is not None:
             scenario = scenario.with_vehicle_count(config.vehicles)
+        if config.sensor_kind is not None:
+            scenario = replace(scenario, sensor=replace(scenario.sensor, kind=config.sensor_kind))
         self.scenario = scenario
         mode = ClockMode.LOCKSTEP if config.lockstep else (
             ClockMode.REAL if config.speedup == 1.0 else ClockMode.ACCELERATED)
@@ -136,9 +157,28 @@ class Emulator:
         self.vehicles: dict[int, EmulatedVehicle] = {}
         for i, spec in enumerate(scenario.vehicles, start=1):
             self.vehicles[i] = make_vehicle(i, spec, config, scenario, self.clock.now_s)
+        for handle in self.vehicles.values():
+            if handle.camera is not None:
+                handle.camera.prime(handle.pose(0.0), self._target)
+        self.cooperative = self._make_cooperative()
         self.truth = TruthLog(None)  # opened by start(), so an unstarted emulator holds no file
         self._task: asyncio.Task[None] | None = None
         self._started = False
+
+    def _make_cooperative(self) -> CooperativeTarget | None:
+        sensor, cfg = self.scenario.sensor, self.config
+        if sensor.kind != "cooperative":
+            return None
+        if sensor.coop_sysid in self.vehicles or sensor.coop_sysid == 255:
+            raise ValueError(f"coop_sysid {sensor.coop_sysid} is a vehicle's or the GCS's; "
+                             f"vehicles are 1..{len(self.vehicles)}")
+        receiver = GnssReceiver(sensor.gnss_errors(), sensor.coop_rate_hz,
+                                seed_for(cfg.seed, 256, sensor.coop_sysid))
+        signing = (Signing(cfg.signing_key, epoch_s=cfg.epoch_s)
+                   if cfg.signing_key is not None else None)
+        return CooperativeTarget(sensor.coop_sysid, receiver, self.scenario.origin,
+                                 "follow_target" if sensor.coop_message == "follow_target"
+                                 else "global_position_int", signing)
 
     # --- lifecycle ----------------------------------------------------------------------------
 
@@ -247,7 +287,7 @@ class Emulator:
             t_s = self.clock.now_s()
             routed = len(handle.links) > 1
             for msg in msgs:
-                if routed and _routed_on(msg, handle.sysid):
+                if routed and _routed_on(msg, handle.sysid, handle.components):
                     raw = bytes(msg.get_msgbuf())
                     for j, link in enumerate(handle.links):
                         if j != index:
@@ -278,10 +318,12 @@ class Emulator:
         for handle in self.vehicles.values():
             out = handle.sim.due(t1)
             out.extend(self._detections(handle, t1))
+            out.extend(self._camera(handle, t1))
             if out:
                 for link in handle.links:
                     link.broadcast(out)
             self._log_events(handle)
+        self._cooperative_frames(t1)
         if self._ticks % self._truth_every == 0:
             self._write_state()
 
@@ -301,6 +343,40 @@ class Emulator:
         if self.truth.enabled:
             self.truth.write(detection_record(t_s, handle.sysid, det))
         return [msg]
+
+    def _camera(self, handle: EmulatedVehicle, t_s: float) -> list[Any]:
+        """What the vehicle's gimbal camera sends at ``t_s`` (its gimbal moved up to then)."""
+        payload = handle.camera
+        if payload is None:
+            return []
+        roi = handle.sim.roi
+        tick = payload.tick(t_s, self._dt_s, handle.pose(t_s), self._target,
+                            roi.ned if roi is not None else None)
+        handle.sim.stats.detections += sum(f.status is TrackStatus.ACTIVE for f in tick.frames)
+        if self.truth.enabled:
+            for report in tick.reports:
+                self.truth.write(gimbal_record(handle.sysid, report))
+            for frame in tick.frames:
+                geo = None
+                if frame.geo is not None and payload.geolocates:
+                    geo = self.scenario.origin.to_geodetic(frame.geo.north_m, frame.geo.east_m,
+                                                           -frame.geo.down_m)
+                self.truth.write(camera_frame_record(handle.sysid, frame, geo))
+        return tick.outgoing
+
+    def _cooperative_frames(self, t_s: float) -> None:
+        """The cooperative target's frames, relayed on every link of every vehicle."""
+        coop = self.cooperative
+        if coop is None:
+            return
+        frames, fixes = coop.tick(t_s, self._target)
+        for frame in frames:
+            for handle in self.vehicles.values():
+                for link in handle.links:
+                    link.forward(frame)
+        if self.truth.enabled:
+            for fix in fixes:
+                self.truth.write(cooperative_record(coop.sysid, coop.message, fix))
 
     def _log_events(self, handle: EmulatedVehicle) -> None:
         events = handle.sim.autopilot.events

@@ -4,7 +4,8 @@ One JSON object per line, each with ``kind`` and simulated ``t_s``:
 
 - ``header`` (first line): ``scenario``, ``personality``, ``dynamics``, ``origin``
   (``lat_deg``, ``lon_deg``, ``alt_m``), ``epoch_s`` (UNIX time of t_s = 0),
-  ``format`` (1);
+  ``format`` (1), ``sensor`` (the sensor kind) and with a cooperative target
+  ``target_sysid``;
 - ``state`` (at the truth rate): ``target`` {north_m, east_m, heading_rad,
   speed_m_s, turn_rate_rad_s} and ``vehicles`` [{sysid, north_m, east_m, alt_m,
   lat_deg, lon_deg, alt_amsl_m, heading_rad, course_rad, airspeed_m_s,
@@ -13,6 +14,26 @@ One JSON object per line, each with ``kind`` and simulated ``t_s``:
   aileron_rad, elevator_rad, rudder_rad and throttle (0..1)];
 - ``detection``: sysid, range_m, bearing_rad, sigma_range_m, sigma_bearing_rad,
   observer_north_m, observer_east_m (what went out as TARGET_RELATIVE);
+- ``camera_frame`` (sensor kinds camera and geo; one per tracker frame, ``t_s``
+  its send time): sysid, image_t_s (= t_s - latency), status (0 IDLE, 1
+  ACTIVE, 8 COASTING, as sent), point_u/point_v (as sent; null when NaN),
+  in_image (the true point inside the image, whatever the range limit and
+  dropouts), true_u/true_v (the noise-free image point; null when behind the
+  camera), true_azimuth_rad/true_depression_rad (of the target from the camera,
+  NED), slant_range_m, camera_north_m/camera_east_m/camera_alt_m,
+  vehicle_yaw_rad, gimbal_true and gimbal_reported {roll_rad, pitch_rad,
+  yaw_rad} (the attitude the image was made with, and the camera's own estimate
+  of it at the image time; yaw relative to the vehicle's), target_north_m,
+  target_east_m, and with geo ``geo`` {north_m, east_m, lat_deg, lon_deg,
+  alt_amsl_m, h_acc_m, dist_m} (null when not sent). Everything at the image
+  time (interpolated between physics ticks);
+- ``gimbal`` (one per GIMBAL_DEVICE_ATTITUDE_STATUS): sysid, true and
+  reported {roll_rad, pitch_rad, yaw_rad}, vehicle_yaw_rad, vehicle_yaw_rate_rad_s;
+- ``cooperative`` (one per position message of the cooperative target): sysid
+  (the target's), message, true_north_m, true_east_m, true_alt_m,
+  true_vel_north_m_s, true_vel_east_m_s, north_m, east_m, alt_m,
+  vel_north_m_s, vel_east_m_s, vel_down_m_s (what was sent, before the
+  rounding to MAVLink units);
 - ``event``: sysid, event (mode | failsafe | guided_timeout | ...), detail.
 
 Frame: local NED about the origin (= home); radians; altitude above the origin.
@@ -30,6 +51,8 @@ from typing import IO, Any
 from sim_bridge.autopilot.core import Event
 from sim_bridge.fleet import EmulatedVehicle
 from sim_bridge.scenario import Scenario
+from sim_bridge.world.camera import CameraFrame, GimbalAngles, GimbalReport
+from sim_bridge.world.cooperative import GnssFix
 from sim_bridge.world.sensor import SensorDetection
 from sim_bridge.world.target import TargetTruth
 
@@ -37,6 +60,8 @@ from sim_bridge.world.target import TargetTruth
 def _clean(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return None  # JSON has no inf/nan
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
     return value
 
 
@@ -76,6 +101,9 @@ def header_record(scenario: Scenario, personality: str, epoch_s: float,
         "personality": personality, "dynamics": dynamics, "epoch_s": epoch_s,
         "origin": {"lat_deg": origin.lat_deg, "lon_deg": origin.lon_deg, "alt_m": origin.alt_m},
         "vehicles": vehicles, "target_id": scenario.target.target_id,
+        "sensor": scenario.sensor.kind,
+        **({"target_sysid": scenario.sensor.coop_sysid}
+           if scenario.sensor.kind == "cooperative" else {}),
     }
 
 
@@ -114,6 +142,51 @@ def detection_record(t_s: float, sysid: int, det: SensorDetection) -> dict[str, 
         "range_m": det.range_m, "bearing_rad": det.bearing_rad,
         "sigma_range_m": det.sigma_range_m, "sigma_bearing_rad": det.sigma_bearing_rad,
         "observer_north_m": det.observer_north_m, "observer_east_m": det.observer_east_m}
+
+
+def _angles(a: GimbalAngles) -> dict[str, float]:
+    return {"roll_rad": a.roll_rad, "pitch_rad": a.pitch_rad, "yaw_rad": a.yaw_rad}
+
+
+def camera_frame_record(sysid: int, frame: CameraFrame,
+                        geo_geodetic: tuple[float, float, float] | None = None,
+                        ) -> dict[str, Any]:
+    """One tracker frame; ``geo_geodetic`` the (lat, lon, alt AMSL) sent for it, if any."""
+    geo = None
+    if frame.geo is not None and geo_geodetic is not None:
+        lat, lon, alt = geo_geodetic
+        geo = {"north_m": frame.geo.north_m, "east_m": frame.geo.east_m, "lat_deg": lat,
+               "lon_deg": lon, "alt_amsl_m": alt, "h_acc_m": frame.geo.h_acc_m,
+               "dist_m": frame.geo.dist_m}
+    return {
+        "kind": "camera_frame", "t_s": frame.t_s, "sysid": sysid, "image_t_s": frame.image_t_s,
+        "status": int(frame.status), "point_u": frame.point_u, "point_v": frame.point_v,
+        "in_image": frame.in_image, "true_u": frame.true_u, "true_v": frame.true_v,
+        "true_azimuth_rad": frame.true_azimuth_rad,
+        "true_depression_rad": frame.true_depression_rad, "slant_range_m": frame.slant_range_m,
+        "camera_north_m": frame.camera_north_m, "camera_east_m": frame.camera_east_m,
+        "camera_alt_m": frame.camera_alt_m, "vehicle_yaw_rad": frame.vehicle_yaw_rad,
+        "gimbal_true": _angles(frame.gimbal_true),
+        "gimbal_reported": _angles(frame.gimbal_reported),
+        "target_north_m": frame.target_north_m, "target_east_m": frame.target_east_m,
+        "geo": geo}
+
+
+def gimbal_record(sysid: int, report: GimbalReport) -> dict[str, Any]:
+    return {"kind": "gimbal", "t_s": report.t_s, "sysid": sysid,
+            "true": _angles(report.true), "reported": _angles(report.reported),
+            "vehicle_yaw_rad": report.vehicle_yaw_rad,
+            "vehicle_yaw_rate_rad_s": report.vehicle_yaw_rate_rad_s}
+
+
+def cooperative_record(sysid: int, message: str, fix: GnssFix) -> dict[str, Any]:
+    return {
+        "kind": "cooperative", "t_s": fix.t_s, "sysid": sysid, "message": message,
+        "true_north_m": fix.true_north_m, "true_east_m": fix.true_east_m,
+        "true_alt_m": fix.true_alt_m, "true_vel_north_m_s": fix.true_vel_north_m_s,
+        "true_vel_east_m_s": fix.true_vel_east_m_s, "north_m": fix.north_m,
+        "east_m": fix.east_m, "alt_m": fix.alt_m, "vel_north_m_s": fix.vel_north_m_s,
+        "vel_east_m_s": fix.vel_east_m_s, "vel_down_m_s": fix.vel_down_m_s}
 
 
 def event_record(sysid: int, event: Event) -> dict[str, Any]:

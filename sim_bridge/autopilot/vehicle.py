@@ -6,7 +6,22 @@ Identity (the contract with the companion service):
   (MAV_COMP_ID_AUTOPILOT1);
 - the target sensor is component 100 (MAV_COMP_ID_CAMERA) of the same system;
   it sends its own HEARTBEAT (type MAV_TYPE_CAMERA, autopilot
-  MAV_AUTOPILOT_INVALID, 1 Hz) and the detections.
+  MAV_AUTOPILOT_INVALID, 1 Hz) and the detections (none with
+  ``sensor_component=False``: a cooperative target needs no on-board sensor).
+  A gimbal camera payload (:mod:`sim_bridge.world.camera_payload`) registers
+  its command handlers in ``payloads`` (by component id: 100, 154).
+
+Region of interest (both personalities, as their mount drivers do): the
+autopilot takes MAV_CMD_DO_SET_ROI_LOCATION (195; lat/lon in params 5-6,
+altitude in param 7) and MAV_CMD_DO_SET_ROI (201, param1 MAV_ROI_LOCATION)
+and keeps ``roi`` (local NED, altitude above the origin) for the gimbal;
+MAV_CMD_DO_SET_ROI_NONE (197), DO_SET_ROI with MAV_ROI_NONE, and on ArduPilot a
+location of all zeros, clear it. The ACK is ACCEPTED (DENIED for a location out
+of range). The altitude: COMMAND_INT by its frame (GLOBAL*: AMSL,
+GLOBAL_RELATIVE_ALT*: above home); COMMAND_LONG above home on ArduPilot (which
+converts it to a COMMAND_INT in GLOBAL_RELATIVE_ALT) and AMSL on PX4 (whose
+navigator passes param 7 on as the ROI's AMSL altitude). Param 1 (the gimbal
+device id) is not checked: the vehicle has one gimbal.
 
 Detections go out as TARGET_RELATIVE (511), frame
 TARGET_OBS_FRAME_LOCAL_OFFSET_NED, with the *range/cross-range* convention:
@@ -31,6 +46,7 @@ peer.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -72,6 +88,20 @@ FTP_OPCODE_ACK, FTP_OPCODE_NAK = 128, 129
 INT32_MAX = 2**31 - 1  # COMMAND_INT x/y "not given"
 
 Outgoing = tuple[int, Any]  # (source component id, pymavlink message)
+PayloadHandler = Callable[[Any, float], list[Outgoing]]
+
+
+@dataclass(frozen=True, slots=True)
+class RegionOfInterest:
+    """Where the autopilot points its mount: local NED, altitude above the origin (m)."""
+
+    north_m: float
+    east_m: float
+    alt_m: float
+
+    @property
+    def ned(self) -> tuple[float, float, float]:
+        return (self.north_m, self.east_m, -self.alt_m)
 
 
 @dataclass(slots=True)
@@ -108,6 +138,7 @@ class SimVehicle:
         stream_rates_hz: dict[int, float] | None = None,
         legacy_params: bool = False,
         dynamics: DynamicsName = "kinematic",
+        sensor_component: bool = True,
     ) -> None:
         if not 1 <= sysid <= 250:
             raise ValueError(f"sysid {sysid} outside 1..250")
@@ -138,6 +169,9 @@ class SimVehicle:
             surface_travel_rad=self.dynamics.surface_travel_rad)
         self._cam = mavlink.MAVLink(None, sysid, SENSOR_COMPID)
         self._cam_next_hb_s = 0.0
+        self.sensor_component = sensor_component
+        self.payloads: dict[int, PayloadHandler] = {}
+        self.roi: RegionOfInterest | None = None
         self.stats = VehicleStats()
         self._bytewise = self.policy.bytewise_params
         self.missions = MissionProtocol(
@@ -179,7 +213,7 @@ class SimVehicle:
         out.extend((AUTOPILOT_COMPID, m) for m in self.missions.tick(t_s))
         out.extend(self._mission_reports(t_s, mavlink.MAVLINK_MSG_ID_MISSION_CURRENT in ids))
         out.extend(self._texts())
-        if t_s + 1e-9 >= self._cam_next_hb_s:
+        if self.sensor_component and t_s + 1e-9 >= self._cam_next_hb_s:
             self._cam_next_hb_s += 1.0
             if self._cam_next_hb_s <= t_s:
                 self._cam_next_hb_s = t_s + 1.0
@@ -290,6 +324,9 @@ class SimVehicle:
         if tsys not in (0, self.sysid):
             return []
         tcomp = getattr(msg, "target_component", 0)
+        payload = self.payloads.get(tcomp)
+        if payload is not None:
+            return payload(msg, t_s) if mtype in ("COMMAND_LONG", "COMMAND_INT") else []
         if tcomp == SENSOR_COMPID:
             return self._sensor_command(msg) if mtype in ("COMMAND_LONG", "COMMAND_INT") else []
         if tcomp not in (0, AUTOPILOT_COMPID):
@@ -382,7 +419,39 @@ class SimVehicle:
             return self._set_mission_current(p, t_s)
         if cmd == C.MAV_CMD_MISSION_START:
             return self._mission_start(p, t_s), []
+        if cmd == C.MAV_CMD_DO_SET_ROI_LOCATION:
+            return self._set_roi(p, msg, is_int), []
+        if cmd == C.MAV_CMD_DO_SET_ROI_NONE:
+            self.roi = None
+            return C.MAV_RESULT_ACCEPTED, []
+        if cmd == C.MAV_CMD_DO_SET_ROI:
+            mode = float_to_int(p[0])
+            if mode == C.MAV_ROI_NONE:
+                self.roi = None
+                return C.MAV_RESULT_ACCEPTED, []
+            if mode == C.MAV_ROI_LOCATION:
+                return self._set_roi(p, msg, is_int), []
+            return C.MAV_RESULT_UNSUPPORTED, []
         return C.MAV_RESULT_UNSUPPORTED, []
+
+    def _set_roi(self, p: list[float], msg: Any, is_int: bool) -> int:
+        """DO_SET_ROI_LOCATION (or DO_SET_ROI, MAV_ROI_LOCATION): the mount's target."""
+        if is_int:
+            lat, lon, frame = p[4] * 1e-7, p[5] * 1e-7, int(msg.frame)
+        else:
+            lat, lon = p[4], p[5]
+            frame = (mavlink.MAV_FRAME_GLOBAL if self.personality == "px4"
+                     else mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT)
+        alt = p[6]
+        if not all(math.isfinite(v) for v in (lat, lon, alt)) \
+                or abs(lat) > 90.0 or abs(lon) > 180.0:
+            return mavlink.MAV_RESULT_DENIED
+        if self.personality == "ardupilot" and lat == 0.0 and lon == 0.0 and alt == 0.0:
+            self.roi = None  # ArduPilot: an all-zero location switches the ROI off
+            return mavlink.MAV_RESULT_ACCEPTED
+        north, east, _ = self.origin.to_local(lat, lon, self.origin.alt_m)
+        self.roi = RegionOfInterest(north, east, self._relative_alt(alt, frame))
+        return mavlink.MAV_RESULT_ACCEPTED
 
     def _set_mission_current(self, p: list[float], t_s: float) -> tuple[int, list[Outgoing]]:
         seq = float_to_int(p[0])

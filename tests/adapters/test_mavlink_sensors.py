@@ -108,7 +108,7 @@ def test_camera_refusals_say_why() -> None:
     assert cam.decode(image(active), 6.0) == Rejected("stale_gimbal")  # 1 s old attitude
     assert isinstance(cam.decode(image(active), 5.1), LineOfSight)
     blind = _camera(hfov_rad=math.nan, vfov_rad=math.nan)
-    blind.gimbal = cam.gimbal
+    blind.gimbal.extend(cam.gimbal)
     assert blind.decode(image(active), 5.1) == Rejected("no_field_of_view")
     # CAMERA_INFORMATION gives it: 2 atan(size / 2 f).
     info = _decoded(mavlink.MAVLink_camera_information_message(
@@ -172,3 +172,19 @@ def test_a_cooperative_target_gives_its_gnss_position_and_velocity_on_the_servic
     empty = dec.parse_buffer(mavlink.MAVLink_global_position_int_message(
         9_000, 0, 0, 0, 0, 0, 0, 0, 0).pack(enc))[0]
     assert coop.decode(empty, 1_003.0) == Rejected("no_position")
+
+
+def test_the_gimbal_attitude_is_interpolated_to_the_image_time() -> None:
+    cam = _camera()
+    for t, yaw in ((10.0, 0.0), (10.1, 0.2)):
+        cam.observe(_decoded(mavlink.MAVLink_gimbal_device_attitude_status_message(
+            0, 0, 1000, mavlink.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME,
+            _quaternion(0.0, -0.4, yaw), 0, 0, 0, 0, 0, 0, 0)), t)
+    g = cam.gimbal_at(10.05)  # the image 50 ms before its arrival at 10.1
+    assert g is not None
+    from companion.adapters.mavlink.sensors import quaternion_to_euler
+
+    roll, pitch, yaw = quaternion_to_euler(g.q)
+    assert (roll, pitch, yaw) == (pytest.approx(0.0, abs=1e-6), pytest.approx(-0.4),
+                                  pytest.approx(0.1, abs=1e-6))
+    assert cam.gimbal_at(10.5) is None  # beyond gimbal_max_age_s of the newest

@@ -35,7 +35,9 @@ image time, non-finite fields.
 
 from __future__ import annotations
 
+import itertools
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -61,13 +63,27 @@ OriginOf = Callable[[], "GeodeticOrigin | None"]
 
 @dataclass(frozen=True, slots=True)
 class GimbalAttitude:
-    """One GIMBAL_DEVICE_ATTITUDE_STATUS: roll, pitch from the horizon; yaw and its frame."""
+    """One GIMBAL_DEVICE_ATTITUDE_STATUS on arrival: its quaternion (w, x, y, z) and frame."""
 
     t_s: float
-    roll_rad: float
-    pitch_rad: float
-    yaw_rad: float
+    q: tuple[float, float, float, float]
     yaw_in_earth_frame: bool
+
+
+def slerp(a: tuple[float, float, float, float], b: tuple[float, float, float, float],
+          w: float) -> tuple[float, float, float, float]:
+    """The unit quaternion ``w`` of the way from ``a`` to ``b`` (shortest arc)."""
+    dot = sum(x * y for x, y in zip(a, b, strict=True))
+    if dot < 0.0:
+        b, dot = (-b[0], -b[1], -b[2], -b[3]), -dot
+    if dot > 0.9995:  # nearly equal: the chord, renormalised
+        q = tuple(x + w * (y - x) for x, y in zip(a, b, strict=True))
+    else:
+        theta = math.acos(dot)
+        sa, sb = math.sin((1.0 - w) * theta), math.sin(w * theta)
+        q = tuple((sa * x + sb * y) / math.sin(theta) for x, y in zip(a, b, strict=True))
+    norm = math.sqrt(sum(x * x for x in q))
+    return q[0] / norm, q[1] / norm, q[2] / norm, q[3] / norm
 
 
 def quaternion_to_euler(q: tuple[float, float, float, float]) -> tuple[float, float, float]:
@@ -130,7 +146,7 @@ class CameraDecoder:
         self.sigma_gimbal_rad = sigma_gimbal_rad
         self.gimbal_max_age_s = gimbal_max_age_s
         self.terrain_down_m = terrain_down_m
-        self.gimbal: GimbalAttitude | None = None
+        self.gimbal: deque[GimbalAttitude] = deque(maxlen=8)
 
     @property
     def has_fov(self) -> bool:
@@ -149,10 +165,11 @@ class CameraDecoder:
         if mtype == "GIMBAL_DEVICE_ATTITUDE_STATUS":
             q = tuple(float(v) for v in msg.q)
             if len(q) == 4 and all(map(math.isfinite, q)) and abs(math.hypot(*q) - 1.0) < 0.05:
-                roll, pitch, yaw = quaternion_to_euler(q)
                 earth = bool(msg.flags & YAW_IN_EARTH_FRAME) or (
                     not msg.flags & YAW_IN_VEHICLE_FRAME and bool(msg.flags & YAW_LOCK))
-                self.gimbal = GimbalAttitude(arrival_s, roll, pitch, yaw, earth)
+                if self.gimbal and arrival_s < self.gimbal[-1].t_s:
+                    return True  # out of order: the newer one stands
+                self.gimbal.append(GimbalAttitude(arrival_s, (q[0], q[1], q[2], q[3]), earth))
             return True
         if mtype == "CAMERA_INFORMATION" and msg.get_srcComponent() == self.camera_compid:
             self.camera_information(msg)
@@ -172,6 +189,22 @@ class CameraDecoder:
         if int(msg.resolution_h) > 0:
             self.image_width_px = int(msg.resolution_h)
 
+    def gimbal_at(self, t_s: float) -> GimbalAttitude | None:
+        """The gimbal's attitude at ``t_s``: interpolated (slerp) between the reports
+        around it, else the nearest within ``gimbal_max_age_s``; None if none is."""
+        reports = list(self.gimbal)
+        for a, b in itertools.pairwise(reports):
+            if a.t_s <= t_s <= b.t_s and a.yaw_in_earth_frame == b.yaw_in_earth_frame:
+                span = b.t_s - a.t_s
+                if span <= 0.0 or span > 2.0 * self.gimbal_max_age_s:
+                    break
+                w = (t_s - a.t_s) / span
+                return GimbalAttitude(t_s, slerp(a.q, b.q, w), a.yaw_in_earth_frame)
+        near = min(reports, key=lambda r: abs(r.t_s - t_s), default=None)
+        if near is None or abs(near.t_s - t_s) > self.gimbal_max_age_s:
+            return None
+        return near
+
     def decode(self, msg: Any, arrival_s: float) -> LineOfSight | Rejected:
         if not msg.tracking_status & TRACKING_ACTIVE:
             return Rejected("not_tracking")
@@ -185,15 +218,16 @@ class CameraDecoder:
         if not self.has_fov:
             return Rejected("no_field_of_view")
         t_s = arrival_s - self.latency_s
-        g = self.gimbal
-        if g is None or abs(t_s - g.t_s) > self.gimbal_max_age_s:
+        g = self.gimbal_at(t_s)
+        if g is None:
             return Rejected("stale_gimbal")
         own = self.own_at(t_s)
         yaw = 0.0 if g.yaw_in_earth_frame else self.yaw_at(t_s)
         if own is None or yaw is None:
             return Rejected("no_own_position")
-        ray = rotate_to_ned(camera_ray(u, v, self.hfov_rad, self.vfov_rad), g.roll_rad,
-                            g.pitch_rad, g.yaw_rad + yaw)
+        roll, pitch, gimbal_yaw = quaternion_to_euler(g.q)
+        ray = rotate_to_ned(camera_ray(u, v, self.hfov_rad, self.vfov_rad), roll, pitch,
+                            gimbal_yaw + yaw)
         azimuth, depression = azimuth_depression(ray)
         height = self.terrain_down_m - own[2]
         if not height > 0.0:
@@ -294,4 +328,4 @@ class CooperativeDecoder:
 
 
 __all__ = ["CameraDecoder", "CooperativeDecoder", "GeoDecoder", "GimbalAttitude",
-           "azimuth_depression", "camera_ray", "quaternion_to_euler", "rotate_to_ned"]
+           "azimuth_depression", "camera_ray", "quaternion_to_euler", "rotate_to_ned", "slerp"]

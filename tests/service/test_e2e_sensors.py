@@ -1,0 +1,76 @@
+"""The service end to end with the sensors aircraft carry (docs/sensors.md), over UDP.
+
+The emulator's gimbal camera, geolocating camera and cooperative target send
+their real MAVLink messages; the service decodes them, tracks, flies the orbit
+and, with a camera, points it at its estimate (DO_SET_ROI_LOCATION) and hands
+the mount back (DO_SET_ROI_NONE) when the pilot takes over. Bounds are the
+figures measured on seed 1 (200 s demo: camera 13.9 m RMS / 20.4 m max after
+capture, geolocation 10.4 / 16.1, cooperative 3.3 / 9.8; the camera's and the
+geolocation's error is mostly the gimbal's 1 deg bias, which no filter here
+estimates) with a margin.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Any
+
+import pytest
+from test_e2e_emulator import Flight
+
+from companion.service.loop import TrackingService
+from sim_bridge.autopilot.vehicle import RegionOfInterest
+
+FLIGHT_S = 160.0
+
+
+def _designate(emu: Any) -> None:
+    """The operator points the camera at the target at the start (its tracker locks on)."""
+    truth = emu.target_truth
+    emu.vehicles[1].sim.roi = RegionOfInterest(truth.north_m, truth.east_m, 0.0)
+
+
+@pytest.mark.parametrize(("kind", "rms_m", "max_m"), [
+    ("camera", 20.0, 40.0), ("geo", 16.0, 32.0), ("cooperative", 6.0, 20.0)])
+async def test_each_sensor_kind_tracks_and_holds_the_orbit(kind: str, rms_m: float,
+                                                           max_m: float) -> None:
+    flight = Flight("ardupilot", sensor={"kind": kind})
+    flight.cfg = replace(flight.cfg, sensor_kind=kind)
+
+    async def script(emu: Any, svc: TrackingService) -> None:
+        if kind != "cooperative":
+            _designate(emu)
+
+    svc, emu = await flight.fly(FLIGHT_S, script)
+    assert svc.supervisor.state.value == "tracking"
+    assert svc.stats.detections_used > 0.8 * FLIGHT_S * (5.0 if kind == "cooperative" else 10.0)
+    rms, worst = flight.radial()
+    assert rms <= rms_m and worst < max_m, (rms, worst)
+    est, truth = svc.last_estimate, emu.target_truth
+    assert est is not None
+    assert math.hypot(est.north_m - truth.north_m, est.east_m - truth.east_m) < 3.0 * rms_m
+    if kind == "cooperative":
+        assert svc.stats.roi_commands == 0  # nothing to point
+    else:
+        # The camera is pointed at the estimate about once a second while tracking.
+        assert svc.stats.roi_commands >= 0.8 * (FLIGHT_S - 20.0)
+        roi = emu.vehicles[1].sim.roi
+        assert roi is not None
+        assert math.hypot(roi.north_m - truth.north_m, roi.east_m - truth.east_m) < 3.0 * rms_m
+
+
+async def test_the_mount_is_handed_back_when_the_pilot_takes_over() -> None:
+    flight = Flight("ardupilot", sensor={"kind": "camera"})
+    flight.cfg = replace(flight.cfg, sensor_kind="camera")
+
+    async def script(emu: Any, svc: TrackingService) -> None:
+        _designate(emu)
+        while svc.stats.roi_commands < 20:
+            await emu.clock.sleep(0.5)
+        emu.vehicles[1].set_mode("LOITER")  # the pilot's switch
+
+    svc, emu = await flight.fly(60.0, script)
+    assert svc.supervisor.state.value != "tracking"
+    assert svc.stats.roi_commands >= 20
+    assert emu.vehicles[1].sim.roi is None  # DO_SET_ROI_NONE reached the autopilot
