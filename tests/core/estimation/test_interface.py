@@ -21,6 +21,7 @@ from companion.core.estimation import (
 )
 from companion.core.estimation.base import gate_threshold
 from companion.core.types import Detection
+from tests.core.estimation._checks import assert_estimate_invariants
 
 BASE = Detection(t_s=10.0, range_m=600.0, bearing_rad=0.7, sigma_range_m=20.0,
                  sigma_bearing_rad=0.01, observer_north_m=0.0, observer_east_m=0.0)
@@ -172,10 +173,4 @@ def test_covariances_stay_symmetric_positive_definite(
         det = Detection(t, r, phi, sigma_r, sigma_b, float(obs[0]), float(obs[1]))
         res = est.update(state, det)
         state = res.state if res.accepted else est.predict(state, t)
-        e = est.estimate(state)
-        P = e.covariance
-        assert e.is_finite()
-        assert np.allclose(P, P.T, rtol=0, atol=1e-9 * max(1.0, float(np.abs(P).max())))
-        assert np.linalg.eigvalsh(P).min() > 0.0
-        assert e.turn_rate_var >= 0.0
-        assert -math.pi < e.heading_rad <= math.pi
+        assert_estimate_invariants(est.estimate(state))

@@ -28,6 +28,7 @@ from companion.core.types import (
     PositionFix,
     TargetEstimate,
 )
+from tests.core.estimation._checks import assert_estimate_invariants
 from tests.core.estimation._scenario import orbit_detections
 from tests.core.estimation.test_measurements import BAD, DET, FIX, GNSS, GNSS_NO_VEL, LOS
 
@@ -332,13 +333,7 @@ def test_covariances_stay_symmetric_positive_definite_under_mixed_kinds(
         near = est.estimate(est.predict(state, t))
         res = est.update(state, _random_measurement(kind, t, rng, near, offset_m, sigma))
         state = res.state if res.accepted else est.predict(state, t)
-        e = est.estimate(state)
-        P = e.covariance
-        assert e.is_finite()
-        assert np.allclose(P, P.T, rtol=0, atol=1e-9 * max(1.0, float(np.abs(P).max())))
-        assert np.linalg.eigvalsh(P).min() > 0.0
-        assert e.turn_rate_var >= 0.0
-        assert -math.pi < e.heading_rad <= math.pi
+        assert_estimate_invariants(est.estimate(state))
 
 
 def test_gnss_velocity_is_a_4_dof_update_and_nan_velocity_a_2_dof_one() -> None:
