@@ -11,6 +11,39 @@ with the choices the paper leaves open fixed as the README states):
   (clockwise), starting due north of the target.
 * ``paper-5.1-static``: the same target and sensor, observer fixed at the origin.
 
+Sensors (``--sensor``; every kind measures on the same 10 Hz grid, each run
+draws all its sensor errors from the run's sensor seed):
+
+* ``range_bearing`` (default): the paper's sensor above.
+* ``camera``: sim_bridge's :class:`~sim_bridge.world.camera.GimbalCamera`,
+  driven sans-io on the observer at ``altitude_m`` (``--altitude``, default
+  100 m) above flat ground at 0, its heading tangent to the orbit (the target
+  abeam on the right; north for the static observer). Its region of interest
+  is the TRUE target: in an open-loop estimator evaluation the pointing is
+  assumed perfect (the gimbal starts on it and keeps it at the image centre;
+  pointing through the estimate is the closed-loop service's and emulator's).
+  Error model: 2 px of white pixel noise on a 1280 x 720 px, 60 deg image, and
+  "1 deg of gimbal error" split as the emulator's :class:`CameraErrors`
+  defaults split it: a per-run constant attitude bias of 1 deg per axis (roll,
+  pitch, yaw; drawn from the run's seed) plus 0.1 deg of white attitude noise
+  per axis per frame (``--gimbal-bias-deg``, ``--gimbal-noise-deg``); no
+  latency (the image time is the grid time). Each ACTIVE frame becomes a
+  :class:`LineOfSight` as the MAVLink adapter makes one, with the REPORTED
+  gimbal attitude (its quaternion through :mod:`companion.core.camera`) and
+  sigma ``hypot(1 deg, 2 px / 1280 px x 60 deg)`` on both angles (the
+  service's ``sensor.sigma_gimbal_deg`` and ``sigma_pixel`` defaults).
+* ``geo``: the same camera geolocating (its reported attitude, flat ground):
+  a :class:`PositionFix` with sigma the camera's stated ``h_acc`` times 2 (the
+  service's ``sensor.geo_accuracy_scale`` default).
+* ``cooperative``: the target's own GNSS (sim_bridge's
+  :class:`~sim_bridge.world.cooperative.GnssReceiver`: 3 m per axis of
+  Gauss-Markov plus white error, 0.3 m/s of velocity noise) as a
+  :class:`GnssFix` with those sigmas.
+
+A frame in which the camera does not see the target (or cannot geolocate it)
+gives no measurement: the filters predict through it and the summary counts
+it (``sensor.missed_frames``).
+
 Every filter of a run sees the same detections and the same prior: position
 from the first detection (t = 0), speed and heading drawn about the truth with
 sigma 2 m/s and 0.2 rad (the prior's own sigmas), turn rate 0 +- 0.05 rad/s.
@@ -18,10 +51,15 @@ Metrics are over all runs and every detection time after the first 10 s;
 ANEES is over the 4-state mean ``[n, e, psi, v]`` with its 95 % chi-square band
 (dof 4 x runs). The PCRLB (``companion.eval.pcrlb``) uses the estimators'
 augmented model and process noise; its expectation is over the runs' true
-trajectories, which for these scenarios are one deterministic trajectory.
+trajectories, which for these scenarios are one deterministic trajectory. For
+the other kinds its measurement information is ``H^T R^-1 H`` of run 0's
+measurements (their own ``R``; ``H`` by central finite differences of the
+kind's ``h`` at the true state): the bound of the sensor's white-noise model,
+without the gimbal bias or the GNSS drift, which the figures may sit above.
 
 Function API for other evaluations: :func:`scenario`, :func:`simulate_truth`,
-:func:`run_detections`, :func:`run_filter`, :func:`run_once`, :func:`evaluate`.
+:func:`run_detections` (range-bearing), :func:`run_measurements` (any ``--sensor``),
+:func:`run_filter`, :func:`run_once`, :func:`evaluate`.
 :func:`run_task` is one Monte Carlo run reduced to its figures, as the worker
 processes of ``--jobs`` and ``--scheduler`` run it (``companion.eval.parallel``).
 """
@@ -33,25 +71,42 @@ import json
 import math
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
 
+from companion.core.camera import azimuth_depression, camera_ray, quaternion_to_euler, rotate_to_ned
 from companion.core.estimation import ESTIMATOR_NAMES, EstimatorConfig, make_estimator
 from companion.core.estimation.ckf import TurnRateStateModel
-from companion.core.geometry import FloatArray
-from companion.core.types import Detection
+from companion.core.geometry import FloatArray, wrap_angle
+from companion.core.types import Detection, GnssFix, LineOfSight, Measurement, PositionFix
 from companion.eval.metrics import anees_band, nees, rmse, state_errors
 from companion.eval.parallel import ParallelError, iter_runs
 from companion.eval.parallel import add_arguments as add_parallel_arguments
-from companion.eval.pcrlb import pcrlb_position
+from companion.eval.pcrlb import (
+    measurement_information,
+    pcrlb_position,
+    pcrlb_position_from_information,
+)
+from sim_bridge.world.camera import (
+    CameraErrors,
+    CameraFrame,
+    GimbalCamera,
+    PinholeCamera,
+    TrackStatus,
+    VehiclePose,
+    aim,
+)
+from sim_bridge.world.cooperative import GnssErrors, GnssReceiver
 from sim_bridge.world.sensor import RangeBearingSensor
 from sim_bridge.world.target import TargetTruth, make_target, sample
 
 DEFAULT_FILTERS = ("otsckf", "ckf_aug", "ckf_cv", "imm")
+SensorKind = Literal["range_bearing", "camera", "geo", "cooperative"]
+SENSORS: tuple[SensorKind, ...] = ("range_bearing", "camera", "geo", "cooperative")
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,6 +129,19 @@ class EstimationScenario:
     prior_heading_sigma_rad: float = 0.2
     prior_turn_rate_sigma_rad_s: float = 0.05
     target_kwargs: dict[str, Any] = field(default_factory=dict)
+    # The sensor (module docstring); the range-bearing one is the paper's, above.
+    sensor: SensorKind = "range_bearing"
+    altitude_m: float = 100.0  # camera and geo: the observer above the flat ground at 0
+    image_width_px: int = 1280
+    image_height_px: int = 720
+    hfov_rad: float = math.radians(60.0)
+    pixel_sigma_px: float = 2.0
+    gimbal_sigma_rad: float = math.radians(1.0)  # what the LineOfSight states
+    gimbal_bias_sigma_rad: float = math.radians(1.0)  # per axis, constant in a run
+    gimbal_noise_sigma_rad: float = math.radians(0.1)  # per axis, white
+    geo_accuracy_scale: float = 2.0
+    gnss_sigma_m: float = 3.0
+    gnss_sigma_velocity_m_s: float = 0.3
 
 
 SCENARIOS: dict[str, EstimationScenario] = {
@@ -139,6 +207,107 @@ def run_detections(sc: EstimationScenario, truth: Truth, sensor_seed: int) -> li
     return out
 
 
+def _target_at(truth: Truth, k: int) -> TargetTruth:
+    row = truth.state[k]
+    return TargetTruth(float(truth.t_s[k]), float(row[0]), float(row[1]), float(row[2]),
+                       float(row[3]), float(row[4]))
+
+
+def observer_yaw(sc: EstimationScenario, truth: Truth) -> tuple[FloatArray, float]:
+    """The observer's heading along its path and its yaw rate: tangent to the clockwise
+    orbit (phase + pi/2, the target abeam on the right), north for a static observer."""
+    if sc.observer == "orbit":
+        rate = sc.orbit_speed_m_s / sc.orbit_radius_m
+        yaw = np.array([wrap_angle(rate * float(t) + 0.5 * math.pi) for t in truth.t_s])
+        return yaw, rate
+    return np.zeros(len(truth.t_s)), 0.0
+
+
+def camera_of(sc: EstimationScenario, sensor_seed: int, t0_s: float) -> GimbalCamera:
+    """The run's gimbal camera (its bias drawn from ``sensor_seed``); no latency, no dropouts,
+    no gimbal reports (each frame carries its reported attitude)."""
+    errors = CameraErrors(pixel_sigma_px=sc.pixel_sigma_px,
+                          attitude_bias_sigma_rad=sc.gimbal_bias_sigma_rad,
+                          attitude_noise_sigma_rad=sc.gimbal_noise_sigma_rad, latency_s=0.0)
+    return GimbalCamera(camera=PinholeCamera(sc.image_width_px, sc.image_height_px, sc.hfov_rad),
+                        errors=errors, rate_hz=sc.rate_hz, gimbal_rate_hz=0.0,
+                        seed=sensor_seed, t0_s=t0_s, geolocate=sc.sensor == "geo")
+
+
+def line_of_sight(sc: EstimationScenario, cam: GimbalCamera, f: CameraFrame) -> LineOfSight:
+    """An ACTIVE frame as the MAVLink adapter reads it: the point's pinhole ray turned by the
+    REPORTED gimbal attitude (its vehicle-frame quaternion, plus the vehicle's yaw)."""
+    q = f.gimbal_reported.quaternion()
+    roll, pitch, gimbal_yaw = quaternion_to_euler((q[0], q[1], q[2], q[3]))
+    ray = rotate_to_ned(camera_ray(f.point_u, f.point_v, cam.camera.hfov_rad,
+                                   cam.camera.vfov_rad), roll, pitch,
+                        gimbal_yaw + f.vehicle_yaw_rad)
+    azimuth, depression = azimuth_depression(ray)
+    sigma = math.hypot(sc.gimbal_sigma_rad,
+                       sc.pixel_sigma_px / sc.image_width_px * cam.camera.hfov_rad)
+    return LineOfSight(t_s=f.image_t_s, azimuth_rad=azimuth, depression_rad=depression,
+                       sigma_azimuth_rad=sigma, sigma_depression_rad=sigma,
+                       camera_north_m=f.camera_north_m, camera_east_m=f.camera_east_m,
+                       camera_height_m=f.camera_alt_m)
+
+
+def _camera_measurements(sc: EstimationScenario, truth: Truth, sensor_seed: int
+                         ) -> list[Measurement | None]:
+    cam = camera_of(sc, sensor_seed, float(truth.t_s[0]))
+    yaw, yaw_rate = observer_yaw(sc, truth)
+    out: list[Measurement | None] = []
+    for k, t in enumerate(truth.t_s):
+        target = _target_at(truth, k)
+        pose = VehiclePose(float(t), float(truth.observer_ne_m[k, 0]),
+                           float(truth.observer_ne_m[k, 1]), sc.altitude_m, float(yaw[k]),
+                           yaw_rate)
+        roi = (target.north_m, target.east_m, 0.0)
+        if k == 0:  # perfect pointing from the start
+            cam.angles = cam.limits.clamp(aim(pose.camera_ned, roi, pose.yaw_rad))
+        cam.step(pose, target, roi, float(t - truth.t_s[k - 1]) if k else 0.0)
+        f = cam.frame(float(t))
+        if f is None or f.status is not TrackStatus.ACTIVE:
+            out.append(None)
+        elif sc.sensor == "camera":
+            out.append(line_of_sight(sc, cam, f))
+        elif f.geo is None:
+            out.append(None)
+        else:
+            sigma = f.geo.h_acc_m * sc.geo_accuracy_scale
+            out.append(PositionFix(t_s=f.image_t_s, north_m=f.geo.north_m,
+                                   east_m=f.geo.east_m, sigma_north_m=sigma,
+                                   sigma_east_m=sigma))
+    return out
+
+
+def _gnss_measurements(sc: EstimationScenario, truth: Truth, sensor_seed: int
+                       ) -> list[Measurement | None]:
+    rx = GnssReceiver(GnssErrors(sigma_m=sc.gnss_sigma_m,
+                                 sigma_velocity_m_s=sc.gnss_sigma_velocity_m_s),
+                      rate_hz=sc.rate_hz, seed=sensor_seed, t0_s=float(truth.t_s[0]))
+    out: list[Measurement | None] = []
+    for k, t in enumerate(truth.t_s):
+        fix = rx.fix(float(t), _target_at(truth, k))
+        out.append(None if fix is None else GnssFix(
+            t_s=fix.t_s, north_m=fix.north_m, east_m=fix.east_m,
+            vel_north_m_s=fix.vel_north_m_s, vel_east_m_s=fix.vel_east_m_s,
+            sigma_position_m=sc.gnss_sigma_m, sigma_velocity_m_s=sc.gnss_sigma_velocity_m_s))
+    return out
+
+
+def run_measurements(sc: EstimationScenario, truth: Truth, sensor_seed: int
+                     ) -> list[Measurement | None]:
+    """The scenario's sensor along the truth: one entry per grid time, None where a frame
+    gave no measurement (range-bearing: :func:`run_detections`, none missing)."""
+    if sc.sensor == "range_bearing":
+        return list(run_detections(sc, truth, sensor_seed))
+    if sc.sensor in ("camera", "geo"):
+        return _camera_measurements(sc, truth, sensor_seed)
+    if sc.sensor == "cooperative":
+        return _gnss_measurements(sc, truth, sensor_seed)
+    raise ValueError(f"unknown sensor {sc.sensor!r}; choose one of {', '.join(SENSORS)}")
+
+
 @dataclass(frozen=True, slots=True)
 class Track:
     """One filter's estimates at each detection time: mean ``(n, 4)``, covariance
@@ -151,13 +320,20 @@ class Track:
     rejected: dict[str, int]
 
 
-def run_filter(name: str, detections: Sequence[Detection], prior: dict[str, float],
-               config: EstimatorConfig | None = None) -> Track:
+def run_filter(name: str, detections: Sequence[Measurement | None], prior: dict[str, float],
+               config: EstimatorConfig | None = None,
+               t_s: Sequence[float] | FloatArray | None = None) -> Track:
     """Initialise on the first detection with ``prior``, then update on every other one.
 
     A rejected detection leaves the state as it was; the estimate is then
-    predicted to the detection's time so every row is at its grid time.
+    predicted to the detection's time so every row is at its grid time. A
+    missing one (None; then ``t_s``, the grid, is needed) is predicted through.
     """
+    first = detections[0] if detections else None
+    if first is None:
+        raise ValueError("the first grid time needs a measurement to start the filter")
+    if t_s is None and any(d is None for d in detections):
+        raise ValueError("missing measurements need the grid times t_s")
     est = make_estimator(name, config)
     n = len(detections)
     mean = np.empty((n, 4))
@@ -165,9 +341,12 @@ def run_filter(name: str, detections: Sequence[Detection], prior: dict[str, floa
     turn = np.empty(n)
     turn_var = np.empty(n)
     rejected: dict[str, int] = {}
-    state = est.initialise(detections[0], **prior)
+    state = est.initialise(first, **prior)
     for k, det in enumerate(detections):
-        if k:
+        if k and det is None:
+            assert t_s is not None
+            state = est.predict(state, float(t_s[k]))
+        elif k and det is not None:
             res = est.update(state, det)
             if res.accepted:
                 state = res.state
@@ -201,8 +380,13 @@ def draw_prior(sc: EstimationScenario, truth: Truth, rng: np.random.Generator
 @dataclass(frozen=True, slots=True)
 class RunResult:
     truth: Truth
-    detections: list[Detection]
+    detections: list[Measurement | None]  # one per grid time, of the scenario's sensor
     tracks: dict[str, Track]
+
+    @property
+    def missed(self) -> int:
+        """Grid times without a measurement (frames that did not see the target)."""
+        return sum(d is None for d in self.detections)
 
 
 def run_once(sc: EstimationScenario, filters: Sequence[str], seed: int, run: int = 0,
@@ -210,9 +394,10 @@ def run_once(sc: EstimationScenario, filters: Sequence[str], seed: int, run: int
     """One seeded Monte Carlo run of every filter on the same detections and prior."""
     truth = truth if truth is not None else simulate_truth(sc)
     sensor_seed, prior_rng = _run_seeds(seed, run)
-    dets = run_detections(sc, truth, sensor_seed)
+    dets = run_measurements(sc, truth, sensor_seed)
     prior = draw_prior(sc, truth, prior_rng)
-    return RunResult(truth, dets, {f: run_filter(f, dets, prior, config) for f in filters})
+    return RunResult(truth, dets,
+                     {f: run_filter(f, dets, prior, config, truth.t_s) for f in filters})
 
 
 @dataclass(frozen=True, slots=True)
@@ -270,6 +455,7 @@ class RunOutcome:
 
     figures: dict[str, RunFigures]
     run: RunResult | None
+    missed: int = 0  # grid times without a measurement
 
 
 # The truth is a deterministic function of the scenario: each process computes it once.
@@ -290,7 +476,7 @@ def run_task(task: RunTask) -> RunOutcome:
     res = run_once(task.sc, task.filters, task.seed, task.run, task.config, truth)
     keep = truth.t_s > task.sc.skip_s
     return RunOutcome({f: RunFigures.of(res.tracks[f], truth, keep) for f in task.filters},
-                      res if task.keep_run else None)
+                      res if task.keep_run else None, res.missed)
 
 
 @dataclass(slots=True)
@@ -345,8 +531,14 @@ class _Accumulator:
 
 
 def _bound(sc: EstimationScenario, truth: Truth, track0: Track,
-           config: EstimatorConfig | None) -> np.ndarray:
-    """The position PCRLB along the truth, from the first filter's initial covariance."""
+           config: EstimatorConfig | None,
+           measurements: Sequence[Measurement | None] = ()) -> np.ndarray:
+    """The position PCRLB along the truth, from the first filter's initial covariance.
+
+    Range-bearing: the analytic bound of the scenario's sigmas. Other kinds: the
+    information of ``measurements`` (run 0's, each with its own ``R``) at the
+    true state (:func:`companion.eval.pcrlb.measurement_information`).
+    """
     cfg = config or EstimatorConfig()
     model = TurnRateStateModel(cfg.position_noise_m2_s, cfg.speed_noise_m2_s3,
                                cfg.turn_rate_noise_rad2_s3)
@@ -355,8 +547,44 @@ def _bound(sc: EstimationScenario, truth: Truth, track0: Track,
     prior_cov[4, 4] = sc.prior_turn_rate_sigma_rad_s**2
     # The truth is one deterministic trajectory in every run, so the Monte Carlo
     # expectation over true trajectories is the value along it.
-    return pcrlb_position([truth.state], [truth.observer_ne_m], truth.t_s, model, prior_cov,
-                          sc.sigma_range_m, sc.sigma_bearing_rad)
+    if sc.sensor == "range_bearing":
+        return pcrlb_position([truth.state], [truth.observer_ne_m], truth.t_s, model,
+                              prior_cov, sc.sigma_range_m, sc.sigma_bearing_rad)
+    info = np.zeros((len(truth.t_s), 5, 5))
+    for k, m in enumerate(measurements):
+        if k and m is not None:
+            info[k] = measurement_information(m, truth.state[k])
+    return pcrlb_position_from_information([truth.state], [info], truth.t_s, model, prior_cov)
+
+
+def sensor_summary(sc: EstimationScenario, measurements: int, missed: int) -> dict[str, Any]:
+    """The JSON's ``sensor``: the kind, its error model, and the grid times it missed."""
+    out: dict[str, Any] = {"kind": sc.sensor}
+    if sc.sensor == "range_bearing":
+        out |= {"sigma_range_m": sc.sigma_range_m, "sigma_bearing_rad": sc.sigma_bearing_rad}
+    elif sc.sensor in ("camera", "geo"):
+        out |= {"altitude_m": sc.altitude_m, "image_width_px": sc.image_width_px,
+                "image_height_px": sc.image_height_px, "hfov_deg": math.degrees(sc.hfov_rad),
+                "pixel_sigma_px": sc.pixel_sigma_px,
+                "gimbal_sigma_deg": math.degrees(sc.gimbal_sigma_rad),
+                "gimbal_bias_sigma_deg": math.degrees(sc.gimbal_bias_sigma_rad),
+                "gimbal_noise_sigma_deg": math.degrees(sc.gimbal_noise_sigma_rad),
+                "pointing": "perfect (region of interest at the true target)"}
+        if sc.sensor == "geo":
+            out["geo_accuracy_scale"] = sc.geo_accuracy_scale
+    else:
+        out |= {"gnss_sigma_m": sc.gnss_sigma_m,
+                "gnss_sigma_velocity_m_s": sc.gnss_sigma_velocity_m_s}
+    out |= {"measurements": measurements, "missed_frames": missed}
+    return out
+
+
+def sensor_label(sensor: dict[str, Any]) -> str:
+    """``camera at 100 m``, ``range_bearing``: the sensor as the report names it."""
+    kind = str(sensor["kind"])
+    if "altitude_m" in sensor:
+        return f"{kind} at {sensor['altitude_m']:g} m"
+    return kind
 
 
 def evaluate(sc: EstimationScenario, filters: Sequence[str], runs: int, seed: int,
@@ -374,18 +602,21 @@ def evaluate(sc: EstimationScenario, filters: Sequence[str], runs: int, seed: in
     keep = truth.t_s > sc.skip_s
     acc = {f: _Accumulator(len(truth.t_s)) for f in filters}
     first: RunResult | None = None
+    missed = 0
     tasks = [RunTask(sc, tuple(filters), seed, run, config, keep_run=run == 0)
              for run in range(runs)]
     for outcome in iter_runs(run_task, tasks, jobs, scheduler, "estimation", progress):
         if first is None:
             first = outcome.run
+        missed += outcome.missed
         for f in filters:
             acc[f].add(outcome.figures[f])
     assert first is not None
-    bound = _bound(sc, truth, first.tracks[filters[0]], config)
+    bound = _bound(sc, truth, first.tracks[filters[0]], config, first.detections)
     band = anees_band(4, runs)
     summary: dict[str, Any] = {
         "scenario": sc.name,
+        "sensor": sensor_summary(sc, runs * len(truth.t_s) - missed, missed),
         "runs": runs,
         "seed": seed,
         "pcrlb_position_m": rmse(bound[keep]),
@@ -405,8 +636,10 @@ def evaluate(sc: EstimationScenario, filters: Sequence[str], runs: int, seed: in
 def markdown_report(summary: dict[str, Any]) -> str:
     """The summary as a Markdown table (one row per filter, then the bound)."""
     lo, hi = summary["anees_band_95"]
+    sensor = summary.get("sensor", {"kind": "range_bearing"})
     lines = [
-        f"## Estimation: `{summary['scenario']}`, {summary['runs']} runs, seed {summary['seed']}",
+        f"## Estimation: `{summary['scenario']}`, sensor `{sensor_label(sensor)}`, "
+        f"{summary['runs']} runs, seed {summary['seed']}",
         "",
         f"RMSE over all runs and detection times after the first {summary['skip_s']:g} s; "
         f"ANEES of [n, e, psi, v], 95 % band [{lo:.3f}, {hi:.3f}] (chi-square, "
@@ -432,6 +665,23 @@ def markdown_report(summary: dict[str, Any]) -> str:
         "for a target that moves as the filters' random-walk model says; the scenario's "
         "truth is smoother (straight legs and scripted turns), so a filter can beat it.",
     ]
+    if sensor["kind"] != "range_bearing":
+        lines += [
+            "",
+            f"Sensor `{sensor['kind']}`: {sensor.get('measurements', 0)} measurements, "
+            f"{sensor.get('missed_frames', 0)} grid times without one (not seen). The bound "
+            "is that of the sensor's white-noise model (each measurement's stated R, H by "
+            "central finite differences at the true state); a constant gimbal bias (camera, "
+            "geo) and the GNSS's Gauss-Markov drift are not in it, so the figures may sit "
+            "above it for that reason.",
+        ]
+        if sensor["kind"] in ("camera", "geo"):
+            lines.append(
+                f"Camera pointing is perfect (region of interest at the true target); gimbal "
+                f"error {sensor['gimbal_bias_sigma_deg']:g} deg constant bias + "
+                f"{sensor['gimbal_noise_sigma_deg']:g} deg white noise per axis, "
+                f"{sensor['pixel_sigma_px']:g} px pixel noise on {sensor['image_width_px']} px "
+                f"at {sensor['hfov_deg']:g} deg.")
     return "\n".join(lines) + "\n"
 
 
@@ -489,6 +739,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
     parser.add_argument("--filters", default=",".join(DEFAULT_FILTERS),
                         help=f"comma-separated subset of {','.join(ESTIMATOR_NAMES)}")
+    parser.add_argument("--sensor", default="range_bearing", choices=SENSORS,
+                        help="measurement kind (default range_bearing, the paper's)")
+    parser.add_argument("--altitude", type=float, default=100.0,
+                        help="camera and geo: the observer's height above the ground, m "
+                             "(default 100)")
+    parser.add_argument("--gimbal-bias-deg", type=float, default=1.0,
+                        help="camera and geo: per-run constant gimbal bias sigma per axis, "
+                             "deg (default 1)")
+    parser.add_argument("--gimbal-noise-deg", type=float, default=0.1,
+                        help="camera and geo: white gimbal noise sigma per axis, deg "
+                             "(default 0.1)")
     parser.add_argument("--json", type=Path, default=None, help="write the JSON summary here")
     parser.add_argument("--report", type=Path, default=None, help="write a Markdown table here")
     parser.add_argument("--plot", type=Path, default=None, help="write a PNG plot here")
@@ -505,7 +766,19 @@ def main(args: argparse.Namespace) -> int:
     if args.runs < 1:
         print("companion eval estimation: --runs must be >= 1", file=sys.stderr)
         return 2
+    if not (math.isfinite(args.altitude) and args.altitude > 0.0):
+        print("companion eval estimation: --altitude must be > 0", file=sys.stderr)
+        return 2
+    if not all(math.isfinite(v) and 0.0 <= v <= 30.0
+               for v in (args.gimbal_bias_deg, args.gimbal_noise_deg)):
+        print("companion eval estimation: --gimbal-bias-deg and --gimbal-noise-deg must be "
+              "in [0, 30]", file=sys.stderr)
+        return 2
     sc = scenario(args.scenario)
+    if args.sensor != "range_bearing":
+        sc = replace(sc, sensor=args.sensor, altitude_m=args.altitude,
+                     gimbal_bias_sigma_rad=math.radians(args.gimbal_bias_deg),
+                     gimbal_noise_sigma_rad=math.radians(args.gimbal_noise_deg))
     try:
         summary, series = evaluate(sc, filters, args.runs, args.seed,
                                    progress=not args.no_progress, jobs=args.jobs,
@@ -523,5 +796,5 @@ def main(args: argparse.Namespace) -> int:
         args.report.write_text(report)
     if args.plot is not None:
         plot(series, filters, args.plot,
-             f"{sc.name}: {args.runs} runs, seed {args.seed}")
+             f"{sc.name}, {sensor_label(summary['sensor'])}: {args.runs} runs, seed {args.seed}")
     return 0

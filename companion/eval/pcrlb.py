@@ -13,19 +13,35 @@ with ``F``, ``H`` the Jacobians at the true state and expectations taken by
 Monte Carlo: the average over the supplied true trajectories (and their
 observer paths). ``J_0`` is the inverse of the filters' prior covariance. The
 bound on the position error is ``sqrt(trace of the position block of J^-1)``.
+
+Other measurement kinds (``LineOfSight``, ``PositionFix``, ``GnssFix``;
+:func:`pcrlb_position_from_information`): the information of one measurement
+is ``H^T R^-1 H`` with ``R`` the measurement's own (stated) covariance and
+``H`` the Jacobian of its kind's ``h`` (``measurement_model(m).h``) at the
+true state, by central finite differences (:func:`numerical_jacobian`;
+angle components' differences wrapped), so one function serves every kind.
+The range-bearing bound keeps its analytic :func:`measurement_jacobian`. Either
+way the bound is that of the sensor's WHITE-noise model with the stated ``R``:
+errors that are not white and not in ``R`` (a camera's constant gimbal bias,
+a GNSS receiver's Gauss-Markov drift) are not in it, so a filter's error may
+sit above the bound for that reason alone.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from companion.core.arc import half_turn_and_chord
 from companion.core.estimation.ckf import TurnRateStateModel
+from companion.core.estimation.measurements import measurement_model
 from companion.core.estimation.models import constant_turn_bias_jacobian
-from companion.core.geometry import FloatArray
+from companion.core.geometry import FloatArray, wrap_deviations
+from companion.core.types import Measurement
+
+STATE_DIM = 5
 
 
 def motion_jacobian(x: FloatArray, dt_s: float) -> FloatArray:
@@ -56,10 +72,41 @@ def measurement_jacobian(x: FloatArray, observer_north_m: float,
     return H
 
 
+def numerical_jacobian(h: Callable[[FloatArray], FloatArray], x: FloatArray,
+                       angles: Sequence[int] = ()) -> FloatArray:
+    """Central finite-difference Jacobian of the vectorised ``h`` at the state ``x``.
+
+    Step ``1e-6 max(1, |x_j|)`` per state component; the ``angles`` components'
+    differences are wrapped to [-pi, pi) (an azimuth near +-pi).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    n = x.shape[0]
+    step = 1e-6 * np.maximum(1.0, np.abs(x))
+    X = np.tile(x, (2 * n, 1))
+    X[np.arange(n), np.arange(n)] += step
+    X[n + np.arange(n), np.arange(n)] -= step
+    Z = h(X)
+    dZ = Z[:n] - Z[n:]
+    for i in angles:
+        dZ[:, i] = wrap_deviations(dZ[:, i])
+    return np.asarray((dZ / (2.0 * step)[:, None]).T, dtype=np.float64)
+
+
+def measurement_information(m: Measurement, x: FloatArray) -> FloatArray:
+    """``H^T R^-1 H`` of one measurement at the true state ``x`` (``[n, e, psi, v, omega]``).
+
+    ``R`` is the measurement's own; ``H`` the finite-difference Jacobian of its
+    kind's ``h`` (:func:`numerical_jacobian`).
+    """
+    model = measurement_model(m)
+    H = numerical_jacobian(model.h, x, model.angles)
+    return np.asarray(H.T @ np.linalg.solve(model.R, H), dtype=np.float64)
+
+
 def pcrlb_position(truths: Sequence[FloatArray], observers: Sequence[FloatArray],
                    t_s: FloatArray, model: TurnRateStateModel, prior_cov: FloatArray,
                    sigma_range_m: float, sigma_bearing_rad: float) -> FloatArray:
-    """Bound on the position RMSE at each time of ``t_s``.
+    """Bound on the position RMSE at each time of ``t_s``, range-bearing measurements.
 
     ``truths[i]`` is an ``(n, 5)`` array of one true trajectory at the times
     ``t_s`` (measurements at every time after the first; the first is the
@@ -67,8 +114,31 @@ def pcrlb_position(truths: Sequence[FloatArray], observers: Sequence[FloatArray]
     """
     if len(truths) != len(observers) or not truths:
         raise ValueError("need as many observer paths as true trajectories, at least one")
-    n_steps = len(t_s)
     R_inv = np.diag([1.0 / sigma_range_m**2, 1.0 / sigma_bearing_rad**2])
+    informations = []
+    for truth, obs in zip(truths, observers, strict=True):
+        info = np.zeros((len(t_s), STATE_DIM, STATE_DIM))
+        for k in range(1, len(t_s)):
+            H = measurement_jacobian(truth[k], float(obs[k, 0]), float(obs[k, 1]))
+            info[k] = H.T @ R_inv @ H
+        informations.append(info)
+    return pcrlb_position_from_information(truths, informations, t_s, model, prior_cov)
+
+
+def pcrlb_position_from_information(truths: Sequence[FloatArray],
+                                    informations: Sequence[FloatArray], t_s: FloatArray,
+                                    model: TurnRateStateModel, prior_cov: FloatArray
+                                    ) -> FloatArray:
+    """Bound on the position RMSE at each time of ``t_s``, any measurement kind.
+
+    ``informations[i]`` is an ``(n, 5, 5)`` array: at each time the measurement
+    information ``H^T R^-1 H`` along ``truths[i]`` (zero where there was no
+    measurement; row 0, the prior's time, is not used). See the module docstring.
+    """
+    if len(truths) != len(informations) or not truths:
+        raise ValueError("need as many information sequences as true trajectories, "
+                         "at least one")
+    n_steps = len(t_s)
     # J_0 from the prior plus the first measurement (the prior is the first detection's
     # polar-to-Cartesian spread, so the first measurement is already in it).
     J = np.linalg.inv(prior_cov)
@@ -81,12 +151,11 @@ def pcrlb_position(truths: Sequence[FloatArray], observers: Sequence[FloatArray]
         D11 = np.zeros((5, 5))
         EF = np.zeros((5, 5))
         EHRH = np.zeros((5, 5))
-        for truth, obs in zip(truths, observers, strict=True):
+        for truth, info in zip(truths, informations, strict=True):
             F = motion_jacobian(truth[k - 1], dt)
             D11 += F.T @ Q_inv @ F
             EF += F
-            H = measurement_jacobian(truth[k], float(obs[k, 0]), float(obs[k, 1]))
-            EHRH += H.T @ R_inv @ H
+            EHRH += info[k]
         D11 /= m
         D12 = -(EF / m).T @ Q_inv
         D22 = Q_inv + EHRH / m
@@ -94,4 +163,3 @@ def pcrlb_position(truths: Sequence[FloatArray], observers: Sequence[FloatArray]
         J = 0.5 * (J + J.T)
         out[k] = math.sqrt(float(np.trace(np.linalg.inv(J)[:2, :2])))
     return out
-

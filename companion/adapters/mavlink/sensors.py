@@ -12,7 +12,8 @@ angles from north clockwise; MAVLink units (degE7, centidegrees, cm/s,
   the legacy rule, vehicle frame unless ``YAW_LOCK``). The camera frame is x
   along the optical axis, y right, z down (the gimbal's forward-right-down), and a
   pinhole camera maps the point to the ray ``(1, (u - 0.5) 2 tan(hfov / 2),
-  (v - 0.5) 2 tan(vfov / 2))``. Rotated to NED, the ray's azimuth and
+  (v - 0.5) 2 tan(vfov / 2))`` (the geometry is :mod:`companion.core.camera`'s;
+  its functions are re-exported here). Rotated to NED, the ray's azimuth and
   depression are a :class:`~companion.core.types.LineOfSight` from the camera
   (the aircraft's position at the image time). The tracking message carries no
   time: the image time is its arrival less ``sensor.image_latency_s``. The
@@ -43,6 +44,13 @@ from dataclasses import dataclass
 from typing import Any
 
 from companion.adapters.mavlink.detections import Rejected
+from companion.core.camera import (
+    azimuth_depression,
+    camera_ray,
+    quaternion_to_euler,
+    rotate_to_ned,
+    slerp,
+)
 from companion.core.geometry import GeodeticOrigin
 from companion.core.timesync import StampMapper
 from companion.core.types import GnssFix, LineOfSight, PositionFix
@@ -68,58 +76,6 @@ class GimbalAttitude:
     t_s: float
     q: tuple[float, float, float, float]
     yaw_in_earth_frame: bool
-
-
-def slerp(a: tuple[float, float, float, float], b: tuple[float, float, float, float],
-          w: float) -> tuple[float, float, float, float]:
-    """The unit quaternion ``w`` of the way from ``a`` to ``b`` (shortest arc)."""
-    dot = sum(x * y for x, y in zip(a, b, strict=True))
-    if dot < 0.0:
-        b, dot = (-b[0], -b[1], -b[2], -b[3]), -dot
-    if dot > 0.9995:  # nearly equal: the chord, renormalised
-        q = tuple(x + w * (y - x) for x, y in zip(a, b, strict=True))
-    else:
-        theta = math.acos(dot)
-        sa, sb = math.sin((1.0 - w) * theta), math.sin(w * theta)
-        q = tuple((sa * x + sb * y) / math.sin(theta) for x, y in zip(a, b, strict=True))
-    norm = math.sqrt(sum(x * x for x in q))
-    return q[0] / norm, q[1] / norm, q[2] / norm, q[3] / norm
-
-
-def quaternion_to_euler(q: tuple[float, float, float, float]) -> tuple[float, float, float]:
-    """(roll, pitch, yaw) of a unit quaternion (w, x, y, z), the 3-2-1 (yaw, pitch, roll) order."""
-    w, x, y, z = q
-    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = math.asin(min(max(2.0 * (w * y - z * x), -1.0), 1.0))
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return roll, pitch, yaw
-
-
-def camera_ray(u: float, v: float, hfov_rad: float, vfov_rad: float
-               ) -> tuple[float, float, float]:
-    """The pinhole ray of a normalised image point in the camera frame (x fwd, y right, z down)."""
-    return (1.0, (u - 0.5) * 2.0 * math.tan(0.5 * hfov_rad),
-            (v - 0.5) * 2.0 * math.tan(0.5 * vfov_rad))
-
-
-def rotate_to_ned(ray: tuple[float, float, float], roll_rad: float, pitch_rad: float,
-                  yaw_rad: float) -> tuple[float, float, float]:
-    """A camera-frame vector in NED, for the camera attitude (roll, pitch, yaw) in NED."""
-    cr, sr = math.cos(roll_rad), math.sin(roll_rad)
-    cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
-    cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
-    x, y, z = ray
-    # R = Rz(yaw) Ry(pitch) Rx(roll), body to NED.
-    n = cy * cp * x + (cy * sp * sr - sy * cr) * y + (cy * sp * cr + sy * sr) * z
-    e = sy * cp * x + (sy * sp * sr + cy * cr) * y + (sy * sp * cr - cy * sr) * z
-    d = -sp * x + cp * sr * y + cp * cr * z
-    return n, e, d
-
-
-def azimuth_depression(ned: tuple[float, float, float]) -> tuple[float, float]:
-    """(azimuth from north, depression below the horizontal) of a NED direction."""
-    n, e, d = ned
-    return math.atan2(e, n), math.atan2(d, math.hypot(n, e))
 
 
 class CameraDecoder:
