@@ -80,7 +80,9 @@ import numpy.typing as npt
 
 from companion.core.camera import azimuth_depression, camera_ray, quaternion_to_euler, rotate_to_ned
 from companion.core.estimation import ESTIMATOR_NAMES, EstimatorConfig, make_estimator
+from companion.core.estimation.base import RejectionReason
 from companion.core.estimation.ckf import TurnRateStateModel
+from companion.core.estimation.divergence import DivergenceMonitor, restart
 from companion.core.geometry import FloatArray, wrap_angle
 from companion.core.types import Detection, GnssFix, LineOfSight, Measurement, PositionFix
 from companion.eval.metrics import anees_band, nees, rmse, state_errors
@@ -318,6 +320,7 @@ class Track:
     turn_rate_rad_s: FloatArray
     turn_rate_var: FloatArray
     rejected: dict[str, int]
+    restarts: int = 0  # tracks restarted after a divergence (a run of gated measurements)
 
 
 def run_filter(name: str, detections: Sequence[Measurement | None], prior: dict[str, float],
@@ -328,6 +331,8 @@ def run_filter(name: str, detections: Sequence[Measurement | None], prior: dict[
     A rejected detection leaves the state as it was; the estimate is then
     predicted to the detection's time so every row is at its grid time. A
     missing one (None; then ``t_s``, the grid, is needed) is predicted through.
+    A run of gated detections that is a divergence (``DivergenceMonitor``: 10 or
+    more over 3 s, none accepted) restarts the filter from that run, counted.
     """
     first = detections[0] if detections else None
     if first is None:
@@ -341,6 +346,8 @@ def run_filter(name: str, detections: Sequence[Measurement | None], prior: dict[
     turn = np.empty(n)
     turn_var = np.empty(n)
     rejected: dict[str, int] = {}
+    restarts = 0
+    monitor = DivergenceMonitor()
     state = est.initialise(first, **prior)
     for k, det in enumerate(detections):
         if k and det is None:
@@ -350,17 +357,22 @@ def run_filter(name: str, detections: Sequence[Measurement | None], prior: dict[
             res = est.update(state, det)
             if res.accepted:
                 state = res.state
+                monitor.accepted()
             else:
                 assert res.rejection is not None
                 key = res.rejection.reason.value
                 rejected[key] = rejected.get(key, 0) + 1
                 state = est.predict(state, det.t_s)
+                if res.rejection.reason is RejectionReason.GATED and monitor.gated(det):
+                    state = restart(est, list(monitor.run))
+                    restarts += 1
+                    monitor.accepted()
         e = est.estimate(state)
         mean[k] = e.mean
         cov[k] = e.covariance
         turn[k] = e.turn_rate_rad_s
         turn_var[k] = e.turn_rate_var
-    return Track(mean, cov, turn, turn_var, rejected)
+    return Track(mean, cov, turn, turn_var, rejected, restarts)
 
 
 def draw_prior(sc: EstimationScenario, truth: Truth, rng: np.random.Generator
@@ -417,6 +429,7 @@ class RunFigures:
     rejected: dict[str, int]
     rmse_m: float
     lost: bool
+    restarts: int = 0
 
     @classmethod
     def of(cls, track: Track, truth: Truth, keep: npt.NDArray[np.bool_]) -> RunFigures:
@@ -434,6 +447,7 @@ class RunFigures:
             # A run has lost the track when the gate turns away more than a tenth of
             # its detections (a consistent filter rejects 0.1 %).
             lost=sum(track.rejected.values()) > 0.1 * len(track.mean),
+            restarts=track.restarts,
         )
 
 
@@ -491,6 +505,8 @@ class _Accumulator:
     rejected: dict[str, int] = field(default_factory=dict)
     run_rmse: list[float] = field(default_factory=list)
     lost_runs: int = 0
+    restarts: int = 0
+    restarted_runs: int = 0
 
     def __post_init__(self) -> None:
         self.pos_sq = np.zeros(self.n_steps)
@@ -509,6 +525,8 @@ class _Accumulator:
         self.run_rmse.append(fig.rmse_m)
         if fig.lost:
             self.lost_runs += 1
+        self.restarts += fig.restarts
+        self.restarted_runs += fig.restarts > 0
 
     def summary(self, runs: int, keep: npt.NDArray[np.bool_],
                 band: tuple[float, float]) -> dict[str, Any]:
@@ -527,6 +545,8 @@ class _Accumulator:
             "position_rmse_median_run_m": float(np.median(self.run_rmse)),
             "position_rmse_worst_run_m": float(np.max(self.run_rmse)),
             "lost_runs": self.lost_runs,
+            "track_restarts": self.restarts,
+            "restarted_runs": self.restarted_runs,
         }
 
 
@@ -647,8 +667,8 @@ def markdown_report(summary: dict[str, Any]) -> str:
         "",
         "| filter | position RMSE (m) | median run (m) | speed RMSE (m/s) "
         "| heading RMSE (rad) | turn-rate RMSE (rad/s) | ANEES | in band | rejected "
-        "| lost runs |",
-        "|---|---:|---:|---:|---:|---:|---:|:---:|---:|---:|",
+        "| lost runs | restarts (runs) |",
+        "|---|---:|---:|---:|---:|---:|---:|:---:|---:|---:|---:|",
     ]
     for name, m in summary["filters"].items():
         inside = "yes" if lo <= m["anees"] <= hi else "no"
@@ -656,12 +676,16 @@ def markdown_report(summary: dict[str, Any]) -> str:
             f"| {name} | {m['position_rmse_m']:.2f} | {m['position_rmse_median_run_m']:.2f} "
             f"| {m['speed_rmse_m_s']:.3f} | {m['heading_rmse_rad']:.4f} "
             f"| {m['turn_rate_rmse_rad_s']:.4f} | {m['anees']:.2f} | {inside} "
-            f"| {m['rejected']} | {m['lost_runs']} |")
-    lines.append(f"| PCRLB (model bound) | {summary['pcrlb_position_m']:.2f} | | | | | | | | |")
+            f"| {m['rejected']} | {m['lost_runs']} "
+            f"| {m['track_restarts']} ({m['restarted_runs']}) |")
+    lines.append(f"| PCRLB (model bound) | {summary['pcrlb_position_m']:.2f} "
+                 "| | | | | | | | | |")
     lines += [
         "",
         "Median run: the median over runs of each run's position RMSE. Lost runs: runs in "
-        "which the gate rejected more than 10 % of the detections. The PCRLB is the bound "
+        "which the gate rejected more than 10 % of the detections. Restarts: a run of 10 or "
+        "more gated detections over 3 s with none accepted (a diverged track) restarts the "
+        "filter from them (`companion.core.estimation.divergence`). The PCRLB is the bound "
         "for a target that moves as the filters' random-walk model says; the scenario's "
         "truth is smoother (straight legs and scripted turns), so a filter can beat it.",
     ]

@@ -15,7 +15,11 @@ out of sequence"). A detection that would have the target move faster than
 starts: the newest of its window) is refused before the filter sees it
 (``target_speed``, :mod:`companion.service.plausibility`). Every outcome
 (accepted, rejected and why, initiating) is counted and handed to
-``on_outcome`` for the flight record; time is always an argument.
+``on_outcome`` for the flight record; time is always an argument. A track
+whose every detection is gated for 3 s (10 or more of them, none taken) has
+diverged from the target: it restarts at once from those detections
+(:mod:`companion.core.estimation.divergence`, ``restarted``), rather than
+coasting blind until ``lost_time_s``.
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ import numpy as np
 from companion.core import guidance as gd
 from companion.core.estimation import make_estimator
 from companion.core.estimation.base import Estimator, FilterState
+from companion.core.estimation.divergence import DivergenceMonitor, restart
 from companion.core.estimation.track_init import velocity_prior
 from companion.core.types import Detection, Measurement, TargetEstimate
 from companion.service.logs import log_event
@@ -54,6 +59,7 @@ class TrackStats:
     rejected: dict[str, int] = field(default_factory=dict)  # by reason
     slotted_in: int = 0  # used at their own time after newer ones (out of sequence)
     replayed: int = 0  # updates redone over one slotted in
+    restarts: int = 0  # tracks restarted after a divergence (a run of gated detections)
 
 
 class Track:
@@ -75,6 +81,8 @@ class Track:
         self._on_outcome = on_outcome
         # (detection, filter state before it) of the updates kept, oldest first
         self._history: deque[tuple[Measurement, FilterState]] = deque(maxlen=REPLAY_MAX)
+        self._divergence = DivergenceMonitor()
+        self._last_refusal = ""
 
     def estimate_at(self, t_s: float) -> TargetEstimate | None:
         """The last posterior moved to ``t_s`` along the filter's own constant-turn model.
@@ -124,6 +132,7 @@ class Track:
         self._set_filter_state(None)
         self._init_buffer = []
         self._history.clear()
+        self._divergence.accepted()
         self.reference = None
 
     # -- inside ----------------------------------------------------------------------
@@ -170,7 +179,10 @@ class Track:
             return self._slot_in(det)
         state, nis = self._apply(fs, det)
         if state is None:
+            if self._last_refusal == "gated" and self._divergence.gated(det):
+                return self._restart()
             return False
+        self._divergence.accepted()
         self._history.append((det, fs))
         self._took(det)
         self._set_filter_state(state)
@@ -219,11 +231,34 @@ class Track:
         if not result.accepted:
             if not quiet:
                 reason = result.rejection.reason.value if result.rejection else "rejected"
+                self._last_refusal = reason
                 self._count(reason)
                 self._outcome(det.t_s, det, reason, result.nis)
             return None, result.nis
         state: FilterState = result.state
         return state, result.nis
+
+    def _restart(self) -> bool:
+        """The track diverged (every detection gated for ``DivergenceLimits``): a new
+        filter on the newest of them with their velocity, counted and logged."""
+        run = sorted(self._divergence.run, key=lambda m: m.t_s)
+        self._divergence.accepted()
+        try:
+            state = restart(self.estimator, run)
+        except ValueError as exc:
+            self._count("initialise")
+            log_event(LOG, "track_init_failed", logging.WARNING, reason=str(exc))
+            return False
+        self._history.clear()
+        self._set_filter_state(state)
+        self.reference = run[-1]
+        self.last_detection_t_s = max(self.last_detection_t_s, run[-1].t_s)
+        self.stats.restarts += 1
+        self.stats.used += 1
+        self._outcome(run[-1].t_s, run[-1], "restarted")
+        log_event(LOG, "track_restarted", logging.WARNING, t_s=round(run[-1].t_s, 3),
+                  gated=len(run), span_s=round(run[-1].t_s - run[0].t_s, 2))
+        return True
 
     def _took(self, det: Measurement) -> None:
         if self.reference is None or det.t_s >= self.reference.t_s:

@@ -60,3 +60,24 @@ def test_a_detection_older_than_every_update_kept_is_refused() -> None:
     assert track.use(dets[0]) is False
     assert track.stats.rejected.get("older_than_estimate") == 1
     np.testing.assert_array_equal(_mean(track), before)
+
+
+def test_a_diverged_track_restarts_from_the_detections_it_gates() -> None:
+    """A filter left 150 m behind (as after a turn it missed) gates every detection: after
+    3 s of that it restarts on them, instead of coasting blind until lost_time_s."""
+    dets = _detections(400)
+    track = _fed(dets[:100])
+    assert track.stats.restarts == 0 and track.posterior is not None
+    est = track.estimator
+    wrong = Detection(dets[99].t_s, dets[99].range_m + 150.0, dets[99].bearing_rad + 0.3,
+                      20.0, 0.01, -300.0, 0.0)
+    track._set_filter_state(est.initialise(wrong, speed_m_s=8.0, heading_rad=3.0,
+                                           speed_sigma_m_s=0.5, heading_sigma_rad=0.05))
+    for d in dets[100:]:
+        track.use(d)
+    assert track.stats.restarts == 1
+    assert 30 <= track.stats.rejected["gated"] <= 45  # the 3 s run, and no more
+    truth_n = -300.0 + dets[-1].range_m * np.cos(dets[-1].bearing_rad)
+    truth_e = dets[-1].range_m * np.sin(dets[-1].bearing_rad)
+    assert track.posterior is not None
+    assert np.hypot(track.posterior.north_m - truth_n, track.posterior.east_m - truth_e) < 30.0
