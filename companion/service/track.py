@@ -38,7 +38,7 @@ from companion.core import guidance as gd
 from companion.core.estimation import make_estimator
 from companion.core.estimation.base import Estimator, FilterState
 from companion.core.estimation.divergence import DivergenceMonitor, restart
-from companion.core.estimation.track_init import velocity_prior
+from companion.core.estimation.track_init import prior_kwargs, velocity_prior
 from companion.core.types import Detection, Measurement, TargetEstimate
 from companion.service.logs import log_event
 from companion.service.plausibility import implied_speed_m_s
@@ -146,12 +146,7 @@ class Track:
         self._outcome(det.t_s, det, "initiating")
         if det.t_s - buf[0].t_s < t.init_window_s or len(buf) < 3:
             return False
-        prior = velocity_prior(buf)
-        kwargs: dict[str, float] = {}
-        if prior is not None:
-            kwargs = {"speed_m_s": prior.speed_m_s, "heading_rad": prior.heading_rad,
-                      "speed_sigma_m_s": prior.speed_sigma_m_s,
-                      "heading_sigma_rad": prior.heading_sigma_rad}
+        kwargs = prior_kwargs(velocity_prior(buf))
         window, self._init_buffer = list(buf), []
         try:
             self._set_filter_state(self.estimator.initialise(window[0], **kwargs))

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from companion.core.estimation.base import Estimator
-from companion.core.estimation.track_init import velocity_prior
+from companion.core.estimation.track_init import prior_kwargs, velocity_prior
 from companion.core.types import Measurement
 
 MAX_RUN_KEPT = 64  # measurements of the gated run kept for the restart's velocity fit
@@ -81,13 +81,7 @@ def restart(estimator: Estimator[Any], run: list[Measurement]) -> Any:
     if not run:
         raise ValueError("restart needs the gated measurements")
     ordered = sorted(run, key=lambda m: m.t_s)
-    prior = velocity_prior(ordered)
-    kwargs: dict[str, float] = {}
-    if prior is not None:
-        kwargs = {"speed_m_s": prior.speed_m_s, "heading_rad": prior.heading_rad,
-                  "speed_sigma_m_s": prior.speed_sigma_m_s,
-                  "heading_sigma_rad": prior.heading_sigma_rad}
-    return estimator.initialise(ordered[-1], **kwargs)
+    return estimator.initialise(ordered[-1], **prior_kwargs(velocity_prior(ordered)))
 
 
 __all__ = ["DivergenceLimits", "DivergenceMonitor", "restart"]

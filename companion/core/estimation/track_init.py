@@ -74,3 +74,12 @@ def _axis_variance(m: Measurement, cov: FloatArray) -> float:
     if isinstance(m, Detection):
         return 0.5 * (m.sigma_range_m**2 + (m.range_m * m.sigma_bearing_rad) ** 2)
     return 0.5 * float(cov[0, 0] + cov[1, 1])
+
+
+def prior_kwargs(prior: VelocityPrior | None) -> dict[str, float]:
+    """A fitted prior as an estimator's ``initialise`` keywords (none without a fit)."""
+    if prior is None:
+        return {}
+    return {"speed_m_s": prior.speed_m_s, "heading_rad": prior.heading_rad,
+            "speed_sigma_m_s": prior.speed_sigma_m_s,
+            "heading_sigma_rad": prior.heading_sigma_rad}
