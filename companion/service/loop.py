@@ -201,8 +201,10 @@ class TrackingService:
     # -- input -----------------------------------------------------------
     def handle_message(self, msg: Any, t_s: float) -> None:
         if self.decoder.is_detection(msg):
-            if self.settings.sensor.kind == "range_bearing":
-                self._take(self.decoder.decode(msg, t_s), t_s)
+            # TARGET_RELATIVE while another sensor kind is configured: counted, not used
+            # (a sensor set up wrong shows in the health warnings instead of vanishing).
+            self._take(self.decoder.decode(msg, t_s) if self.settings.sensor.kind
+                       == "range_bearing" else Rejected("other_sensor_kind"), t_s)
             return
         if self.sensor_decoder is not None and self._sensor_message(msg, t_s):
             return

@@ -74,3 +74,23 @@ async def test_the_mount_is_handed_back_when_the_pilot_takes_over() -> None:
     assert svc.supervisor.state.value != "tracking"
     assert svc.stats.roi_commands >= 20
     assert emu.vehicles[1].sim.roi is None  # DO_SET_ROI_NONE reached the autopilot
+
+
+def test_a_range_bearing_detection_with_a_camera_configured_is_counted_not_used() -> None:
+    """A sensor set up wrong shows in the refusals, instead of vanishing or steering."""
+    from companion.service.settings import settings_from_dict
+    from tracking_dialect import mavlink
+
+    class _Clock:
+        def now_s(self) -> float:
+            return 10.0
+
+    svc = TrackingService(settings_from_dict({"sensor": {"kind": "camera"}}), _Clock())
+    enc = mavlink.MAVLink(None, 1, mavlink.MAV_COMP_ID_CAMERA)
+    dec = mavlink.MAVLink(None, 255, 190)
+    msg = dec.parse_buffer(enc.target_relative_encode(
+        0, 1, mavlink.TARGET_OBS_FRAME_LOCAL_OFFSET_NED, 150.0, 20.0, 100.0,
+        [20.0, 3.0, 5.0], math.nan, [1.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0], 0).pack(enc))[0]
+    svc.handle_message(msg, 10.0)
+    assert svc.track.stats.rejected == {"other_sensor_kind": 1}
+    assert svc.track.filter_state is None
