@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import json
 import math
 import time
-from collections.abc import AsyncIterator, Callable, Iterator
+from collections.abc import Callable, Iterator
 
 import aiomqtt
 import pytest
@@ -19,6 +18,7 @@ from companion.core.geometry import GeodeticOrigin
 from companion.core.types import Detection, TargetEstimate, VehicleState
 from companion.service.settings import settings_from_dict
 from companion.service.swarm import SwarmLink
+from tests.aio_helpers import running, until
 
 USERS = {"uav1": "pw-1", "uav2": "pw-2", "uav3": "pw-3"}
 ORIGIN = GeodeticOrigin(math.radians(47.397742), math.radians(8.545594), 488.0)
@@ -42,27 +42,6 @@ def _link(broker: MosquittoBroker, sysid: int, clock: Callable[[], float],
         "password": USERS[uav], "keepalive_s": 2, "reconnect_max_s": 0.5}})
     return SwarmLink(s, clock, lambda: ORIGIN, lambda _t: (0.0, 0.0),
                      (lambda d, _t: dets.append(d)) if dets is not None else None)
-
-
-@contextlib.asynccontextmanager
-async def _running(*links: SwarmLink) -> AsyncIterator[None]:
-    tasks = [asyncio.create_task(link.run()) for link in links]
-    try:
-        yield
-    finally:
-        for t in tasks:
-            t.cancel()
-        for t in tasks:
-            with contextlib.suppress(asyncio.CancelledError):
-                await t
-
-
-async def _until(cond: Callable[[], bool], timeout_s: float = 10.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not cond():
-        if time.monotonic() > deadline:
-            raise AssertionError("condition not met in time")
-        await asyncio.sleep(0.02)
 
 
 def _vs(t: float, n: float, e: float) -> VehicleState:
@@ -95,8 +74,8 @@ def test_peers_see_each_other_on_their_own_clocks(broker: MosquittoBroker) -> No
             return time.monotonic() + 5000.0
 
         a, b = _link(broker, 1, clock_a), _link(broker, 2, clock_b)
-        async with _running(a, b):
-            await _until(lambda: a.connected and b.connected)
+        async with running(a, b):
+            await until(lambda: a.connected and b.connected)
             await _publish_for([(a, clock_a, 0.0), (b, clock_b, 400.0)], 1.5)
             (ra,) = a.reports(clock_a())
             (rb,) = b.reports(clock_b())
@@ -117,8 +96,8 @@ def test_perception_detections_arrive_and_bad_payloads_are_refused_and_counted(
     async def main() -> None:
         dets: list[Detection] = []
         a = _link(broker, 1, time.monotonic, dets)
-        async with _running(a):
-            await _until(lambda: a.connected)
+        async with running(a):
+            await until(lambda: a.connected)
             # The perception pipeline on uav1's companion, with uav1's credentials.
             async with aiomqtt.Client(broker.host, broker.port, username="uav1",
                                       password=USERS["uav1"]) as cam:
@@ -144,7 +123,7 @@ def test_perception_detections_arrive_and_bad_payloads_are_refused_and_counted(
                 await rogue.publish("companion/v1/swarm/uav3/detections",
                                     json.dumps({**good, "x_m": math.nan}).encode(), qos=1)
                 await rogue.publish("companion/v1/swarm/uav3/state", b"[1, 2]", qos=1)
-            await _until(lambda: sum(a.bus.stats.rejected.values()) >= 4)
+            await until(lambda: sum(a.bus.stats.rejected.values()) >= 4)
             await asyncio.sleep(0.3)
             assert a.connected  # nothing a peer sends takes the link down
         assert [round(d.range_m, 3) for d in dets] == [
@@ -160,20 +139,20 @@ def test_perception_detections_arrive_and_bad_payloads_are_refused_and_counted(
 def test_broker_down_each_companion_alone_then_reconnects(broker: MosquittoBroker) -> None:
     async def main() -> None:
         a, b = _link(broker, 1, time.monotonic), _link(broker, 2, time.monotonic)
-        async with _running(a, b):
-            await _until(lambda: a.connected and b.connected)
+        async with running(a, b):
+            await until(lambda: a.connected and b.connected)
             await _publish_for([(a, time.monotonic, 0.0), (b, time.monotonic, 400.0)], 0.5)
             vs, est = _vs(time.monotonic(), 0.0, 0.0), _est(time.monotonic())
             assert coordinate_link(a, time.monotonic(), vs, est, 10.0).alive == 2
             broker.kill()
-            await _until(lambda: not a.connected and not b.connected)
+            await until(lambda: not a.connected and not b.connected)
             await _publish_for([(a, time.monotonic, 0.0), (b, time.monotonic, 400.0)], 3.2)
             # Past the peer timeout (3 s): alone, on its own orbit.
             out = coordinate_link(a, time.monotonic(), _vs(time.monotonic(), 0.0, 0.0),
                                _est(time.monotonic()), 10.0)
             assert out.alive == 1 and out.extra_accel_m_s2 == 0.0 and out.avoid_weight == 0.0
             broker.start()
-            await _until(lambda: a.connected and b.connected, timeout_s=15.0)
+            await until(lambda: a.connected and b.connected, timeout_s=15.0)
             await _publish_for([(a, time.monotonic, 0.0), (b, time.monotonic, 400.0)], 0.5)
             assert coordinate_link(a, time.monotonic(), _vs(time.monotonic(), 0.0, 0.0),
                                 _est(time.monotonic()), 10.0).alive == 2
@@ -186,8 +165,8 @@ def test_a_crashed_companion_is_dropped_on_its_last_will(broker: MosquittoBroker
     async def main() -> None:
         a, b = _link(broker, 1, time.monotonic), _link(broker, 2, time.monotonic)
         task_b = asyncio.create_task(b.run())
-        async with _running(a):
-            await _until(lambda: a.connected and b.connected)
+        async with running(a):
+            await until(lambda: a.connected and b.connected)
             await _publish_for([(a, time.monotonic, 0.0), (b, time.monotonic, 400.0)], 0.5)
             assert [r.uav_id for r in a.reports(time.monotonic())] == [2]
             t_crash = time.monotonic()
@@ -195,7 +174,7 @@ def test_a_crashed_companion_is_dropped_on_its_last_will(broker: MosquittoBroker
             await asyncio.wait_for(task_b, 5.0)  # it stops by itself, and says no goodbye
             assert b.bus.stopped and not b.connected
             # Well before the 3 s peer timeout and the 3 s keep-alive expiry.
-            await _until(lambda: not a.reports(time.monotonic()), timeout_s=2.0)
+            await until(lambda: not a.reports(time.monotonic()), timeout_s=2.0)
             assert time.monotonic() - t_crash < 1.5
         log = (broker.workdir / "mosquitto.log").read_text()
         assert "companion-swarm-uav2 closed its connection" in log  # not "disconnected."

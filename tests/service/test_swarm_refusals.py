@@ -7,12 +7,11 @@ the service's object path is ``TrackingService.swarm.refused``.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import json
 import logging
 import math
 import time
-from collections.abc import AsyncIterator, Callable, Iterator
+from collections.abc import Callable, Iterator
 
 import aiomqtt
 import pytest
@@ -22,6 +21,7 @@ from companion.adapters.mqtt.payloads import PeerState, encode_state, encode_sta
 from companion.core.geometry import GeodeticOrigin
 from companion.service.settings import settings_from_dict
 from companion.service.swarm import SwarmLink
+from tests.aio_helpers import running, until
 
 USERS = {"uav1": "pw-1", "uav2": "pw-2", "uav3": "pw-3"}
 ORIGIN = GeodeticOrigin(math.radians(47.397742), math.radians(8.545594), 488.0)
@@ -52,31 +52,12 @@ def _state(uav: str, sysid: int, seq: int = 1) -> bytes:
                                   500.0, 25.0, 25.0, False, True, None))
 
 
-@contextlib.asynccontextmanager
-async def _running(link: SwarmLink) -> AsyncIterator[None]:
-    task = asyncio.create_task(link.run())
-    try:
-        yield
-    finally:
-        task.cancel()
-        with contextlib.suppress(asyncio.CancelledError):
-            await task
-
-
-async def _until(cond: Callable[[], bool], timeout_s: float = 10.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not cond():
-        if time.monotonic() > deadline:
-            raise AssertionError("condition not met in time")
-        await asyncio.sleep(0.02)
-
-
 def test_peers_claiming_our_identity_and_one_too_many_are_refused_and_counted(
         broker: MosquittoBroker, caplog: pytest.LogCaptureFixture) -> None:
     async def main() -> SwarmLink:
         link = _link(time.monotonic, broker, max_peers=1)
-        async with _running(link):
-            await _until(lambda: link.connected)
+        async with running(link):
+            await until(lambda: link.connected)
             async with aiomqtt.Client(broker.host, broker.port, username="uav2",
                                       password=USERS["uav2"]) as uav2, \
                     aiomqtt.Client(broker.host, broker.port, username="uav3",
@@ -91,9 +72,9 @@ def test_peers_claiming_our_identity_and_one_too_many_are_refused_and_counted(
                 # Our credentials elsewhere: a state on our topic that we never sent.
                 await leaked.publish(f"{PREFIX}/uav1/state", _state("uav1", 1), qos=1)
                 await uav2.publish(topic2, _state("uav2", 2), qos=1)  # genuine: the one peer
-                await _until(lambda: [r.uav_id for r in link.reports(time.monotonic())] == [2])
+                await until(lambda: [r.uav_id for r in link.reports(time.monotonic())] == [2])
                 await uav3.publish(f"{PREFIX}/uav3/state", _state("uav3", 3), qos=1)  # one more
-                await _until(lambda: sum(link.refused.values()) >= 6)
+                await until(lambda: sum(link.refused.values()) >= 6)
                 await asyncio.sleep(0.2)
             assert link.connected
             assert [r.uav_id for r in link.reports(time.monotonic())] == [2]

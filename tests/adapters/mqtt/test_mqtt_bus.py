@@ -3,10 +3,8 @@
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import sys
 import time
-from collections.abc import AsyncIterator, Callable
 
 import aiomqtt
 import pytest
@@ -15,30 +13,12 @@ from companion.adapters.mqtt.broker import MosquittoBroker
 from companion.adapters.mqtt.bus import MqttBus, MqttSettings, backoff_delay_s
 from companion.adapters.mqtt.payloads import PeerState, encode_state
 from companion.adapters.mqtt.peers import PeerTable
+from tests.aio_helpers import running, until
 
 
 def _state(uav: str, seq: int) -> PeerState:
     return PeerState(uav, int(uav[-1]), seq, 1.7e9 + seq, 0.1 * seq, 0.125, 200.0, 47.0, 8.0,
                      500.0, 25.0, 25.0, False, True, None)
-
-
-async def _until(cond: Callable[[], bool], timeout_s: float = 10.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not cond():
-        if time.monotonic() > deadline:
-            raise AssertionError("condition not met in time")
-        await asyncio.sleep(0.02)
-
-
-@contextlib.asynccontextmanager
-async def _running(bus: MqttBus) -> AsyncIterator[MqttBus]:
-    task = asyncio.create_task(bus.run())
-    try:
-        yield bus
-    finally:
-        task.cancel()
-        with contextlib.suppress(asyncio.CancelledError):
-            await task
 
 
 def _bus(broker: MosquittoBroker, uav: str, table: PeerTable | None = None,
@@ -63,13 +43,13 @@ def test_peers_exchange_state(broker: MosquittoBroker) -> None:
     async def main() -> None:
         t1, t2 = PeerTable("uav1"), PeerTable("uav2")
         b1, b2 = _bus(broker, "uav1", t1), _bus(broker, "uav2", t2)
-        async with _running(b1), _running(b2):
-            await _until(lambda: b1.connected and b2.connected)
+        async with running(b1), running(b2):
+            await until(lambda: b1.connected and b2.connected)
             for seq in range(1, 4):
                 b1.publish_state(_state("uav1", seq))
                 b2.publish_state(_state("uav2", seq))
                 await asyncio.sleep(0.05)
-            await _until(lambda: any(v.state.seq == 3 for v in t1.active(time.monotonic()))
+            await until(lambda: any(v.state.seq == 3 for v in t1.active(time.monotonic()))
                          and any(v.state.seq == 3 for v in t2.active(time.monotonic())))
             assert b1.stats.rejected == {} and b2.stats.rejected == {}
             assert b1.refused == {} and b2.refused == {}  # own echoes and peers: all accepted
@@ -98,21 +78,21 @@ def test_a_vanished_peer_is_announced_by_its_last_will_and_a_stopped_one_says_go
         obs = MqttBus(MqttSettings("uav3", host=broker.host, port=broker.port, username="uav3",
                                    password=broker.users["uav3"]), clock=time.monotonic,
                       on_status=lambda u, online, _t: status.__setitem__(u, online))
-        async with _running(obs):
-            await _until(lambda: obs.connected)
+        async with running(obs):
+            await until(lambda: obs.connected)
             proc = await asyncio.create_subprocess_exec(
                 sys.executable, "-c", _VANISHING_PEER, broker.host, str(broker.port),
                 broker.users["uav2"], stdout=asyncio.subprocess.PIPE)
             assert proc.stdout is not None
             assert (await asyncio.wait_for(proc.stdout.readline(), 20.0)).strip() == b"up"
-            await _until(lambda: status.get("uav2") is True)
+            await until(lambda: status.get("uav2") is True)
             proc.kill()  # no DISCONNECT: only the broker's keep-alive notices
             await proc.wait()
-            await _until(lambda: status.get("uav2") is False, timeout_s=10.0)
+            await until(lambda: status.get("uav2") is False, timeout_s=10.0)
             b1 = _bus(broker, "uav1")
-            async with _running(b1):
-                await _until(lambda: status.get("uav1") is True)
-            await _until(lambda: status.get("uav1") is False)  # clean stop: explicit goodbye
+            async with running(b1):
+                await until(lambda: status.get("uav1") is True)
+            await until(lambda: status.get("uav1") is False)  # clean stop: explicit goodbye
     asyncio.run(main())
 
 
@@ -133,8 +113,8 @@ def test_a_companion_cannot_publish_into_another_ones_topics(broker: MosquittoBr
     async def main() -> None:
         table = PeerTable("uav3")
         b3 = _bus(broker, "uav3", table)
-        async with _running(b3):
-            await _until(lambda: b3.connected)
+        async with running(b3):
+            await until(lambda: b3.connected)
             async with aiomqtt.Client(broker.host, broker.port, username="uav2",
                                       password=broker.users["uav2"]) as rogue:
                 await rogue.publish("companion/v1/swarm/uav1/state",
@@ -145,7 +125,7 @@ def test_a_companion_cannot_publish_into_another_ones_topics(broker: MosquittoBr
                 await rogue.publish("companion/v1/swarm/uav2/state",
                                     encode_state(_state("uav1", 10)), qos=1)
                 await rogue.publish("companion/v1/swarm/uav2/state", b"{not json", qos=1)
-            await _until(lambda: b3.stats.received["state"] >= 1
+            await until(lambda: b3.stats.received["state"] >= 1
                          and sum(b3.stats.rejected.values()) >= 2)
             await asyncio.sleep(0.3)
             ids = [v.state.uav_id for v in table.active(time.monotonic())]
@@ -159,19 +139,19 @@ def test_bus_reconnects_after_the_broker_is_killed_and_restarted(broker: Mosquit
     async def main() -> None:
         t2 = PeerTable("uav2", timeout_s=30.0)
         b1, b2 = _bus(broker, "uav1"), _bus(broker, "uav2", t2)
-        async with _running(b1), _running(b2):
-            await _until(lambda: b1.connected and b2.connected)
+        async with running(b1), running(b2):
+            await until(lambda: b1.connected and b2.connected)
             b1.publish_state(_state("uav1", 1))
-            await _until(lambda: bool(t2.active(time.monotonic())))
+            await until(lambda: bool(t2.active(time.monotonic())))
             broker.kill()
-            await _until(lambda: not b1.connected and not b2.connected)
+            await until(lambda: not b1.connected and not b2.connected)
             for seq in range(2, 6):  # the tracking loop keeps handing states over
                 b1.publish_state(_state("uav1", seq))
             await asyncio.sleep(0.5)
             broker.start()
-            await _until(lambda: b1.connected and b2.connected, timeout_s=15.0)
+            await until(lambda: b1.connected and b2.connected, timeout_s=15.0)
             b1.publish_state(_state("uav1", 6))
-            await _until(lambda: t2.active(time.monotonic())[0].state.seq == 6)
+            await until(lambda: t2.active(time.monotonic())[0].state.seq == 6)
             assert b1.stats.connects >= 2 and b1.stats.connection_failures >= 1
             assert b1.stats.superseded >= 3  # stale states dropped, not queued
     asyncio.run(main())
@@ -198,7 +178,7 @@ def test_bus_stops_within_a_second_when_a_publish_swallows_the_cancellation(
     async def main() -> float:
         bus = _bus(broker, "uav1")
         task = asyncio.create_task(bus.run())
-        await _until(lambda: bus.connected)
+        await until(lambda: bus.connected)
         bus.publish_state(_state("uav1", 1))
         await asyncio.sleep(0.05)  # the send loop is inside the publish now
         t0 = time.monotonic()

@@ -7,11 +7,9 @@ it does not share the event loop or the CPU accounting of the bus under test.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 import sys
 import time
-from collections.abc import AsyncIterator, Callable
 
 import pytest
 
@@ -19,6 +17,7 @@ from companion.adapters.mqtt.broker import MosquittoBroker
 from companion.adapters.mqtt.bus import MqttBus, MqttSettings
 from companion.adapters.mqtt.payloads import PeerState
 from companion.adapters.mqtt.peers import PeerTable
+from tests.aio_helpers import running, until
 
 FLOOD_MESSAGES = 20_000
 
@@ -53,27 +52,6 @@ def _state(uav: str, seq: int) -> PeerState:
                      500.0, 25.0, 25.0, False, True, None)
 
 
-async def _until(cond: Callable[[], bool], timeout_s: float = 10.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not cond():
-        if time.monotonic() > deadline:
-            raise AssertionError("condition not met in time")
-        await asyncio.sleep(0.02)
-
-
-@contextlib.asynccontextmanager
-async def _running(*buses: MqttBus) -> AsyncIterator[None]:
-    tasks = [asyncio.create_task(bus.run()) for bus in buses]
-    try:
-        yield
-    finally:
-        for task in tasks:
-            task.cancel()
-        for task in tasks:
-            with contextlib.suppress(asyncio.CancelledError):
-                await task
-
-
 def _settings(broker: MosquittoBroker, uav: str, **kw: float) -> MqttSettings:
     return MqttSettings(uav_id=uav, host=broker.host, port=broker.port, username=uav,
                         password=broker.users[uav], keepalive_s=5, **kw)  # type: ignore[arg-type]
@@ -92,8 +70,8 @@ def test_a_flooding_peer_is_dropped_and_the_genuine_peers_latest_state_still_arr
                       on_state=table.on_state, on_status=table.on_status)
         genuine = MqttBus(_settings(broker, "uav3"), clock=time.monotonic)
         bound = bus.settings.inbound_queue_max
-        async with _running(bus, genuine):
-            await _until(lambda: bus.connected and genuine.connected)
+        async with running(bus, genuine):
+            await until(lambda: bus.connected and genuine.connected)
             proc = await asyncio.create_subprocess_exec(
                 sys.executable, "-c", _FLOODER, broker.host, str(broker.port),
                 broker.users["uav2"], str(FLOOD_MESSAGES), stdout=asyncio.subprocess.PIPE)
@@ -121,7 +99,7 @@ def test_a_flooding_peer_is_dropped_and_the_genuine_peers_latest_state_still_arr
                 seq += 1
                 genuine.publish_state(_state("uav3", seq))
                 await asyncio.sleep(0.05)
-            await _until(lambda: any(v.state.uav_id == "uav3" and v.state.seq == seq
+            await until(lambda: any(v.state.uav_id == "uav3" and v.state.seq == seq
                                      for v in table.active(time.monotonic())), timeout_s=2.0)
         dropped = bus.stats.inbound.dropped
         assert bus.stats.inbound.queued_max <= bound
