@@ -23,14 +23,18 @@ import argparse
 import asyncio
 import json
 import math
+import sys
 import time
 from dataclasses import asdict, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from companion.adapters.aio import run_bounded
+
+if TYPE_CHECKING:
+    from sim_bridge.config import EmulatorConfig
 
 RADIUS_M = 200.0
 
@@ -60,6 +64,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the emulator's aircraft: kinematic (fast) or jsbsim (the "
                              "paper's UAV as a 6-DOF airframe with its autopilot loops) "
                              "(default kinematic)")
+    parser.add_argument("--turn-ratio", type=_turn_ratio, default=1.0, metavar="X",
+                        help="heading rate flown per g tan(bank)/V (kinematic aircraft; "
+                             "default 1.0): the emulator's aircraft turning less than its bank "
+                             "implies, as an ArduPlane was measured to (0.7); in [0.3, 1.5]")
     parser.add_argument("--sensor", choices=("range_bearing", "camera", "geo", "cooperative"),
                         default="range_bearing",
                         help="what detects the target (docs/sensors.md): the emulator's sensor "
@@ -104,6 +112,15 @@ def _wind(text: str) -> tuple[float, float]:
     if not (math.isfinite(north) and math.isfinite(east)):
         raise argparse.ArgumentTypeError(f"{text!r}: wind must be finite")
     return north, east
+
+
+def _turn_ratio(text: str) -> float:
+    from sim_bridge.dynamics.fixed_wing import check_turn_rate_ratio
+
+    try:
+        return check_turn_rate_ratio(float(text))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from exc
 
 
 def _after(t_s: np.ndarray, range_m: np.ndarray, start_s: float | None
@@ -152,11 +169,30 @@ def _flight_figures(a: np.ndarray, winds: list[tuple[float, float]],
     }
 
 
+def emulator_config(personality: str, speedup: float, seed: int, out: Path,
+                    wind_ne_m_s: tuple[float, float] = (0.0, 0.0),
+                    dynamics: str = "kinematic", sensor: str = "range_bearing",
+                    turn_rate_ratio: float = 1.0) -> EmulatorConfig:
+    """The emulator's side of the flight: paper-5.3 with that mean wind (m/s toward
+    north, east), aircraft and sensor, its truth log in ``out``."""
+    from sim_bridge.config import EmulatorConfig
+    from sim_bridge.scenario import load_scenario
+
+    scenario = load_scenario("paper-5.3")
+    scenario = replace(scenario, wind=replace(scenario.wind, mean_north_m_s=wind_ne_m_s[0],
+                                              mean_east_m_s=wind_ne_m_s[1]))
+    return EmulatorConfig(scenario=scenario, personality=personality,  # type: ignore[arg-type]
+                          speedup=speedup, seed=seed, truth_path=str(out / "truth.jsonl"),
+                          dynamics=dynamics,  # type: ignore[arg-type]
+                          turn_rate_ratio=turn_rate_ratio, sensor_kind=sensor)
+
+
 async def fly(personality: str, duration_s: float, seed: int, speedup: float,
               out: Path, tracking: dict[str, Any] | None = None,
               wind_ne_m_s: tuple[float, float] = (0.0, 0.0),
               live: tuple[str, int] | None = None,
-              dynamics: str = "kinematic", sensor: str = "range_bearing") -> dict[str, Any]:
+              dynamics: str = "kinematic", sensor: str = "range_bearing",
+              turn_rate_ratio: float = 1.0) -> dict[str, Any]:
     """One end-to-end flight; returns the summary and the sampled series.
 
     ``live``: serve the live view on that (host, port) during the flight.
@@ -166,15 +202,10 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
     from companion.service.recorder import FlightRecorder
     from companion.service.settings import settings_from_dict
     from sim_bridge.autopilot.vehicle import RegionOfInterest
-    from sim_bridge.endpoint import Emulator, EmulatorConfig
-    from sim_bridge.scenario import load_scenario
+    from sim_bridge.endpoint import Emulator
 
-    scenario = load_scenario("paper-5.3")
-    scenario = replace(scenario, wind=replace(scenario.wind, mean_north_m_s=wind_ne_m_s[0],
-                                              mean_east_m_s=wind_ne_m_s[1]))
-    cfg = EmulatorConfig(scenario=scenario, personality=personality,  # type: ignore[arg-type]
-                         speedup=speedup, seed=seed, truth_path=str(out / "truth.jsonl"),
-                         dynamics=dynamics, sensor_kind=sensor)  # type: ignore[arg-type]
+    cfg = emulator_config(personality, speedup, seed, out, wind_ne_m_s, dynamics, sensor,
+                          turn_rate_ratio)
     series: list[tuple[float, ...]] = []
     winds: list[tuple[float, float]] = []  # service's wind - truth
     engaged_s: float | None = None  # capture counts from here: the loiter before may cross
@@ -212,7 +243,8 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
     summary: dict[str, Any] = {
         "scenario": "paper-5.3", "personality": personality, "seed": seed,
         "duration_s": duration_s, "speedup": speedup, "radius_m": RADIUS_M,
-        "dynamics": dynamics, "sensor": sensor, "roi_commands": stats.roi_commands,
+        "dynamics": dynamics, "turn_rate_ratio": turn_rate_ratio, "sensor": sensor,
+        "roi_commands": stats.roi_commands,
         "iclgl_inside": settings.tracking.iclgl_inside,
         "wind_ne_m_s": list(wind_ne_m_s), "wind_estimate": settings.tracking.wind_estimate,
         **_flight_figures(a, winds, engaged_s),
@@ -262,9 +294,12 @@ def table(summary: dict[str, Any], off: dict[str, Any] | None) -> str:
             ("capture time, +-5 % band (s)", "capture_time_s"),
             ("converge time, stays in band (s)", "converge_time_s"),
             ("radial error RMS after convergence (m)", "radial_error_rms_after_convergence_m")]
+    ratio = summary.get("turn_rate_ratio", 1.0)
+    turn = f" turning at {ratio:g} g tan(bank)/V" if ratio != 1.0 else ""
     lines = [f"## companion demo: paper-5.3, {summary['personality']}, seed {summary['seed']}, "
              f"{summary['duration_s']:g} s at x{summary['speedup']:g}, ICLGL inside "
-             f"{summary['iclgl_inside']}, {summary.get('dynamics', 'kinematic')} aircraft, "
+             f"{summary['iclgl_inside']}, "
+             f"{summary.get('dynamics', 'kinematic')} aircraft{turn}, "
              f"{summary.get('sensor', 'range_bearing')} sensor", "",
              "| figure | end to end (MAVLink/UDP) | offline evaluation |", "|---|---|---|"]
     for label, key in rows:
@@ -330,6 +365,10 @@ def plot(series: np.ndarray, path: Path, title: str) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    if args.turn_ratio != 1.0 and args.dynamics != "kinematic":
+        print("companion demo: --turn-ratio applies to the kinematic aircraft only; the 6-DOF "
+              "airframe turns as its physics says", file=sys.stderr)
+        return 2
     if args.uavs > 1:
         from companion import demo_swarm
 
@@ -341,10 +380,11 @@ def main(args: argparse.Namespace) -> int:
     result = run_bounded(fly(args.personality, args.duration, args.seed, args.speedup, out,
                              {"iclgl_inside": args.iclgl_inside,
                               "wind_estimate": not args.no_wind_estimate}, args.wind,
-                             args.live, args.dynamics, args.sensor))
+                             args.live, args.dynamics, args.sensor, args.turn_ratio))
     summary = result["summary"]
-    # The offline evaluation flies the range-bearing sensor only.
-    off = None if args.no_offline or args.sensor != "range_bearing" else offline(
+    # The offline evaluation flies the range-bearing sensor and the coordinated turn only.
+    off = None if (args.no_offline or args.sensor != "range_bearing"
+                   or args.turn_ratio != 1.0) else offline(
         args.duration, args.seed, args.iclgl_inside, args.wind, args.dynamics)
     if off is not None:
         summary["offline"] = off

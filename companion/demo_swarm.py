@@ -30,13 +30,16 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from companion.adapters.aio import run_bounded, stop_tasks
 from companion.core.coordination import phase_rad
 from companion.demo_swarm_metrics import RADIUS_M, SETTLE_BAND_DEG, metrics, ring_errors
+
+if TYPE_CHECKING:
+    from sim_bridge.config import EmulatorConfig
 
 SAMPLE_PERIOD_S = 0.5
 # Deliberately different clocks per aircraft (s): a shared epoch is not assumed.
@@ -61,6 +64,8 @@ class SwarmRunConfig:
     drop_crash: bool = False  # the dropped companion crashes (no goodbye: its last will)
     clock_offsets_s: tuple[float, ...] = CLOCK_OFFSETS_S
     dynamics: str = "kinematic"  # the emulator's aircraft: or "jsbsim" (6-DOF)
+    # Heading rate the emulator's kinematic aircraft flies per g tan(bank)/V, [0.3, 1.5].
+    turn_rate_ratio: float = 1.0
 
     def __post_init__(self) -> None:
         if not 2 <= self.uavs <= len(CLOCK_OFFSETS_S):
@@ -69,6 +74,19 @@ class SwarmRunConfig:
             raise ValueError(f"drop-uav sysid {self.drop_uav[0]} not in 1..{self.uavs}")
         if self.kill_broker is not None and not self.kill_broker[0] < self.kill_broker[1]:
             raise ValueError("kill-broker: need T1 < T2")
+        from sim_bridge.dynamics.backend import check_dynamics_turn_rate_ratio
+
+        check_dynamics_turn_rate_ratio(self.dynamics, self.turn_rate_ratio)  # type: ignore[arg-type]
+
+    def emulator_config(self) -> EmulatorConfig:
+        """The emulator's side of the flight: paper-5.4 with this many UAVs and aircraft."""
+        from sim_bridge.config import EmulatorConfig
+
+        return EmulatorConfig(scenario="paper-5.4",
+                              personality=self.personality,  # type: ignore[arg-type]
+                              vehicles=self.uavs, speedup=self.speedup, seed=self.seed,
+                              dynamics=self.dynamics,  # type: ignore[arg-type]
+                              turn_rate_ratio=self.turn_rate_ratio)
 
 
 @dataclass
@@ -183,11 +201,9 @@ async def fly_swarm(cfg: SwarmRunConfig, broker: Any,
     from companion.service.live import LiveView, serving
     from companion.service.loop import TrackingService
     from companion.service.swarm import OffsetClock
-    from sim_bridge.endpoint import Emulator, EmulatorConfig
+    from sim_bridge.endpoint import Emulator
 
-    emu_cfg = EmulatorConfig(scenario="paper-5.4", personality=cfg.personality,  # type: ignore[arg-type]
-                             vehicles=cfg.uavs, speedup=cfg.speedup, seed=cfg.seed,
-                             dynamics=cfg.dynamics)  # type: ignore[arg-type]
+    emu_cfg = cfg.emulator_config()
     rows: dict[str, list[Any]] = {k: [] for k in (
         "t", "own", "tgt", "alive", "tracking", "own_est", "fused", "va", "conn", "peers")}
     faults = _Faults(cfg, broker)
@@ -368,7 +384,8 @@ def main(args: argparse.Namespace) -> int:
                          speedup=args.speedup or 10.0, personality=args.personality, law=args.law,
                          fuse_estimates=not args.no_fusion, kill_broker=args.kill_broker,
                          drop_uav=args.drop_uav, drop_crash=args.crash,
-                         dynamics=getattr(args, "dynamics", "kinematic"))
+                         dynamics=getattr(args, "dynamics", "kinematic"),
+                         turn_rate_ratio=getattr(args, "turn_ratio", 1.0))
     try:
         with MosquittoBroker(broker_users(cfg.uavs)) as broker:
             run = run_bounded(fly_swarm(cfg, broker, getattr(args, "live", None)))

@@ -10,6 +10,7 @@ Examples::
     sim-bridge --listen serial:///dev/ttyUSB0:57600   # one vehicle on a serial port
     sim-bridge --sensor camera                        # a gimbal camera instead (comps 100, 154)
     sim-bridge --sensor cooperative                   # the target is MAVLink system 200
+    sim-bridge --turn-ratio 0.7                       # turns at 0.7 g tan(bank)/V, as measured
 
 Vehicle i (1-based) is MAVLink system i, on PORT + i - 1 (listen, and connect
 unless --connect-same-port). On start, one line per vehicle is printed:
@@ -28,6 +29,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from sim_bridge.autopilot.telemetry import DEFAULT_EPOCH_S
+from sim_bridge.dynamics.fixed_wing import check_turn_rate_ratio
 from sim_bridge.endpoint import Emulator, EmulatorConfig
 from sim_bridge.scenario import PRESETS, SENSOR_KINDS, load_scenario
 from sim_bridge.transport import Signing
@@ -41,6 +43,14 @@ def _param(text: str) -> tuple[str, float]:
         return name.strip().upper(), float(value)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(f"{name}: {value!r} is not a number") from exc
+
+
+def turn_ratio_arg(text: str) -> float:
+    """``--turn-ratio``'s X: the kinematic aircraft's turn_rate_ratio (finite, [0.3, 1.5])."""
+    try:
+        return check_turn_rate_ratio(float(text))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from exc
 
 
 def _version_text() -> str:
@@ -73,6 +83,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the aircraft: kinematic (a point mass with first-order lags, "
                         "fast) or jsbsim (the paper's UAV as a JSBSim 6-DOF airframe flown "
                         "by roll, energy and yaw loops) (default: kinematic)")
+    p.add_argument("--turn-ratio", type=turn_ratio_arg, default=1.0, metavar="X",
+                   help="heading rate flown per g tan(bank)/V (kinematic aircraft; default "
+                        "1.0); an ArduPlane was measured at 0.7, in [0.3, 1.5]")
     p.add_argument("--sensor", choices=SENSOR_KINDS, default=None,
                    help="the target sensor, replacing the scenario's kind (its other [sensor] "
                         "fields stay): range_bearing (TARGET_RELATIVE from component 100), "
@@ -159,32 +172,38 @@ async def _serve(emulator: Emulator, duration_s: float | None) -> int:
     return 0
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    logging.basicConfig(level=args.log_level, format="%(levelname)s %(name)s: %(message)s")
+def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
+    """The emulator's configuration from the parsed command line (ValueError, OSError)."""
     listen = args.listen
     if listen is None and args.connect is None:
         listen = "udpin://0.0.0.0:14550"
+    scenario = load_scenario(args.scenario)
+    passphrase = args.signing_passphrase
+    if args.signing_passphrase_file:
+        if passphrase:
+            raise ValueError("--signing-passphrase and --signing-passphrase-file: one")
+        lines = Path(args.signing_passphrase_file).read_text().splitlines()
+        passphrase = lines[0].strip() if lines else ""
+        if not passphrase:
+            raise ValueError(f"{args.signing_passphrase_file}: the first line is empty")
+    return EmulatorConfig(
+        scenario=scenario, personality=args.personality, vehicles=args.vehicles,
+        speedup=args.speedup, listen=listen, connect=args.connect,
+        connect_same_port=args.connect_same_port, gcs=args.gcs, seed=args.seed,
+        params=dict(args.param),
+        truth_path=args.truth, truth_rate_hz=args.truth_rate,
+        physics_rate_hz=args.physics_rate, legacy_params=args.legacy_params,
+        epoch_s=args.epoch, dynamics=args.dynamics, turn_rate_ratio=args.turn_ratio,
+        sensor_kind=args.sensor,
+        signing_key=(Signing.from_passphrase(passphrase).secret_key
+                     if passphrase else None))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=args.log_level, format="%(levelname)s %(name)s: %(message)s")
     try:
-        scenario = load_scenario(args.scenario)
-        passphrase = args.signing_passphrase
-        if args.signing_passphrase_file:
-            if passphrase:
-                raise ValueError("--signing-passphrase and --signing-passphrase-file: one")
-            lines = Path(args.signing_passphrase_file).read_text().splitlines()
-            passphrase = lines[0].strip() if lines else ""
-            if not passphrase:
-                raise ValueError(f"{args.signing_passphrase_file}: the first line is empty")
-        config = EmulatorConfig(
-            scenario=scenario, personality=args.personality, vehicles=args.vehicles,
-            speedup=args.speedup, listen=listen, connect=args.connect,
-            connect_same_port=args.connect_same_port, gcs=args.gcs, seed=args.seed,
-            params=dict(args.param),
-            truth_path=args.truth, truth_rate_hz=args.truth_rate,
-            physics_rate_hz=args.physics_rate, legacy_params=args.legacy_params,
-            epoch_s=args.epoch, dynamics=args.dynamics, sensor_kind=args.sensor,
-            signing_key=(Signing.from_passphrase(passphrase).secret_key
-                         if passphrase else None))
+        config = config_from_args(args)
         if args.duration is not None and not args.duration > 0:
             raise ValueError("--duration must be > 0")
         emulator = Emulator(config)

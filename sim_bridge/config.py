@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 from sim_bridge.autopilot.personality import PERSONALITIES, Personality
 from sim_bridge.autopilot.telemetry import DEFAULT_EPOCH_S
-from sim_bridge.dynamics.backend import DYNAMICS, DynamicsName
+from sim_bridge.dynamics.backend import DYNAMICS, DynamicsName, check_dynamics_turn_rate_ratio
 from sim_bridge.scenario import SENSOR_KINDS, Scenario
 from sim_bridge.transport import LinkSpec
 
@@ -42,6 +42,10 @@ class EmulatorConfig:
     legacy_params: bool = False  # ArduPlane before 4.5: LIM_ROLL_CD, no GUIDED_TIMEOUT (3 s)
     signing_key: bytes | None = None  # 32 bytes: MAVLink 2 signing on every link
     dynamics: DynamicsName = "kinematic"  # or "jsbsim": the 6-DOF aircraft
+    # Heading rate flown per g tan(bank)/V by the kinematic aircraft (its AirframeParams'
+    # turn_rate_ratio): 1 a coordinated turn, 0.7 an ArduPlane as measured; [0.3, 1.5],
+    # and only 1 with dynamics "jsbsim", whose turn is physical.
+    turn_rate_ratio: float = 1.0
     # None: the scenario's; else replaces its SensorSpec.kind (range_bearing, camera, geo,
     # cooperative), the other sensor fields staying the scenario's.
     sensor_kind: str | None = None
@@ -64,6 +68,7 @@ class EmulatorConfig:
             raise ValueError("truth_rate_hz must be in (0, physics_rate_hz]")
         if self.dynamics not in DYNAMICS:
             raise ValueError(f"dynamics must be one of {DYNAMICS}, got {self.dynamics!r}")
+        check_dynamics_turn_rate_ratio(self.dynamics, self.turn_rate_ratio)
         if self.sensor_kind is not None and self.sensor_kind not in SENSOR_KINDS:
             raise ValueError(f"sensor_kind must be one of {SENSOR_KINDS}, got {self.sensor_kind!r}")
         if self.signing_key is not None and len(self.signing_key) != 32:

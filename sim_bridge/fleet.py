@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
@@ -29,7 +30,12 @@ from sim_bridge.autopilot.l1 import LoiterSpec
 from sim_bridge.autopilot.params import ParamTable
 from sim_bridge.autopilot.personality import personality_policy
 from sim_bridge.autopilot.telemetry import TelemetryBuilder
-from sim_bridge.autopilot.vehicle import AUTOPILOT_COMPID, SimVehicle, VehicleStats
+from sim_bridge.autopilot.vehicle import (
+    AUTOPILOT_COMPID,
+    DEFAULT_AIRFRAME,
+    SimVehicle,
+    VehicleStats,
+)
 from sim_bridge.config import EmulatorConfig
 from sim_bridge.dynamics.backend import Dynamics
 from sim_bridge.dynamics.fixed_wing import GRAVITY_M_S2, AircraftState
@@ -129,7 +135,9 @@ def make_vehicle(sysid: int, spec: VehicleSpec, config: EmulatorConfig, scenario
     overrides.update(config.params)
     sensor = scenario.sensor
     sim = SimVehicle(
-        sysid, config.personality, initial_state(spec), origin=scenario.origin,
+        sysid, config.personality, initial_state(spec, config.turn_rate_ratio),
+        airframe=replace(DEFAULT_AIRFRAME, turn_rate_ratio=config.turn_rate_ratio),
+        origin=scenario.origin,
         epoch_s=config.epoch_s, mode=spec.mode,
         initial_loiter=initial_loiter(spec) if spec.mode == "LOITER" else None,
         param_overrides=overrides, sensor_sigma_range_m=sensor.sigma_range_m,
@@ -198,12 +206,14 @@ def vehicle_pose(sim: SimVehicle, t_s: float) -> VehiclePose:
     return VehiclePose(t_s, s.north_m, s.east_m, s.alt_m, TelemetryBuilder.yaw_rad(s), rate)
 
 
-def initial_state(spec: VehicleSpec) -> AircraftState:
-    """The aircraft at t = 0; starting on its loiter circle, it is in the steady turn too."""
-    bank = (math.atan(spec.airspeed_m_s**2 / (GRAVITY_M_S2 * spec.loiter_radius_m))
+def initial_state(spec: VehicleSpec, turn_rate_ratio: float = 1.0) -> AircraftState:
+    """The aircraft at t = 0; starting on its loiter circle, it is in the steady turn too
+    (the bank that turns at V / R with the airframe's ``turn_rate_ratio``)."""
+    bank = (math.atan(spec.airspeed_m_s**2
+                      / (GRAVITY_M_S2 * spec.loiter_radius_m * turn_rate_ratio))
             * (-1.0 if spec.loiter_ccw else 1.0)) if spec.mode == "LOITER" else 0.0
     return AircraftState(0.0, spec.north_m, spec.east_m, spec.alt_m, spec.heading_rad,
-                         spec.airspeed_m_s, bank_rad=bank)
+                         spec.airspeed_m_s, bank_rad=bank, turn_rate_ratio=turn_rate_ratio)
 
 
 def initial_loiter(spec: VehicleSpec) -> LoiterSpec:

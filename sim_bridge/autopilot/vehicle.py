@@ -86,6 +86,9 @@ ORBIT_STATUS_INTERVAL_S = 0.5  # ORBIT_EXECUTION_STATUS while orbiting (PX4)
 REACHED_REPEATS = 10  # PX4 repeats MISSION_ITEM_REACHED with the next 10 MISSION_CURRENTs
 FTP_OPCODE_ACK, FTP_OPCODE_NAK = 128, 129
 INT32_MAX = 2**31 - 1  # COMMAND_INT x/y "not given"
+# The emulated aircraft's airframe unless one is given (the emulator varies it per run
+# with dataclasses.replace, e.g. its turn_rate_ratio).
+DEFAULT_AIRFRAME = AirframeParams(bank_limit_rad=math.radians(65.0))
 
 Outgoing = tuple[int, Any]  # (source component id, pymavlink message)
 PayloadHandler = Callable[[Any, float], list[Outgoing]]
@@ -145,7 +148,7 @@ class SimVehicle:
         self.sysid = sysid
         self.personality: Personality = personality
         self.policy = personality_policy(personality)
-        self.airframe = airframe or AirframeParams(bank_limit_rad=math.radians(65.0))
+        self.airframe = airframe or DEFAULT_AIRFRAME
         self.origin = origin or GeoOrigin()
         defs = self.policy.generation(legacy_params).defs(
             sysid, state.airspeed_m_s, sensor_sigma_range_m, sensor_sigma_bearing_rad,

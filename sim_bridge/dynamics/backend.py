@@ -7,7 +7,8 @@ the scenario's origin, so the autopilot, telemetry and truth log do not know whi
 one flies:
 
 - ``kinematic`` (default): a point mass turning at exactly ``g tan(bank) / V``
-  behind first-order bank, airspeed and altitude lags (``fixed_wing``); cheap.
+  (times the airframe's ``turn_rate_ratio``, 1 by default) behind first-order
+  bank, airspeed and altitude lags (``fixed_wing``); cheap.
 - ``jsbsim``: the paper's UAV as a JSBSim airframe (``sixdof``), flown by the
   inner loops an autopilot runs (roll, energy, yaw); roll and pitch dynamics,
   sideslip, actuator limits. Its state carries the body attitude and rates and
@@ -20,7 +21,13 @@ from __future__ import annotations
 import math
 from typing import Literal, Protocol
 
-from sim_bridge.dynamics.fixed_wing import AircraftState, AirframeParams, Controls, step
+from sim_bridge.dynamics.fixed_wing import (
+    AircraftState,
+    AirframeParams,
+    Controls,
+    check_turn_rate_ratio,
+    step,
+)
 
 DynamicsName = Literal["kinematic", "jsbsim"]
 DYNAMICS: tuple[DynamicsName, ...] = ("kinematic", "jsbsim")
@@ -70,14 +77,29 @@ class KinematicDynamics:
         return None
 
 
+def check_dynamics_turn_rate_ratio(name: DynamicsName, turn_rate_ratio: float) -> None:
+    """A ValueError unless ``turn_rate_ratio`` is valid and ``name``'s aircraft can fly it.
+
+    Only the kinematic aircraft scales its turn; the 6-DOF one turns as its
+    aerodynamics make it (sideslip included), so it takes no ratio but 1.
+    """
+    check_turn_rate_ratio(turn_rate_ratio)
+    if name != "kinematic" and turn_rate_ratio != 1.0:
+        raise ValueError("turn_rate_ratio applies to the kinematic aircraft only; the 6-DOF "
+                         f"airframe turns as its physics says (got {turn_rate_ratio:g} with "
+                         f"dynamics {name!r})")
+
+
 def make_dynamics(name: DynamicsName, initial: AircraftState, airframe: AirframeParams,
                   origin_lat_deg: float, origin_lon_deg: float,
                   origin_alt_m: float) -> Dynamics:
     """The named dynamics starting from ``initial`` (JSBSim is imported only when asked for).
 
     ``airframe``'s bank and airspeed limits hold for both models; its lag time
-    constants only for the kinematic one (the 6-DOF aircraft has its own dynamics).
+    constants and ``turn_rate_ratio`` only for the kinematic one (the 6-DOF aircraft
+    has its own dynamics: a ratio other than 1 with it is a ValueError).
     """
+    check_dynamics_turn_rate_ratio(name, airframe.turn_rate_ratio)
     if name == "kinematic":
         return KinematicDynamics(airframe)
     if name == "jsbsim":
@@ -90,4 +112,4 @@ def make_dynamics(name: DynamicsName, initial: AircraftState, airframe: Airframe
 
 
 __all__ = ["DYNAMICS", "Dynamics", "DynamicsName", "KinematicDynamics", "SurfaceDeflections",
-           "make_dynamics"]
+           "check_dynamics_turn_rate_ratio", "make_dynamics"]

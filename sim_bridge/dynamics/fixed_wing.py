@@ -3,9 +3,11 @@
 Frame: local NED. ``heading_rad`` is the air-relative heading (from north,
 clockwise); the ground velocity is airspeed along the heading plus the wind.
 Bank is positive right-wing-down; a coordinated turn gives
-``heading' = g tan(bank) / airspeed``. The inner loops an autopilot closes are
-modelled as first-order lags: bank (time constant ``bank_time_constant_s``,
-rate- and angle-limited), airspeed and altitude.
+``heading' = g tan(bank) / airspeed`` and the model flies
+``heading' = turn_rate_ratio g tan(bank) / airspeed`` (1 by default; a real
+ArduPlane was measured at about 0.7: sideslip, imperfect coordination). The
+inner loops an autopilot closes are modelled as first-order lags: bank (time
+constant ``bank_time_constant_s``, rate- and angle-limited), airspeed and altitude.
 """
 
 from __future__ import annotations
@@ -16,6 +18,17 @@ from dataclasses import dataclass
 from sim_bridge.angles import wrap_angle
 
 GRAVITY_M_S2 = 9.80665
+TURN_RATE_RATIO_MIN = 0.3
+TURN_RATE_RATIO_MAX = 1.5
+
+
+def check_turn_rate_ratio(turn_rate_ratio: float) -> float:
+    """``turn_rate_ratio`` itself when finite and in [0.3, 1.5], else a ValueError."""
+    if not (math.isfinite(turn_rate_ratio)
+            and TURN_RATE_RATIO_MIN <= turn_rate_ratio <= TURN_RATE_RATIO_MAX):
+        raise ValueError(f"turn_rate_ratio must be finite and in [{TURN_RATE_RATIO_MIN:g}, "
+                         f"{TURN_RATE_RATIO_MAX:g}], got {turn_rate_ratio}")
+    return turn_rate_ratio
 
 
 @dataclass(frozen=True, slots=True)
@@ -30,6 +43,10 @@ class AirframeParams:
     airspeed_max_m_s: float = 35.0
     altitude_time_constant_s: float = 5.0  # > 0
     climb_rate_limit_m_s: float = 5.0  # > 0
+    # Heading rate achieved per g tan(bank)/V; 1 is a coordinated turn, 0.7 what an
+    # ArduPlane was measured to fly. Dimensionless, finite, in [0.3, 1.5]; the bank is
+    # flown as commanded, only the heading rate it gives is scaled.
+    turn_rate_ratio: float = 1.0
 
     def __post_init__(self) -> None:
         if not 0.0 < self.bank_time_constant_s <= 5.0:
@@ -46,6 +63,7 @@ class AirframeParams:
                 raise ValueError(f"{name} must be > 0")
         if not 0.0 < self.airspeed_min_m_s < self.airspeed_max_m_s:
             raise ValueError("need 0 < airspeed_min_m_s < airspeed_max_m_s")
+        check_turn_rate_ratio(self.turn_rate_ratio)
 
 
 @dataclass(frozen=True, slots=True)
@@ -65,11 +83,14 @@ class AircraftState:
     wind_east_m_s: float = 0.0
     # Body attitude and rates where the dynamics have them (the 6-DOF model); NaN in
     # the kinematic model, whose telemetry derives pitch from the climb and the yaw
-    # from the air-relative heading and the coordinated turn.
+    # from the air-relative heading and the turn it flies (heading_rate_rad_s).
     pitch_rad: float = math.nan
     yaw_rad: float = math.nan
     pitch_rate_rad_s: float = math.nan
     yaw_rate_rad_s: float = math.nan
+    # The airframe's turn_rate_ratio (heading rate flown per g tan(bank)/V, in
+    # [0.3, 1.5]; the kinematic model's step sets it), so the state knows its turn.
+    turn_rate_ratio: float = 1.0
 
     @property
     def vel_north_m_s(self) -> float:
@@ -89,7 +110,10 @@ class AircraftState:
 
     @property
     def heading_rate_rad_s(self) -> float:
-        return GRAVITY_M_S2 * math.tan(self.bank_rad) / max(self.airspeed_m_s, 1.0)
+        """Heading rate flown at the current bank and airspeed (rad/s, clockwise
+        positive): ``turn_rate_ratio g tan(bank) / V``, the coordinated turn at ratio 1."""
+        return (self.turn_rate_ratio * GRAVITY_M_S2 * math.tan(self.bank_rad)
+                / max(self.airspeed_m_s, 1.0))
 
 
 @dataclass(frozen=True, slots=True)
@@ -111,8 +135,9 @@ def step(
     """Advance the aircraft by ``dt_s`` under ``controls`` and the given wind.
 
     Bank follows the (clamped) command through a rate-limited first-order lag;
-    heading integrates the coordinated-turn rate exactly over the step (constant
-    turn rate), so the path is a circular arc rather than a chord.
+    heading integrates ``params.turn_rate_ratio`` times the coordinated-turn rate
+    exactly over the step (constant turn rate), so the path is a circular arc rather
+    than a chord. The new state carries the ratio (``AircraftState.turn_rate_ratio``).
     """
     if dt_s <= 0.0:
         raise ValueError(f"dt_s must be > 0, got {dt_s}")
@@ -121,7 +146,8 @@ def step(
     climb = _climb_rate(state.alt_m, controls.alt_m, params)
     # The turn over the step at the mean airspeed and mean bank.
     va_mid = 0.5 * (va + state.airspeed_m_s)
-    omega = GRAVITY_M_S2 * math.tan(0.5 * (bank + state.bank_rad)) / max(va_mid, 1.0)
+    ratio = params.turn_rate_ratio
+    omega = ratio * GRAVITY_M_S2 * math.tan(0.5 * (bank + state.bank_rad)) / max(va_mid, 1.0)
     dn_air, de_air = _arc_displacement(va_mid, omega, state.heading_rad, dt_s)
     wn, we = wind_ne_m_s
     # The constructor, not dataclasses.replace: every field is new, and replace()
@@ -138,6 +164,7 @@ def step(
         roll_rate_rad_s=(bank - state.bank_rad) / dt_s,
         wind_north_m_s=wn,
         wind_east_m_s=we,
+        turn_rate_ratio=ratio,
     )
 
 

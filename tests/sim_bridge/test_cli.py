@@ -20,7 +20,7 @@ from tracking_dialect import mavlink
 OPTIONS = ["--scenario", "--personality", "--vehicles", "--listen", "--connect",
            "--connect-same-port", "--speedup", "--duration", "--truth", "--truth-rate", "--seed",
            "--param", "--physics-rate", "--log-level", "--legacy-params", "--epoch",
-           "--signing-passphrase"]
+           "--signing-passphrase", "--dynamics", "--turn-ratio"]
 
 
 def test_help_documents_every_option(capsys: pytest.CaptureFixture[str]) -> None:
