@@ -61,7 +61,8 @@ def _estimate(t_s: float) -> TargetEstimate:
 GEOMETRIES = [(150.0, 80.0, 1.2, 0.3), (-260.0, 40.0, -2.0, -0.2), (20.0, -210.0, 0.1, 0.0),
               (400.0, 400.0, 3.0, 0.5)]
 
-SERVICE_LAW = {"iclgl": {"guidance": "iclgl", "iclgl_inside": "paper"},
+SERVICE_LAW = {"mcg": {"guidance": "mcg", "iclgl_inside": "paper"},
+               "iclgl": {"guidance": "iclgl", "iclgl_inside": "paper"},
                "iclgl_sym": {"guidance": "iclgl", "iclgl_inside": "symmetric"},
                # ICLGL's gains play no part here; the evaluation keeps eq. 21's.
                "lvfg": {"guidance": "lvfg", "iclgl_inside": "paper"},

@@ -19,7 +19,7 @@ The step (docs/guidance.md, "One tracking step"):
 
 Frame and signs: :mod:`companion.core.guidance.kinematics`. Time is an input;
 the only state carried between steps is :class:`StepMemory` (L1's last
-``nu``), returned anew.
+``nu``, MCG's integral and flown radius), returned anew.
 """
 
 from __future__ import annotations
@@ -41,9 +41,9 @@ from companion.core.coordination import (
 from companion.core.geometry import GRAVITY_M_S2
 from companion.core.types import GuidanceCommand
 
-GuidanceName = Literal["iclgl", "lvfg", "l1"]
+GuidanceName = Literal["mcg", "iclgl", "lvfg", "l1"]
 CoordinationName = Literal["none", "paper", "improved"]
-GUIDANCE_NAMES: tuple[GuidanceName, ...] = ("iclgl", "lvfg", "l1")
+GUIDANCE_NAMES: tuple[GuidanceName, ...] = ("mcg", "iclgl", "lvfg", "l1")
 COORDINATION_NAMES: tuple[CoordinationName, ...] = ("none", "paper", "improved")
 
 Wind = tuple[float, float]
@@ -65,6 +65,7 @@ class StepConfig:
 
     guidance: GuidanceName = "iclgl"
     iclgl: gd.IclglGains = field(default_factory=gd.IclglGains)
+    mcg: gd.McgGains = field(default_factory=gd.McgGains)
     lvfg: gd.LvfgGains = field(default_factory=gd.LvfgGains)
     l1: gd.L1LoiterGains = field(default_factory=gd.L1LoiterGains)
     limits: gd.CommandLimits = field(default_factory=gd.CommandLimits)
@@ -83,8 +84,8 @@ class StepConfig:
     @property
     def radius_m(self) -> float:
         """The standoff radius of the configured law."""
-        return {"iclgl": self.iclgl.radius_m, "lvfg": self.lvfg.radius_m,
-                "l1": self.l1.radius_m}[self.guidance]
+        return {"iclgl": self.iclgl.radius_m, "mcg": self.mcg.radius_m,
+                "lvfg": self.lvfg.radius_m, "l1": self.l1.radius_m}[self.guidance]
 
 
 @dataclass(frozen=True, slots=True)
@@ -115,9 +116,11 @@ class StepInputs:
 
 @dataclass(frozen=True, slots=True)
 class StepMemory:
-    """State one step hands to the next: L1's last ``nu`` (rad)."""
+    """State one step hands to the next: L1's last ``nu`` (rad), MCG's integral and
+    flown radius."""
 
     l1_nu_rad: float = 0.0
+    mcg: gd.McgMemory = field(default_factory=gd.McgMemory)
 
 
 @dataclass(frozen=True, slots=True)
@@ -144,16 +147,24 @@ class StepOutput:
 
 
 def guidance_accel(cfg: StepConfig, own: gd.OwnKinematics, target: gd.TargetKinematics,
-                   wind_ne_m_s: Wind, memory: StepMemory) -> tuple[float, StepMemory]:
-    """The configured standoff law's lateral acceleration (m/s^2, + right)."""
+                   wind_ne_m_s: Wind, memory: StepMemory, dt_s: float = math.nan
+                   ) -> tuple[float, StepMemory]:
+    """The configured standoff law's lateral acceleration (m/s^2, + right).
+
+    ``dt_s`` is the time since the previous step (MCG's integral; NaN: it holds).
+    """
     if cfg.law is not None:
         return cfg.law(own, target, wind_ne_m_s), memory
+    if cfg.guidance == "mcg":
+        m = gd.mcg(own, target, wind_ne_m_s, cfg.mcg, cfg.limits.bank_limit_rad, dt_s,
+                   memory.mcg)
+        return m.lateral_accel_m_s2, StepMemory(memory.l1_nu_rad, m.memory)
     if cfg.guidance == "iclgl":
         return gd.iclgl(own, target, wind_ne_m_s, cfg.iclgl).lateral_accel_m_s2, memory
     if cfg.guidance == "lvfg":
         return gd.lvfg(own, target, wind_ne_m_s, cfg.lvfg).lateral_accel_m_s2, memory
     out = gd.l1_loiter(own, target, wind_ne_m_s, cfg.l1, memory.l1_nu_rad)
-    return out.lateral_accel_m_s2, StepMemory(out.nu_rad)
+    return out.lateral_accel_m_s2, StepMemory(out.nu_rad, memory.mcg)
 
 
 def coordinate(cfg: StepConfig, inp: StepInputs, guidance_accel_m_s2: float
@@ -194,7 +205,7 @@ def blend(guidance_accel_m_s2: float, co: CoordinationOutput, limit_m_s2: float)
 def decide(cfg: StepConfig, inp: StepInputs, memory: StepMemory | None = None) -> StepOutput:
     """One step: guidance, coordination, blend, limited command (module docstring)."""
     memory = memory if memory is not None else StepMemory()
-    a, memory = guidance_accel(cfg, inp.own, inp.target, inp.wind_ne_m_s, memory)
+    a, memory = guidance_accel(cfg, inp.own, inp.target, inp.wind_ne_m_s, memory, inp.dt_s)
     if not math.isfinite(a):
         return StepOutput(None, a, a, CoordinationOutput(), memory)
     co = coordinate(cfg, inp, a)

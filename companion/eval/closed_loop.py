@@ -28,6 +28,7 @@ from companion.core.guidance import (
     IclglGains,
     L1LoiterGains,
     LvfgGains,
+    McgGains,
     OwnKinematics,
     TargetKinematics,
     extrapolate_target,
@@ -45,14 +46,15 @@ from sim_bridge.world.target import TargetScript, TargetTruth
 from sim_bridge.world.wind import WindModel, initial_gust, step_gust, wind_ne_m_s
 
 # iclgl: the paper's eq. 21; iclgl_sym: the same with the symmetric inside branch
-# (IclglGains.inside = "symmetric", this project's variant).
-LawName = Literal["iclgl", "iclgl_sym", "lvfg", "l1"]
+# (IclglGains.inside = "symmetric", this project's variant); mcg: moving-circle
+# guidance (companion.core.guidance.mcg, this project's law).
+LawName = Literal["mcg", "iclgl", "iclgl_sym", "lvfg", "l1"]
 TrackInit = Literal["cued", "cold"]
 # A cued track (hand-over from an operator or another sensor): the first detection
 # plus a speed and heading prior this far from the truth (1 sigma, drawn per run).
 CUED_SPEED_SIGMA_M_S = 3.0
 CUED_HEADING_SIGMA_RAD = 0.3
-LAWS: tuple[LawName, ...] = ("iclgl", "iclgl_sym", "lvfg", "l1")
+LAWS: tuple[LawName, ...] = ("mcg", "iclgl", "iclgl_sym", "lvfg", "l1")
 ESTIMATORS = ("truth", "otsckf", "ckf_aug", "ckf_cv", "imm")
 
 
@@ -81,6 +83,7 @@ class ClosedLoopConfig:
     alt_m: float = 100.0
     dt_s: float = 0.02
     iclgl_gains: IclglGains = field(default_factory=IclglGains)
+    mcg_gains: McgGains = field(default_factory=McgGains)
     lvfg_gains: LvfgGains = field(default_factory=LvfgGains)
     l1_gains: L1LoiterGains = field(default_factory=L1LoiterGains)
     limits: CommandLimits = field(default_factory=CommandLimits)
@@ -111,8 +114,8 @@ class ClosedLoopConfig:
         iclgl = (replace(self.iclgl_gains, inside="symmetric") if self.law == "iclgl_sym"
                  else self.iclgl_gains)
         return StepConfig(guidance="iclgl" if self.law == "iclgl_sym" else self.law,
-                          iclgl=iclgl, lvfg=self.lvfg_gains, l1=self.l1_gains,
-                          limits=self.limits)
+                          iclgl=iclgl, mcg=self.mcg_gains, lvfg=self.lvfg_gains,
+                          l1=self.l1_gains, limits=self.limits)
 
     @property
     def radius_m(self) -> float:
@@ -308,9 +311,13 @@ def metrics(result: ClosedLoopResult, band: float = 0.05) -> dict[str, float | b
     construction), or over the second half of the run when it never converges
     (``converged`` false). The ``*_after_capture_m`` figures are taken from the
     first entry into the band instead: how far the orbit wanders once reached,
-    which is the figure that can exceed the band (the paper's "< 30 m").
+    which is the figure that can exceed the band (the paper's "< 30 m");
+    ``radial_error_min_after_capture_m`` is the most negative of them (the
+    overshoot inside the circle).
     Bank, roll-rate and saturation figures cover the whole run; the ``*_steady``
-    ones the same window as the radial errors.
+    ones the same window as the radial errors. ``bank_rate_rms_deg_s`` is the RMS
+    of the commanded bank's rate (first difference over ``dt``, deg/s) over the
+    whole run, ``bank_rate_rms_after_capture_deg_s`` the same from capture on.
     """
     r = result.config.radius_m
     t = result.t_s
@@ -334,15 +341,25 @@ def metrics(result: ClosedLoopResult, band: float = 0.05) -> dict[str, float | b
         "radial_error_rms_after_capture_m": float(np.sqrt(np.mean(err_cap**2))),
         "radial_error_max_after_capture_m": float(np.max(np.abs(err_cap))),
         "radial_error_mean_after_capture_m": float(np.mean(err_cap)),
+        "radial_error_min_after_capture_m": float(np.min(err_cap)),
         "bank_max_deg": float(np.max(np.abs(bank_deg))),
         "bank_rms_deg": float(np.sqrt(np.mean(bank_deg**2))),
         "bank_rms_steady_deg": float(np.sqrt(np.mean(bank_deg[start:] ** 2))),
+        "bank_rate_rms_deg_s": _rms_rate(bank_deg, dt),
+        "bank_rate_rms_after_capture_deg_s": _rms_rate(bank_deg[cap:], dt),
         "roll_rate_p99_deg_s": float(np.percentile(roll_deg_s, 99)),
         "roll_rate_p99_steady_deg_s": float(np.percentile(roll_deg_s[start:], 99)),
         "saturated_fraction": float(np.mean(result.saturated)),
         "accel_sq_integral_m2_s3": float(np.sum(accel_cmd**2) * dt),
         **_aileron_metrics(result.aileron_rad, cap),
     }
+
+
+def _rms_rate(values: FloatArray, dt_s: float) -> float | None:
+    """RMS of the first difference over ``dt_s`` (unit of ``values`` per s); None under 2."""
+    if values.size < 2:
+        return None
+    return float(np.sqrt(np.mean((np.diff(values) / dt_s) ** 2)))
 
 
 def _aileron_metrics(aileron_rad: FloatArray, cap: int) -> dict[str, float | None]:

@@ -104,7 +104,10 @@ class TrackingSettings:
     rate_hz: float = _setting(20.0, "Hz", _in(0.0, 200.0), "must be in (0, 200] Hz",
                               "tracking loop rate")
     estimator: EstimatorName = _setting("otsckf", "", None, "", "target estimator")
-    guidance: GuidanceName = _setting("iclgl", "", None, "", "standoff guidance law")
+    guidance: GuidanceName = _setting("mcg", "", None, "",
+                                      "standoff guidance law: 'mcg' (moving-circle guidance, "
+                                      "this project's: wind, fast targets, no steady offset), "
+                                      "'iclgl' (the paper's), 'lvfg', 'l1'")
     standoff_radius_m: float = _setting(200.0, "m", _in(20.0, 5000.0),
                                         "must be in (20, 5000] m", "orbit radius about the target")
     direction: OrbitDirection = _setting("cw", "", None, "", "orbit direction seen from above")

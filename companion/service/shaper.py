@@ -40,6 +40,7 @@ def step_config(settings: Settings, limits: gd.CommandLimits,
     coordination = settings.swarm.law if settings.swarm.enabled else "none"
     return StepConfig(
         guidance=t.guidance, iclgl=iclgl,
+        mcg=gd.McgGains(radius_m=t.standoff_radius_m, direction=direction),
         lvfg=gd.LvfgGains(radius_m=t.standoff_radius_m, direction=direction),
         l1=gd.L1LoiterGains(radius_m=t.standoff_radius_m, direction=direction),
         limits=limits, coordination=coordination,

@@ -14,8 +14,10 @@ quadrature on panels of at most 1 s split at the law's breakpoints (its error
 is below 1e-9 m for every preset here).
 
 Presets (``make_target``): ``static``, ``straight``, ``paper-5.1`` (paper
-section 5.1, Table 1 / eq. 38), ``paper-5.3`` (section 5.3 weave) and
-``random`` (seeded piecewise-constant-turn manoeuvres).
+section 5.1, Table 1 / eq. 38), ``paper-5.3`` (section 5.3 weave),
+``random`` (seeded piecewise-constant-turn manoeuvres) and ``battery``
+(seeded straight legs alternating with constant turns and S-turns, the
+guidance scenario battery's target, :func:`battery_target`).
 """
 
 from __future__ import annotations
@@ -341,7 +343,60 @@ def random_manoeuvre_target(seed: int, duration_s: float = 400.0, speed_m_s: flo
                              name="random")
 
 
-PRESETS = ("static", "straight", "paper-5.1", "paper-5.3", "random")
+# Battery S-turns: the period of the sine turn rate is drawn from this range, s.
+BATTERY_S_TURN_PERIOD_S = (20.0, 60.0)
+BATTERY_MIN_LEG_S = 5.0
+
+
+def battery_target(seed: int, duration_s: float = 300.0, speed_m_s: float = 8.0,
+                   max_turn_rate_rad_s: float = 0.1, mean_leg_s: float = 30.0,
+                   start: Sequence[float] = (0.0, 0.0)) -> ManoeuvringTarget:
+    """Seeded manoeuvres for the guidance battery (turn rate positive clockwise).
+
+    From ``np.random.default_rng(seed)``, in this order: the initial heading,
+    uniform in [-pi, pi) rad; whether the first leg is straight (probability
+    1/2); then legs until ``duration_s`` is covered, each of length
+    ``max(5 s, Exponential(mean_leg_s))``. Straight legs alternate with
+    manoeuvre legs; a manoeuvre leg is, with probability 1/2 each,
+
+    - a constant turn, rate uniform in [-max, max] rad/s, or
+    - an S-turn, turn rate ``A sin(2 pi (t - t0) / T)`` with ``A`` uniform in
+      [-max, max] rad/s and the period ``T`` uniform in [20, 60] s,
+
+    so ``|turn rate| <= max_turn_rate_rad_s`` everywhere. The heading is drawn
+    before the legs, so a shorter ``duration_s`` gives a prefix of the same
+    script. Speed constant (m/s), start ``(north_m, east_m)``.
+    """
+    if not (math.isfinite(duration_s) and duration_s > 0.0):
+        raise ValueError(f"duration_s {duration_s} must be finite and > 0")
+    if not (math.isfinite(max_turn_rate_rad_s) and max_turn_rate_rad_s >= 0.0):
+        raise ValueError(f"max_turn_rate_rad_s {max_turn_rate_rad_s} must be finite and >= 0")
+    if not (math.isfinite(mean_leg_s) and mean_leg_s > 0.0):
+        raise ValueError(f"mean_leg_s {mean_leg_s} must be finite and > 0")
+    rng = np.random.default_rng(seed)
+    heading = float(rng.uniform(-math.pi, math.pi))
+    manoeuvre = bool(rng.random() < 0.5)
+    segs: list[TurnSegment] = []
+    t = 0.0
+    lo_s, hi_s = BATTERY_S_TURN_PERIOD_S
+    while t < duration_s:
+        leg = float(max(BATTERY_MIN_LEG_S, rng.exponential(mean_leg_s)))
+        if manoeuvre:
+            s_turn = bool(rng.random() < 0.5)
+            amp = float(rng.uniform(-max_turn_rate_rad_s, max_turn_rate_rad_s))
+            if s_turn:
+                period = float(rng.uniform(lo_s, hi_s))
+                segs.append(TurnSegment(t, t + leg, sine_amplitude_rad_s=amp,
+                                        sine_frequency_rad_s=2.0 * math.pi / period))
+            else:
+                segs.append(TurnSegment(t, t + leg, rate_rad_s=amp))
+        manoeuvre = not manoeuvre
+        t += leg
+    return ManoeuvringTarget(float(start[0]), float(start[1]), heading, speed_m_s, tuple(segs),
+                             name="battery")
+
+
+PRESETS = ("static", "straight", "paper-5.1", "paper-5.3", "random", "battery")
 
 
 def make_target(name: str, **kw: Any) -> TargetScript:
@@ -358,6 +413,10 @@ def make_target(name: str, **kw: Any) -> TargetScript:
         if "seed" not in kw:
             raise ValueError("the 'random' target needs seed=")
         return random_manoeuvre_target(**kw)
+    if name == "battery":
+        if "seed" not in kw:
+            raise ValueError("the 'battery' target needs seed=")
+        return battery_target(**kw)
     raise ValueError(f"unknown target preset {name!r}; choose one of {', '.join(PRESETS)}")
 
 

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from companion.core.guidance import IclglGains, L1LoiterGains, LvfgGains
+from companion.core.guidance import IclglGains, L1LoiterGains, LvfgGains, McgGains
 from companion.eval.closed_loop import (
     LAWS,
     ClosedLoopConfig,
@@ -51,7 +51,8 @@ def test_iclgl_static_target_any_heading(heading_deg: float) -> None:
 def test_both_orbit_directions_converge(law: str, direction: str) -> None:
     cfg = _static(law, iclgl_gains=IclglGains(direction=direction),  # type: ignore[arg-type]
                   lvfg_gains=LvfgGains(direction=direction),  # type: ignore[arg-type]
-                  l1_gains=L1LoiterGains(direction=direction))  # type: ignore[arg-type]
+                  l1_gains=L1LoiterGains(direction=direction),  # type: ignore[arg-type]
+                  mcg_gains=McgGains(direction=direction))  # type: ignore[arg-type]
     res = run(cfg)
     assert metrics(res)["converged"]
     # The sense of the orbit: the bearing of the UAV seen from the target turns
@@ -69,7 +70,7 @@ def test_iclgl_converges_for_each_paper_eps(eps: float) -> None:
     assert metrics(res)["converged"]
 
 
-@pytest.mark.parametrize("law", ["iclgl", "iclgl_sym"])
+@pytest.mark.parametrize("law", ["mcg", "iclgl", "iclgl_sym"])
 def test_weaving_target_with_truth_holds_the_radius_within_5_m_rms(law: str) -> None:
     res = run(ClosedLoopConfig(law=law, target=WeavingTarget(), duration_s=400.0))  # type: ignore[arg-type]
     m = metrics(res)
@@ -200,3 +201,19 @@ def test_weaving_target_on_the_six_dof_aircraft_holds_the_circle_and_reports_its
 def test_unknown_dynamics_is_refused() -> None:
     with pytest.raises(ValueError, match="dynamics"):
         _static("iclgl", dynamics="rigid")
+
+
+def test_bank_rate_and_inside_overshoot_metrics() -> None:
+    res = run(_static("l1", duration_s=90.0))
+    m = metrics(res)
+    bank_deg = np.degrees(res.bank_cmd_rad)
+    rate = np.diff(bank_deg) / res.config.dt_s
+    assert m["bank_rate_rms_deg_s"] == pytest.approx(float(np.sqrt(np.mean(rate**2))))
+    cap = int(np.searchsorted(res.t_s, m["capture_time_s"]))  # type: ignore[arg-type]
+    assert m["bank_rate_rms_after_capture_deg_s"] == pytest.approx(
+        float(np.sqrt(np.mean(rate[cap:] ** 2))))
+    # The command's bank-rate limiter bounds every step: the RMS cannot exceed it.
+    assert 0.0 < m["bank_rate_rms_deg_s"] <= 60.0 + 1e-6  # type: ignore[operator]
+    err = res.range_m[cap:] - R
+    assert m["radial_error_min_after_capture_m"] == pytest.approx(float(np.min(err)))
+    assert m["radial_error_min_after_capture_m"] <= m["radial_error_mean_after_capture_m"]  # type: ignore[operator]

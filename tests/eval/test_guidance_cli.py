@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from companion.cli import main
+from companion.eval.closed_loop import LAWS
 from companion.eval.guidance import Options, scenario_cases
 
 
@@ -19,14 +20,17 @@ def test_eval_guidance_writes_json_report_and_plot(tmp_path: Path) -> None:
     assert rc == 0
     data = json.loads((out / "g.json").read_text())
     assert data["scenario"] == "paper-5.2" and data["wind_ne_m_s"] == [0.0, 3.0]
-    assert set(data["laws"]) == {"iclgl", "iclgl_sym", "lvfg", "l1"}
+    assert set(data["laws"]) == set(LAWS)
     for m in data["laws"].values():
         for key in ("converge_time_s", "dubins_min_time_s", "radial_error_rms_m",
                     "radial_error_max_m", "radial_error_mean_m", "bank_max_deg",
-                    "bank_rms_deg", "roll_rate_p99_deg_s", "saturated_fraction"):
+                    "bank_rms_deg", "roll_rate_p99_deg_s", "saturated_fraction",
+                    "bank_rate_rms_deg_s", "bank_rate_rms_after_capture_deg_s",
+                    "radial_error_min_after_capture_m"):
             assert key in m
         assert m["dubins_min_time_s"] > 0.0
     assert "| iclgl |" in (out / "g.md").read_text()
+    assert "bank rate cap. deg/s" in (out / "g.md").read_text()
     assert (out / "g.png").stat().st_size > 10_000
 
 

@@ -22,6 +22,7 @@ import pytest
 
 from companion.cli import main
 from companion.eval import estimation
+from companion.eval.closed_loop import LAWS
 from companion.eval.parallel import LOG_PERIOD_S, Progress, jobs_arg, map_runs, resolve_jobs
 
 # Small campaigns: a few runs, a few simulated seconds, an estimator in the loop
@@ -75,8 +76,9 @@ def test_progress_lines_on_stderr_when_it_is_not_a_terminal(tmp_path: Path) -> N
     _, _, err = _campaign(["eval", "guidance", "--runs", "2", "--duration", "5"],
                           tmp_path / "g.json")
     lines = err.splitlines()
-    assert lines[-1].startswith("guidance: 8/8 runs, ") and lines[-1].endswith(" s elapsed")
-    assert all(line.startswith("guidance: ") and "/8 runs, " in line for line in lines)
+    n = 2 * len(LAWS)
+    assert lines[-1].startswith(f"guidance: {n}/{n} runs, ") and lines[-1].endswith(" s elapsed")
+    assert all(line.startswith("guidance: ") and f"/{n} runs, " in line for line in lines)
     assert any(line.endswith(" s left") for line in lines)
     _, _, quiet = _campaign(["eval", "guidance", "--duration", "5", "--no-progress"],
                             tmp_path / "q.json")

@@ -305,7 +305,8 @@ def test_iclgl_inside_setting_selects_the_law_of_that_name(inside: str) -> None:
     from companion.core.step import StepMemory, guidance_accel
     from companion.service.shaper import step_config
 
-    cfg = step_config(_settings(tracking={"iclgl_inside": inside}), gd.CommandLimits())
+    cfg = step_config(_settings(tracking={"guidance": "iclgl", "iclgl_inside": inside}),
+                      gd.CommandLimits())
     own = gd.OwnKinematics(0.0, 170.0, -25.0, 0.0, 25.0, math.pi)
     tgt = gd.TargetKinematics(0.0, 0.0)
     want = {b: gd.iclgl(own, tgt, (0.0, 0.0), gd.IclglGains(radius_m=RADIUS_M, inside=b))

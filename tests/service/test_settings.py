@@ -35,7 +35,7 @@ def test_the_example_config_loads_and_documents_every_setting() -> None:
 def test_defaults() -> None:
     s = settings_from_dict({})
     assert (s.tracking.rate_hz, s.tracking.estimator, s.tracking.guidance) == (
-        20.0, "otsckf", "iclgl")
+        20.0, "otsckf", "mcg")
     assert s.vehicle.compid == 191 and s.vehicle.heartbeat_timeout_s == 3.0
     assert s.tracking.iclgl_inside == "symmetric"
 
@@ -60,7 +60,7 @@ def test_defaults() -> None:
     # Words: refused at load with the setting's name and the allowed words, never
     # narrowed to a default later (an unknown law must not become L1).
     ({"tracking": {"guidance": "npfg"}},
-     r"tracking\.guidance = 'npfg': must be one of 'iclgl', 'lvfg', 'l1'$"),
+     r"tracking\.guidance = 'npfg': must be one of 'mcg', 'iclgl', 'lvfg', 'l1'$"),
     ({"tracking": {"direction": "left"}}, r"tracking\.direction = 'left': must be one of 'cw'"),
     ({"swarm": {"law": "consensus"}},
      r"swarm\.law = 'consensus': must be one of 'none', 'paper', 'improved'$"),

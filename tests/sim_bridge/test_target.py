@@ -140,3 +140,75 @@ def test_heading_is_wrapped_but_continuous_in_vector_form() -> None:
     assert np.all(psi > -math.pi) and np.all(psi <= math.pi)
     d = np.abs(np.angle(np.exp(1j * np.diff(psi))))
     assert d.max() < 0.5 * 0.36 + 1e-9  # max turn rate 0.35 rad/s over 0.5 s
+
+
+def _battery_leg_kinds(script: ManoeuvringTarget, duration_s: float) -> set[str]:
+    kinds = {"turn" if s.sine_amplitude_rad_s == 0.0 else "s-turn" for s in script.segments}
+    covered = sum(min(s.t_end_s, duration_s) - s.t_start_s for s in script.segments)
+    if covered < duration_s - 1e-9:
+        kinds.add("straight")
+    return kinds
+
+
+def test_battery_target_is_seeded_and_its_turn_rate_bounded() -> None:
+    a = make_target("battery", seed=5, speed_m_s=12.0, max_turn_rate_rad_s=0.08)
+    assert a == make_target("battery", seed=5, speed_m_s=12.0, max_turn_rate_rad_s=0.08)
+    assert a.state_at(250.0) != make_target("battery", seed=6, speed_m_s=12.0,
+                                            max_turn_rate_rad_s=0.08).state_at(250.0)
+    assert isinstance(a, ManoeuvringTarget) and a.name == "battery"
+    for seed in range(20):
+        script = make_target("battery", seed=seed, max_turn_rate_rad_s=0.08)
+        assert isinstance(script, ManoeuvringTarget)
+        t = np.arange(0.0, 300.0, 0.05)
+        assert max(abs(script.turn_rate_at(float(x))) for x in t) <= 0.08
+        assert all(s.t_end_s - s.t_start_s >= 5.0 for s in script.segments)
+        for s in script.segments:
+            if s.sine_amplitude_rad_s != 0.0:
+                assert 20.0 <= 2 * math.pi / s.sine_frequency_rad_s <= 60.0
+    with pytest.raises(ValueError, match="needs seed"):
+        make_target("battery")
+
+
+def test_battery_target_has_straight_legs_turns_and_s_turns() -> None:
+    kinds = [_battery_leg_kinds(make_target("battery", seed=s), 300.0)  # type: ignore[arg-type]
+             for s in range(10)]
+    assert any(k == {"straight", "turn", "s-turn"} for k in kinds)
+
+
+def test_battery_target_matches_an_ode_integration() -> None:
+    script = make_target("battery", seed=4, speed_m_s=14.0, max_turn_rate_rad_s=0.1)
+    assert isinstance(script, ManoeuvringTarget)
+    assert any(s.sine_amplitude_rad_s != 0.0 for s in script.segments)
+
+    def rhs(t: float, y: list[float]) -> list[float]:
+        return [14.0 * math.cos(y[2]), 14.0 * math.sin(y[2]), script.turn_rate_at(t)]
+
+    cuts = sorted({0.0, 300.0} | {b for s in script.segments for b in (s.t_start_s, s.t_end_s)
+                                  if b < 300.0})
+    y = [0.0, 0.0, script.start_heading_rad]
+    for a, b in itertools.pairwise(cuts):
+        sol = solve_ivp(rhs, (a, b), y, rtol=1e-12, atol=1e-10, method="DOP853")
+        y = [float(v) for v in sol.y[:, -1]]
+    end = script.state_at(300.0)
+    assert math.hypot(end.north_m - y[0], end.east_m - y[1]) < 1e-6
+    assert abs(math.remainder(end.heading_rad - y[2], 2 * math.pi)) < 1e-9
+
+
+def test_battery_target_shorter_duration_is_a_prefix() -> None:
+    long = make_target("battery", seed=2, duration_s=300.0)
+    short = make_target("battery", seed=2, duration_s=100.0)
+    assert short.state_at(90.0) == long.state_at(90.0)
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 2**31), st.lists(st.floats(0.01, 7.0), min_size=1, max_size=60))
+def test_battery_target_arbitrary_steps_agree_with_state_at(seed: int,
+                                                            steps: list[float]) -> None:
+    script = make_target("battery", seed=seed, speed_m_s=15.0, max_turn_rate_rad_s=0.1)
+    truth = script.initial()
+    for dt in steps:
+        truth = script.advance(truth, dt)
+    ref = script.state_at(truth.t_s)
+    assert math.hypot(truth.north_m - ref.north_m, truth.east_m - ref.east_m) < 1e-8
+    assert abs(math.remainder(truth.heading_rad - ref.heading_rad, 2 * math.pi)) < 1e-12
+    assert truth.turn_rate_rad_s == ref.turn_rate_rad_s
