@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from companion.adapters.aio import run_bounded
+from companion.core.step import GUIDANCE_NAMES
 
 if TYPE_CHECKING:
     from sim_bridge.config import EmulatorConfig
@@ -54,6 +55,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also write the JSON summary here (default OUT/demo.json)")
     parser.add_argument("--no-offline", action="store_true",
                         help="skip the offline evaluation shown for comparison")
+    parser.add_argument("--guidance", choices=GUIDANCE_NAMES, default="mcg",
+                        help="the service's tracking.guidance (default mcg, the moving-circle "
+                             "guidance; iclgl: the paper's law)")
     parser.add_argument("--iclgl-inside", choices=("symmetric", "paper"), default="symmetric",
                         help="the service's tracking.iclgl_inside (default symmetric; "
                              "paper: eq. 21 as published)")
@@ -245,6 +249,7 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
         "duration_s": duration_s, "speedup": speedup, "radius_m": RADIUS_M,
         "dynamics": dynamics, "turn_rate_ratio": turn_rate_ratio, "sensor": sensor,
         "roi_commands": stats.roi_commands,
+        "guidance": settings.tracking.guidance,
         "iclgl_inside": settings.tracking.iclgl_inside,
         "wind_ne_m_s": list(wind_ne_m_s), "wind_estimate": settings.tracking.wind_estimate,
         **_flight_figures(a, winds, engaged_s),
@@ -261,21 +266,24 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
     return {"summary": summary, "series": a}
 
 
-def offline(duration_s: float, seed: int, inside: str = "symmetric",
+def offline(duration_s: float, seed: int, guidance: str = "mcg", inside: str = "symmetric",
             wind_ne_m_s: tuple[float, float] = (0.0, 0.0),
-            dynamics: str = "kinematic") -> dict[str, Any]:
+            dynamics: str = "kinematic", turn_rate_ratio: float = 1.0) -> dict[str, Any]:
     """The same scenario and seed through ``companion eval``'s offline closed loop.
 
-    ``inside`` is the service's ``tracking.iclgl_inside``: "paper" flies eval's
-    ``iclgl``, "symmetric" its ``iclgl_sym``.
+    ``guidance`` is the service's ``tracking.guidance``; for "iclgl", ``inside``
+    (``tracking.iclgl_inside``) "paper" flies eval's ``iclgl``, "symmetric" its
+    ``iclgl_sym``.
     """
     from companion.eval.closed_loop import LawName, run
     from companion.eval.guidance import Options, scenario_cases
 
     case = scenario_cases("paper-5.3", Options(estimator="otsckf",
                                                wind_ne_m_s=wind_ne_m_s,
-                                               dynamics=dynamics))[0].config
-    law: LawName = "iclgl" if inside == "paper" else "iclgl_sym"
+                                               dynamics=dynamics,
+                                               turn_rate_ratio=turn_rate_ratio))[0].config
+    law: LawName = (guidance if guidance != "iclgl"  # type: ignore[assignment]
+                    else "iclgl" if inside == "paper" else "iclgl_sym")
     r = run(replace(case, seed=seed, duration_s=duration_s, law=law))
     return radial_metrics(r.t_s, r.range_m)
 
@@ -296,9 +304,11 @@ def table(summary: dict[str, Any], off: dict[str, Any] | None) -> str:
             ("radial error RMS after convergence (m)", "radial_error_rms_after_convergence_m")]
     ratio = summary.get("turn_rate_ratio", 1.0)
     turn = f" turning at {ratio:g} g tan(bank)/V" if ratio != 1.0 else ""
+    guidance = summary.get("guidance", "iclgl")
+    law = (f"ICLGL inside {summary['iclgl_inside']}" if guidance == "iclgl"
+           else f"guidance {guidance}")
     lines = [f"## companion demo: paper-5.3, {summary['personality']}, seed {summary['seed']}, "
-             f"{summary['duration_s']:g} s at x{summary['speedup']:g}, ICLGL inside "
-             f"{summary['iclgl_inside']}, "
+             f"{summary['duration_s']:g} s at x{summary['speedup']:g}, {law}, "
              f"{summary.get('dynamics', 'kinematic')} aircraft{turn}, "
              f"{summary.get('sensor', 'range_bearing')} sensor", "",
              "| figure | end to end (MAVLink/UDP) | offline evaluation |", "|---|---|---|"]
@@ -378,14 +388,14 @@ def main(args: argparse.Namespace) -> int:
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     result = run_bounded(fly(args.personality, args.duration, args.seed, args.speedup, out,
-                             {"iclgl_inside": args.iclgl_inside,
+                             {"guidance": args.guidance, "iclgl_inside": args.iclgl_inside,
                               "wind_estimate": not args.no_wind_estimate}, args.wind,
                              args.live, args.dynamics, args.sensor, args.turn_ratio))
     summary = result["summary"]
-    # The offline evaluation flies the range-bearing sensor and the coordinated turn only.
-    off = None if (args.no_offline or args.sensor != "range_bearing"
-                   or args.turn_ratio != 1.0) else offline(
-        args.duration, args.seed, args.iclgl_inside, args.wind, args.dynamics)
+    # The offline evaluation flies the range-bearing sensor only.
+    off = None if (args.no_offline or args.sensor != "range_bearing") else offline(
+        args.duration, args.seed, args.guidance, args.iclgl_inside, args.wind, args.dynamics,
+        args.turn_ratio)
     if off is not None:
         summary["offline"] = off
     text = table(summary, off)
