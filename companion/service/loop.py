@@ -59,7 +59,7 @@ from companion.service.clock import Clock
 from companion.service.engage_state import OverrideStore
 from companion.service.health import HealthCounters, HealthLimits, HealthWarning, InputHealth
 from companion.service.logs import log_event
-from companion.service.operator import OperatorFeedback
+from companion.service.operator import REPEAT_S, OperatorFeedback
 from companion.service.plausibility import ModeWatch
 from companion.service.recorder import FlightRecorder
 from companion.service.settings import Settings, signing_passphrase
@@ -92,6 +92,7 @@ class ServiceStats:
     mode_requests: int = 0
     repositions: int = 0
     roi_commands: int = 0  # DO_SET_ROI_LOCATION sent (the camera pointed at the estimate)
+    bank_limited_ticks: int = 0  # commands whose circle needed more than the bank allows
     last_command_t_s: float = -math.inf
     health: HealthCounters = field(default_factory=HealthCounters)
 
@@ -178,6 +179,8 @@ class TrackingService:
             self.swarm = SwarmLink(settings, clock.now_s, lambda: self.tracker.origin,
                                    self.tracker.position_at, self.use_detection)
         self.operator = OperatorFeedback(self.personality, t.standoff_radius_m, self.send)
+        self._was_bank_limited = False
+        self._bank_limited_told_s = -math.inf
         self.shaper = CommandShaper(settings, self.tracker, self.period_s, self.sender.thrust,
                                     self.swarm, guidance_law)
 
@@ -347,6 +350,7 @@ class TrackingService:
         sent = decision.send and cmd is not None and vs is not None and self._send_command(
             t_s, vs, cmd)
         self.shaper.sent(t_s, cmd if sent else None)
+        self._bank_limited(t_s, sent)
         if sent:
             self.stats.commands_sent += 1
             self.stats.last_command_t_s = t_s
@@ -387,6 +391,21 @@ class TrackingService:
         if self.recorder is not None:
             self.recorder.record({"kind": "health", "t_s": t_s,
                                   **asdict(self.health.counters)})
+
+    def _bank_limited(self, t_s: float, sent: bool) -> None:
+        """MCG says the circle needs more bank than the limit leaves it: counted, and the
+        pilot told when it starts (at most every REPEAT_S), in the log and by STATUSTEXT."""
+        limited = sent and self.shaper.bank_limited
+        if limited:
+            self.stats.bank_limited_ticks += 1
+        if limited and not self._was_bank_limited and \
+                t_s - self._bank_limited_told_s >= REPEAT_S:
+            self._bank_limited_told_s = t_s
+            log_event(LOG, "orbit_bank_limited", logging.WARNING, t_s=round(t_s, 3),
+                      radius_m=self.settings.tracking.standoff_radius_m)
+            self.operator.text(mavlink.MAV_SEVERITY_WARNING,
+                               "TRK: orbit needs more bank than the limit")
+        self._was_bank_limited = limited
 
     def _send_command(self, t_s: float, vs: VehicleState, cmd: GuidanceCommand) -> bool:
         msg = self.sender.attitude_target(self.time_boot_ms(t_s), cmd.bank_rad,
@@ -608,6 +627,7 @@ class TrackingService:
                   detections_late=h.late, detections_stale=h.stale,
                   detections_dropped=h.dropped, ticks_late=h.ticks_late,
                   max_tick_late_s=round(h.max_tick_late_s, 3), health_warnings=h.warnings,
+                  bank_limited_ticks=self.stats.bank_limited_ticks,
                   refused=",".join(f"{r}:{n}" for r, n in h.refused.items()) or "none")
 
 

@@ -124,6 +124,11 @@ class CommandShaper:
             self.swarm.coordinated(t_s, out.coordination)
         return out.command, out.accel_m_s2
 
+    @property
+    def bank_limited(self) -> bool:
+        """The last step's circle needed more than MCG's margin of the bank limit."""
+        return self._memory.mcg.limited
+
     def sent(self, t_s: float, cmd: GuidanceCommand | None) -> None:
         """What the tick did: ``cmd`` went out, or nothing did (None)."""
         self.last_t_s = t_s

@@ -134,15 +134,15 @@ def offline() -> tuple[float, float]:
     """The offline evaluation of the same scenario and seed (no MAVLink, the same core),
     RMS and max radial error on the settled orbit (``SETTLED_S`` on).
 
-    The service flies ICLGL with the symmetric inside branch by default
-    (``tracking.iclgl_inside``), which ``companion eval`` calls ``iclgl_sym``.
+    The service flies MCG by default (``tracking.guidance``), ``companion eval``'s
+    ``mcg``.
     """
     return offline_settled()
 
 
 def offline_settled() -> tuple[float, float]:
     case = scenario_cases("paper-5.3", Options(estimator="otsckf"))[0].config
-    r = run(replace(case, seed=SEED, duration_s=FLIGHT_S, law="iclgl_sym"))
+    r = run(replace(case, seed=SEED, duration_s=FLIGHT_S, law="mcg"))
     return _settled(r.t_s, r.range_m)
 
 

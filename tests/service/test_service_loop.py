@@ -74,7 +74,7 @@ def offline() -> tuple[float, float]:
     the emulator and reported, since they move with the estimator's tuning."""
     case = scenario_cases("paper-5.3", Options(estimator="otsckf"))[0].config
     res = [_after_capture(r.t_s, r.range_m) for r in
-           (run(replace(case, seed=s, duration_s=DURATION_S, law="iclgl_sym"))
+           (run(replace(case, seed=s, duration_s=DURATION_S, law="mcg"))
             for s in SEEDS)]
     return float(np.mean([r[0] for r in res])), float(np.mean([r[1] for r in res]))
 
@@ -314,3 +314,20 @@ def test_iclgl_inside_setting_selects_the_law_of_that_name(inside: str) -> None:
     got, _ = guidance_accel(cfg, own, tgt, (0.0, 0.0), StepMemory())
     assert got == pytest.approx(want[inside], rel=1e-12)
     assert abs(want["symmetric"] - want["paper"]) > 0.1
+
+
+async def test_a_circle_beyond_the_bank_limit_is_told_to_the_pilot_once_and_counted() -> None:
+    # 50 m at 25 m/s needs V^2 / R = 12.5 m/s^2, more than 0.9 g tan(45 deg) = 8.8: MCG
+    # flies the limit and says so; a 200 m circle (3.1 m/s^2) never does.
+    texts = {}
+    for radius in (50.0, RADIUS_M):
+        v = SimVehicle("ardupilot", seed=1)
+        service, _ = await _fly(v, _settings(tracking={"standoff_radius_m": radius}), 60.0)
+        texts[radius] = [r.msg.text for r in v.received if r.msg.get_type() == "STATUSTEXT"
+                         and "more bank" in r.msg.text]
+        if radius == 50.0:
+            assert service.stats.bank_limited_ticks > 0.5 * service.stats.commands_sent
+        else:
+            assert service.stats.bank_limited_ticks == 0
+    assert texts[50.0] == ["TRK: orbit needs more bank than the limit"]
+    assert texts[RADIUS_M] == []

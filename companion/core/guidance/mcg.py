@@ -9,10 +9,13 @@ docs/guidance.md, "MCG (moving-circle guidance)".
    (``e_r`` turned by ``sign * 90 deg``), the wanted relative velocity runs along
    ``u = cos(g) e_t - sin(g) e_r``: ``g > 0`` closes in. Near the circle
    ``g = atan((d + I) / L)`` (``d = r - R_c``, ``I`` the integral term below,
-   ``L`` the approach length); farther out ``g`` is capped at ``acos(R_c / r)``,
-   the tangent line to the circle, so a far aircraft flies the straight leg of
-   the minimum-time (Dubins) path and turns onto the circle, not into it. Inside,
-   ``g`` is floored at ``-max_outward_rad``.
+   ``L`` the approach length); farther out ``g`` is capped at
+   ``acos((R_c - I) / r)``, the tangent line to the circle the integral aims at,
+   so a far aircraft flies the straight leg of the minimum-time (Dubins) path
+   and turns onto the circle, not into it. Inside, ``g`` is floored at
+   ``-max_outward_rad``. Both corners are rounded (a soft minimum), and both
+   terms vanish together at ``r = R_c - I``: a corner in ``g`` is a step in the
+   feed-forward.
 2. **Wind and target motion, exactly.** The ground velocity that moves along
    ``u`` relative to the target at the present airspeed is ``v_t + s u`` with
    ``|v_t + s u - w| = Va`` (the larger root ``s``); the air heading that flies it,
@@ -20,12 +23,17 @@ docs/guidance.md, "MCG (moving-circle guidance)".
    (``|w - v_t| >= Va``: the target, or the wind, outruns the aircraft), the
    heading whose relative velocity comes closest to ``u`` (the edge of the cone
    the airspeed can reach) is flown instead, and the output says so.
-3. **Feed-forward, then feedback.** ``psi_d`` changes along the motion at
-   ``psi_d' = d psi_d / dt`` along (``v - v_t``, the target's acceleration
-   ``omega_t x v_t``): a central difference of the same map. The command is the
-   heading-rate loop ``a = Va (k_psi wrap(psi_d - psi) + psi_d')``. On the circle
-   ``psi_d'`` is the turn the orbit needs at each point, with the ground speed
-   varying in wind and the target turning, which ICLGL (eq. 21) leaves out.
+3. **Feed-forward, then feedback, on the ground course.** The path's ground
+   course ``chi_d`` (of ``v_t + s u``) changes along the motion at ``chi_d'``,
+   a central difference of the same map along ``v - v_t`` (and, optionally, the
+   target's acceleration ``omega_t x v_t``). The course loop asks for
+   ``chi' = k (chi_d - chi) + chi_d'`` with ``chi`` the measured ground course;
+   since ``chi' = Va psi' cos(crab) / Vg``, the lateral acceleration is
+   ``a = Vg (k wrap(chi_d - chi) + chi_d') / cos(psi_d - chi_d)``. On the circle
+   ``chi_d'`` is the turn the orbit needs at each point, with the ground speed
+   varying in wind, which ICLGL (eq. 21) leaves out. Closing on the course, not
+   the yaw, keeps sideslip and yaw oscillation out of the loop (below 1 m/s of
+   ground speed the air heading is used instead).
 4. **No steady offset.** An aircraft that turns less than ``g tan(bank) / V``
    implies, or a wind estimate that is off, leaves a steady heading error and
    so a steady ``d``. ``I`` integrates it, ``I' = d / T_i``, bounded at
@@ -64,8 +72,15 @@ from companion.core.guidance.kinematics import (
 
 Degrade = Literal["saturate", "radius"]
 
-# Central-difference step of psi_d', s of relative motion (as LVFG's).
+# Central-difference step of chi_d', s of relative motion (as LVFG's).
 _RATE_STEP_S = 0.05
+# Rounding of the path angle's corners (where the near-circle law meets the tangent
+# line, and at the outward floor), rad.
+_BLEND_RAD = 0.05
+# Below this ground speed the course is noise: the loop closes on the air heading.
+_MIN_GROUNDSPEED_M_S = 1.0
+# Floor of cos(crab) (a crab beyond ~73 deg is a wind close to the airspeed).
+_MIN_CRAB_COS = 0.3
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,7 +91,7 @@ class McgGains:
     direction: "cw" or "ccw".
     approach_length_m: L of ``g = atan(d / L)``, m, > 0: the distance over which
         the path bends onto the circle (smaller is stiffer and noisier).
-    heading_gain_1_s: k_psi of the heading-rate loop, 1/s, > 0.
+    course_gain_1_s: k of the course loop, 1/s, > 0.
     integral_time_s: T_i of the radial integral, s, > 0 (inf: no integral).
     integral_limit_m: |I| bound, m, >= 0.
     integral_band_m: |d| within which I integrates, m, > 0.
@@ -101,8 +116,8 @@ class McgGains:
 
     radius_m: float = 200.0
     direction: OrbitDirection = "cw"
-    approach_length_m: float = 30.0
-    heading_gain_1_s: float = 1.0
+    approach_length_m: float = 45.0
+    course_gain_1_s: float = 1.0
     integral_time_s: float = 30.0
     integral_limit_m: float = 20.0
     integral_band_m: float = 20.0
@@ -110,14 +125,14 @@ class McgGains:
     bank_margin: float = 0.9
     radius_rate_m_s: float = 5.0
     degrade: Degrade = "saturate"
-    target_position_time_constant_s: float = 0.2
-    target_velocity_time_constant_s: float = 0.3
+    target_position_time_constant_s: float = 0.3
+    target_velocity_time_constant_s: float = 0.6
     target_reset_m: float = 50.0
     target_accel_feedforward: bool = False
     min_range_fraction: float = 1e-3
 
     def __post_init__(self) -> None:
-        for name in ("radius_m", "approach_length_m", "heading_gain_1_s", "integral_band_m",
+        for name in ("radius_m", "approach_length_m", "course_gain_1_s", "integral_band_m",
                      "radius_rate_m_s", "target_reset_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
@@ -149,6 +164,7 @@ class McgMemory:
     integral_m: float = 0.0
     radius_cmd_m: float = math.nan  # NaN: not flown yet (starts at the feasible radius)
     target: TargetKinematics | None = None
+    limited: bool = False  # the last step's circle needed more than bank_margin of the limit
 
 
 def follow_target(previous: TargetKinematics | None, given: TargetKinematics, dt_s: float,
@@ -190,24 +206,40 @@ class McgOutput:
     radius_cmd_m: float  # R_c, the radius flown (> R when the bank limit needs it)
     limited: bool  # the wanted circle needs more than bank_margin of the bank limit
     outrun: bool  # |w - v_t| >= Va: no heading makes the wanted relative motion
-    heading_cmd_rad: float
-    heading_cmd_rate_rad_s: float
+    heading_cmd_rad: float  # psi_d, the air heading that flies the path
+    course_cmd_rad: float  # chi_d, the ground course of the path
+    course_cmd_rate_rad_s: float
     integral_m: float
     memory: McgMemory
+
+
+def _soft_min(a: float, b: float, scale: float) -> float:
+    """min(a, b) with the corner rounded over ``scale`` (within 0.7 scale of the min,
+    and smooth: a corner in g would be a step in its rate, the feed-forward)."""
+    if scale <= 0.0:
+        return min(a, b)
+    return min(a, b) - scale * math.log1p(math.exp(-abs(a - b) / scale))
 
 
 def _path_angle_rad(r: float, d_eff: float, radius_m: float, gains: McgGains) -> float:
     """g: the angle of the wanted relative velocity inward from the tangent."""
     g = math.atan(d_eff / gains.approach_length_m)
-    if r > radius_m:
-        g = min(g, math.acos(radius_m / r))  # the tangent line: straight onto the circle
-    return max(g, -gains.max_outward_rad)
+    # The integral moves the circle aimed at to R - I (so d_eff = r - (R - I)); the
+    # tangent line is to that circle, so both vanish together and g has no corner there.
+    aimed_m = max(radius_m - (d_eff - (r - radius_m)), 0.5 * radius_m)
+    if r > aimed_m:  # the tangent line: straight onto the circle
+        # The rounding fades out towards the circle, where both are 0 (so g is
+        # continuous across r = R - I, where this branch begins).
+        scale = _BLEND_RAD * min(1.0, (r - aimed_m) / gains.approach_length_m)
+        g = _soft_min(g, math.acos(aimed_m / r), scale)
+    return -_soft_min(-g, gains.max_outward_rad, _BLEND_RAD)
 
 
 def _heading_cmd(rel_n: float, rel_e: float, v_t: tuple[float, float],
                  wind: tuple[float, float], va: float, radius_m: float, integral_m: float,
-                 sign: float, gains: McgGains) -> tuple[float, bool]:
-    """(psi_d, outrun) at a relative position for a target velocity (module docstring 1-2)."""
+                 sign: float, gains: McgGains) -> tuple[float, float, bool]:
+    """(psi_d, chi_d, outrun) at a relative position for a target velocity: the air
+    heading and the ground course that fly the path (module docstring 1-2)."""
     r = math.hypot(rel_n, rel_e)
     lam = math.atan2(rel_e, rel_n)
     g = _path_angle_rad(r, r - radius_m + integral_m, radius_m, gains)
@@ -223,7 +255,8 @@ def _heading_cmd(rel_n: float, rel_e: float, v_t: tuple[float, float],
     if disc >= 0.0:
         s = uc + math.sqrt(disc)
         if s > 0.0:
-            return math.atan2(s * ue - ce, s * un - cn), False
+            return (math.atan2(s * ue - ce, s * un - cn),
+                    math.atan2(s * ue + v_t[1], s * un + v_t[0]), False)
     # Outrun: the relative velocities the airspeed reaches form a cone about c_eff of
     # half-angle asin(va / |c_eff|); fly its edge nearest u.
     c = math.hypot(cn, ce)
@@ -231,7 +264,8 @@ def _heading_cmd(rel_n: float, rel_e: float, v_t: tuple[float, float],
     side = 1.0 if (cn * ue - ce * un) >= 0.0 else -1.0  # u left or right of c_eff
     beta = math.atan2(ce, cn) + side * half
     mag = math.sqrt(max(c * c - va * va, 0.0))
-    return math.atan2(mag * math.sin(beta) - ce, mag * math.cos(beta) - cn), True
+    rn, re = mag * math.cos(beta), mag * math.sin(beta)
+    return math.atan2(re - ce, rn - cn), math.atan2(re + v_t[1], rn + v_t[0]), True
 
 
 def _target_radius_m(target: TargetKinematics, wind: tuple[float, float], va: float,
@@ -279,19 +313,29 @@ def mcg(own: OwnKinematics, target: TargetKinematics, wind_ne_m_s: tuple[float, 
         rel_n, rel_e = floor_m * math.cos(lam), floor_m * math.sin(lam)
     integral = memory.integral_m
     v_t = (target.vel_north_m_s, target.vel_east_m_s)
-    psi_d, outrun = _heading_cmd(rel_n, rel_e, v_t, wind, va, r_cmd, integral, sign, gains)
+    psi_d, chi_d, outrun = _heading_cmd(rel_n, rel_e, v_t, wind, va, r_cmd, integral, sign,
+                                        gains)
     # psi_d' along the relative motion and the target's acceleration.
     h = _RATE_STEP_S
     vrn, vre = own.vel_north_m_s - v_t[0], own.vel_east_m_s - v_t[1]
     an, ae = target.normal_accel_ne_m_s2() if gains.target_accel_feedforward else (0.0, 0.0)
-    ahead, _ = _heading_cmd(rel_n + vrn * h, rel_e + vre * h, (v_t[0] + an * h, v_t[1] + ae * h),
+    _, ahead, _ = _heading_cmd(rel_n + vrn * h, rel_e + vre * h, (v_t[0] + an * h, v_t[1] + ae * h),
                             wind, va, r_cmd, integral, sign, gains)
-    behind, _ = _heading_cmd(rel_n - vrn * h, rel_e - vre * h,
+    _, behind, _ = _heading_cmd(rel_n - vrn * h, rel_e - vre * h,
                              (v_t[0] - an * h, v_t[1] - ae * h), wind, va, r_cmd, integral,
                              sign, gains)
-    psi_d_rate = wrap_angle(ahead - behind) / (2.0 * h)
-    psi = own.air_heading_rad(wind)
-    accel = va * (gains.heading_gain_1_s * wrap_angle(psi_d - psi) + psi_d_rate)
+    chi_d_rate = wrap_angle(ahead - behind) / (2.0 * h)
+    vg = own.groundspeed_m_s
+    # The course loop: chi' = Va psi' cos(psi - chi) / Vg, so the lateral acceleration
+    # (Va psi') that turns the course at chi_d' + k (chi_d - chi) is that times
+    # Vg / cos(crab), the crab taken where the law wants to be (psi_d - chi_d).
+    chi_rate_wanted = gains.course_gain_1_s * wrap_angle(chi_d - own.course_rad) + chi_d_rate
+    crab_cos = max(math.cos(psi_d - chi_d), _MIN_CRAB_COS)
+    if vg >= _MIN_GROUNDSPEED_M_S:
+        accel = vg * chi_rate_wanted / crab_cos
+    else:  # no course to speak of: the air heading instead
+        psi = own.air_heading_rad(wind)
+        accel = va * (gains.course_gain_1_s * wrap_angle(psi_d - psi) + chi_d_rate)
     # The integral, after the command it shaped (conditional integration).
     d = r - r_cmd
     if step_ok and math.isfinite(gains.integral_time_s):
@@ -310,7 +354,8 @@ def mcg(own: OwnKinematics, target: TargetKinematics, wind_ne_m_s: tuple[float, 
         limited=limited,
         outrun=outrun,
         heading_cmd_rad=psi_d,
-        heading_cmd_rate_rad_s=psi_d_rate,
+        course_cmd_rad=chi_d,
+        course_cmd_rate_rad_s=chi_d_rate,
         integral_m=integral,
-        memory=McgMemory(integral, r_cmd, target),
+        memory=McgMemory(integral, r_cmd, target, limited),
     )
