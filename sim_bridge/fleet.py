@@ -201,7 +201,12 @@ def make_camera(sim: SimVehicle, spec: SensorSpec, seed: int,
 
 def vehicle_pose(sim: SimVehicle, t_s: float) -> VehiclePose:
     """Position and yaw (as ATTITUDE reports it) of the aircraft now, stamped ``t_s``."""
-    s = sim.state
+    return pose_of(sim.state, t_s)
+
+
+def pose_of(s: AircraftState, t_s: float) -> VehiclePose:
+    """The camera's view of an aircraft state: position, yaw (as ATTITUDE reports it) and
+    yaw rate (the body's where the dynamics have it, else the heading rate flown)."""
     rate = s.yaw_rate_rad_s if math.isfinite(s.yaw_rate_rad_s) else s.heading_rate_rad_s
     return VehiclePose(t_s, s.north_m, s.east_m, s.alt_m, TelemetryBuilder.yaw_rad(s), rate)
 

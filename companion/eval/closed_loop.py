@@ -1,14 +1,44 @@
 """The offline closed-loop simulator: sim_bridge's world and dynamics, companion's laws.
 
 One run, fixed step (50 Hz by default), seeded, no sockets and no clock: at each
-step the target script gives the truth, the range-bearing sensor (when an
-estimator is in the loop) may give a detection, which is converted to
-:class:`companion.core.types.Detection` and fed to the estimator (predict to
-its time, update); the guidance law sees own kinematics (simulator truth, as
+step the target script gives the truth, the sensor (when an estimator is in the
+loop) may give a measurement of it from the aircraft's true pose, which is
+converted to a :data:`companion.core.types.Measurement` and fed to the estimator
+(predict to its time, update); the guidance law sees own kinematics (simulator truth, as
 an AHRS/GNSS would give them), the target (truth, or the estimate predicted to
 now) and the wind estimate (the mean wind: an autopilot's wind estimate does
 not see gusts); its lateral acceleration goes through the limited command
 (bank clamp and bank-rate limiter) to the fixed-wing model as a bank set-point.
+
+Sensors (``ClosedLoopConfig.sensor_kind``; each draws its errors from the run's
+sensor seed, and its measurements are made as ``companion eval estimation
+--sensor`` makes them, with that module's functions):
+
+- ``range_bearing`` (default): sim_bridge's :class:`RangeBearingSensor` with
+  :class:`SensorConfig` (the paper's: 20 m, 0.01 rad, 10 Hz) as a ``Detection``.
+- ``camera``: sim_bridge's :class:`~sim_bridge.world.camera.GimbalCamera` on
+  the aircraft (its true position, altitude and yaw; the ground, and the target
+  on it, at altitude 0), frames at ``SensorConfig.rate_hz``, slant range limit
+  ``SensorConfig.max_range_m``, no latency. The track is handed over with the
+  gimbal on the target; from then on no region of interest is set: the
+  camera's own tracker re-centres the gimbal on each frame's measured point (60
+  deg/s slew), and after 1 s without a find it drops the track and the gimbal
+  goes back to its neutral pose. Error model: 2 px pixel noise on a 1280 x 720
+  px, 60 deg image; the reported gimbal attitude off by a per-run constant bias
+  (``gimbal_bias_sigma_rad``, 1 deg per axis) plus white noise
+  (``gimbal_noise_sigma_rad``, 0.1 deg). An ACTIVE frame is a ``LineOfSight``
+  (the reported attitude, sigma hypot(1 deg, 2 px)); a frame without the
+  target in the image, or beyond the range, is none.
+- ``geo``: the same camera's geolocation (flat ground), a ``PositionFix`` with
+  sigma twice its stated ``h_acc``.
+- ``cooperative``: the target's own GNSS (sim_bridge's
+  :class:`~sim_bridge.world.cooperative.GnssReceiver`, 3 m per axis
+  Gauss-Markov plus white, 0.3 m/s) at ``gnss_rate_hz`` (5 Hz, the emulator's),
+  a ``GnssFix`` with those sigmas.
+
+With a camera (camera, geo), ``ClosedLoopResult.in_view_fraction`` is the
+fraction of its frames with the target inside the image. The kinds and their
+figures: docs/sensors.md, "In the closed loop: `companion eval guidance --sensor`".
 
 Frame: local NED, angles from north clockwise, bank positive right-wing-down.
 """
@@ -17,7 +47,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any, Literal
+from typing import Any, Literal, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -37,10 +67,22 @@ from companion.core.guidance import (
     target_from_estimate,
 )
 from companion.core.step import StepConfig, StepInputs, StepMemory, decide
-from companion.core.types import Detection, GuidanceCommand
+from companion.core.types import Detection, GuidanceCommand, Measurement
+from companion.eval.estimation import (
+    SENSORS,
+    EstimationScenario,
+    SensorKind,
+    camera_of,
+    frame_measurement,
+    gnss_measurement,
+    gnss_receiver,
+)
 from sim_bridge.autopilot.geo import GeoOrigin
 from sim_bridge.dynamics.backend import DYNAMICS, DynamicsName, make_dynamics
 from sim_bridge.dynamics.fixed_wing import AircraftState, AirframeParams, Controls
+from sim_bridge.fleet import pose_of
+from sim_bridge.world.camera import GimbalCamera, aim
+from sim_bridge.world.cooperative import GnssReceiver
 from sim_bridge.world.sensor import RangeBearingSensor, SensorDetection
 from sim_bridge.world.target import TargetScript, TargetTruth
 from sim_bridge.world.wind import WindModel, initial_gust, step_gust, wind_ne_m_s
@@ -56,11 +98,17 @@ CUED_SPEED_SIGMA_M_S = 3.0
 CUED_HEADING_SIGMA_RAD = 0.3
 LAWS: tuple[LawName, ...] = ("mcg", "iclgl", "iclgl_sym", "lvfg", "l1")
 ESTIMATORS = ("truth", "otsckf", "ckf_aug", "ckf_cv", "imm")
+CAMERA_SENSORS: tuple[SensorKind, ...] = ("camera", "geo")
+MAX_GIMBAL_SIGMA_RAD = math.radians(30.0)
 
 
 @dataclass(frozen=True, slots=True)
 class SensorConfig:
-    """The paper's sensor (section 5.1): sigma_r 20 m, sigma_phi 0.01 rad, 10 Hz."""
+    """The paper's sensor (section 5.1): sigma_r 20 m, sigma_phi 0.01 rad, 10 Hz.
+
+    ``rate_hz`` and ``max_range_m`` are also the camera's frame rate and slant
+    range limit (``ClosedLoopConfig.sensor_kind`` camera or geo).
+    """
 
     sigma_range_m: float = 20.0
     sigma_bearing_rad: float = 0.01
@@ -71,7 +119,16 @@ class SensorConfig:
 
 @dataclass(frozen=True, slots=True)
 class ClosedLoopConfig:
-    """Everything one closed-loop run needs; ``seed`` drives the sensor and the gusts."""
+    """Everything one closed-loop run needs; ``seed`` drives the sensor and the gusts.
+
+    ``sensor_kind`` (one of ``SENSORS``; other than range_bearing only with an
+    estimator) picks what measures the target (module docstring); ``alt_m`` (> 0
+    with a camera) is then the camera's height above the ground.
+    ``gimbal_bias_sigma_rad`` and ``gimbal_noise_sigma_rad`` (camera, geo; each in
+    [0, 30 deg]) are the reported gimbal attitude's per-run constant bias and
+    white noise per axis; ``gnss_rate_hz`` (cooperative, in (0, 100]) the rate of
+    the target's GNSS fixes.
+    """
 
     law: LawName
     target: TargetScript
@@ -93,6 +150,10 @@ class ClosedLoopConfig:
     track_init: TrackInit = "cued"
     estimator_config: Any = None  # an EstimatorConfig; None = the estimator's defaults
     sensor: SensorConfig = field(default_factory=SensorConfig)
+    sensor_kind: SensorKind = "range_bearing"
+    gimbal_bias_sigma_rad: float = math.radians(1.0)
+    gimbal_noise_sigma_rad: float = math.radians(0.1)
+    gnss_rate_hz: float = 5.0
     seed: int = 0
     dynamics: DynamicsName = "kinematic"  # or "jsbsim": the 6-DOF aircraft and its loops
 
@@ -107,6 +168,19 @@ class ClosedLoopConfig:
             raise ValueError(f"track_init {self.track_init!r} not 'cued' or 'cold'")
         if not (self.dt_s > 0.0 and self.duration_s > 0.0):
             raise ValueError("dt_s and duration_s must be > 0")
+        if self.sensor_kind not in SENSORS:
+            raise ValueError(f"sensor_kind {self.sensor_kind!r} not in {SENSORS}")
+        if self.sensor_kind != "range_bearing" and self.estimator == "truth":
+            raise ValueError(f"sensor_kind {self.sensor_kind!r} needs an estimator in the "
+                             "loop (with 'truth' guidance sees the target itself)")
+        if not all(math.isfinite(s) and 0.0 <= s <= MAX_GIMBAL_SIGMA_RAD
+                   for s in (self.gimbal_bias_sigma_rad, self.gimbal_noise_sigma_rad)):
+            raise ValueError("gimbal_bias_sigma_rad and gimbal_noise_sigma_rad must be in "
+                             "[0, 30 deg]")
+        if not (math.isfinite(self.gnss_rate_hz) and 0.0 < self.gnss_rate_hz <= 100.0):
+            raise ValueError("gnss_rate_hz must be in (0, 100]")
+        if self.sensor_kind in CAMERA_SENSORS and not self.alt_m > 0.0:
+            raise ValueError("a camera needs alt_m > 0 (its height above the ground)")
 
     @property
     def step_config(self) -> StepConfig:
@@ -141,6 +215,9 @@ class ClosedLoopResult:
     rejected: int = 0
     # Actual aileron deflection, rad (after the actuator); NaN with the kinematic model.
     aileron_rad: FloatArray = field(default_factory=lambda: np.empty(0))
+    # Fraction of the camera's frames (the estimator loop's whole run) with the target
+    # inside the image; NaN without a camera.
+    in_view_fraction: float = math.nan
 
 
 def to_detection(d: SensorDetection) -> Detection:
@@ -157,10 +234,11 @@ def _truth_kinematics(truth: TargetTruth) -> TargetKinematics:
 class EstimatorLoop:
     """Predict/update bookkeeping around a registry estimator.
 
-    The filter runs at the detection rate (predict to the detection's time, then
-    update); between detections guidance gets the last posterior mean moved along
-    the filter's own constant-turn model (:func:`extrapolate_target`), which is
-    the filter's predicted mean without the cost of its covariance.
+    The filter runs at the sensor's rate (predict to the measurement's time, then
+    update; any kind of measurement); between measurements guidance gets the last
+    posterior mean moved along the filter's own constant-turn model
+    (:func:`extrapolate_target`), which is the filter's predicted mean without the
+    cost of its covariance.
     """
 
     def __init__(self, name: str, init: TrackInit, init_rng: np.random.Generator,
@@ -175,7 +253,9 @@ class EstimatorLoop:
         self.detections = 0
         self.rejected = 0
 
-    def feed(self, det: Detection, truth: TargetTruth) -> None:
+    def feed(self, det: Measurement, truth: TargetTruth) -> None:
+        """Start the track on the first measurement (its ground position; the cued prior's
+        speed and heading about ``truth``, which a GNSS velocity replaces), else update."""
         self.detections += 1
         if self.state is None:
             if self.init == "cued":
@@ -205,6 +285,91 @@ def _sensor(s: SensorConfig, seed: int, t0_s: float) -> RangeBearingSensor:
                               sigma_bearing_rad=s.sigma_bearing_rad, rate_hz=s.rate_hz,
                               max_range_m=s.max_range_m,
                               dropout_probability=s.dropout_probability, seed=seed, t0_s=t0_s)
+
+
+class OnboardSensor(Protocol):
+    """The run's sensor, sans-io: asked once per step, with the truth of that step."""
+
+    @property
+    def in_view_fraction(self) -> float:
+        """Fraction of the frames with the target in the image; NaN without a camera."""
+        ...
+
+    def measure(self, t_s: float, ac: AircraftState, truth: TargetTruth
+                ) -> Measurement | None: ...
+
+
+class _RangeBearing:
+    def __init__(self, s: SensorConfig, seed: int, t0_s: float) -> None:
+        self.sensor = _sensor(s, seed, t0_s)
+        self.in_view_fraction = math.nan
+
+    def measure(self, t_s: float, ac: AircraftState, truth: TargetTruth) -> Detection | None:
+        det = self.sensor.measure(t_s, ac.north_m, ac.east_m, truth)
+        return None if det is None else to_detection(det)
+
+
+class _Camera:
+    """The gimbal camera on the aircraft, its gimbal stepped every physics step."""
+
+    def __init__(self, spec: EstimationScenario, seed: int, t0_s: float, dt_s: float) -> None:
+        self.spec = spec
+        self.camera: GimbalCamera = camera_of(spec, seed, t0_s)
+        self.dt_s = dt_s
+        self.frames = 0
+        self.frames_in_view = 0
+        self.started = False
+
+    @property
+    def in_view_fraction(self) -> float:
+        return self.frames_in_view / self.frames if self.frames else math.nan
+
+    def measure(self, t_s: float, ac: AircraftState, truth: TargetTruth
+                ) -> Measurement | None:
+        cam = self.camera
+        pose = pose_of(ac, t_s)
+        if not self.started:  # the track is handed over with the gimbal on the target
+            cam.angles = cam.limits.clamp(aim(pose.camera_ned, (truth.north_m, truth.east_m,
+                                                                0.0), pose.yaw_rad))
+        # No region of interest: the camera's tracker keeps the gimbal on the target.
+        cam.step(pose, truth, None, self.dt_s if self.started else 0.0)
+        self.started = True
+        f = cam.frame(t_s)
+        if f is not None:
+            self.frames += 1
+            self.frames_in_view += f.in_image
+        return frame_measurement(self.spec, cam, f)
+
+
+class _Gnss:
+    def __init__(self, spec: EstimationScenario, seed: int, t0_s: float) -> None:
+        self.spec = spec
+        self.receiver: GnssReceiver = gnss_receiver(spec, seed, t0_s)
+        self.in_view_fraction = math.nan
+
+    def measure(self, t_s: float, ac: AircraftState, truth: TargetTruth
+                ) -> Measurement | None:
+        return gnss_measurement(self.spec, self.receiver.fix(t_s, truth))
+
+
+def sensor_scenario(cfg: ClosedLoopConfig) -> EstimationScenario:
+    """``cfg``'s sensor as ``companion eval estimation`` describes one (only its sensor
+    fields count: kind, rate, the camera's and the GNSS's error models)."""
+    rate = cfg.gnss_rate_hz if cfg.sensor_kind == "cooperative" else cfg.sensor.rate_hz
+    return EstimationScenario("closed-loop", sensor=cfg.sensor_kind, rate_hz=rate,
+                              altitude_m=cfg.alt_m,
+                              gimbal_bias_sigma_rad=cfg.gimbal_bias_sigma_rad,
+                              gimbal_noise_sigma_rad=cfg.gimbal_noise_sigma_rad,
+                              max_range_m=cfg.sensor.max_range_m)
+
+
+def onboard_sensor(cfg: ClosedLoopConfig, seed: int, t0_s: float) -> OnboardSensor:
+    """The sensor of ``cfg.sensor_kind`` (module docstring), seeded ``seed``, from ``t0_s``."""
+    if cfg.sensor_kind == "range_bearing":
+        return _RangeBearing(cfg.sensor, seed, t0_s)
+    if cfg.sensor_kind == "cooperative":
+        return _Gnss(sensor_scenario(cfg), seed, t0_s)
+    return _Camera(sensor_scenario(cfg), seed, t0_s, cfg.dt_s)
 
 
 def _command(cfg: ClosedLoopConfig, step_cfg: StepConfig, t_s: float, ac: AircraftState,
@@ -243,7 +408,7 @@ def run(config: ClosedLoopConfig) -> ClosedLoopResult:
                              origin.alt_m)
     estimator = None if cfg.estimator == "truth" else EstimatorLoop(
         cfg.estimator, cfg.track_init, init_rng, cfg.estimator_config)
-    sensor = _sensor(cfg.sensor, sensor_seed, t0) if estimator is not None else None
+    sensor = onboard_sensor(cfg, sensor_seed, t0) if estimator is not None else None
     n = round(cfg.duration_s / cfg.dt_s)
     cols = np.empty((n, 13))
     sat = np.zeros(n, dtype=bool)
@@ -254,9 +419,9 @@ def run(config: ClosedLoopConfig) -> ClosedLoopResult:
     for i in range(n):
         t = t0 + i * cfg.dt_s
         if estimator is not None and sensor is not None:
-            det = sensor.measure(t, ac.north_m, ac.east_m, truth)
-            if det is not None:
-                estimator.feed(to_detection(det), truth)
+            measurement = sensor.measure(t, ac, truth)
+            if measurement is not None:
+                estimator.feed(measurement, truth)
             seen = estimator.kinematics_at(t)
         else:
             seen = _truth_kinematics(truth)
@@ -281,7 +446,8 @@ def run(config: ClosedLoopConfig) -> ClosedLoopResult:
         roll_rate_rad_s=cols[:, 11].copy(), saturated=sat,
         detections=0 if estimator is None else estimator.detections,
         rejected=0 if estimator is None else estimator.rejected,
-        aileron_rad=cols[:, 12].copy())
+        aileron_rad=cols[:, 12].copy(),
+        in_view_fraction=math.nan if sensor is None else sensor.in_view_fraction)
 
 
 def converge_time_s(t_s: FloatArray, range_m: FloatArray, radius_m: float,
@@ -318,6 +484,7 @@ def metrics(result: ClosedLoopResult, band: float = 0.05) -> dict[str, float | b
     ones the same window as the radial errors. ``bank_rate_rms_deg_s`` is the RMS
     of the commanded bank's rate (first difference over ``dt``, deg/s) over the
     whole run, ``bank_rate_rms_after_capture_deg_s`` the same from capture on.
+    ``target_in_view_fraction``: the run's ``in_view_fraction`` (None without a camera).
     """
     r = result.config.radius_m
     t = result.t_s
@@ -352,6 +519,8 @@ def metrics(result: ClosedLoopResult, band: float = 0.05) -> dict[str, float | b
         "saturated_fraction": float(np.mean(result.saturated)),
         "accel_sq_integral_m2_s3": float(np.sum(accel_cmd**2) * dt),
         **_aileron_metrics(result.aileron_rad, cap),
+        "target_in_view_fraction": (float(result.in_view_fraction)
+                                    if math.isfinite(result.in_view_fraction) else None),
     }
 
 

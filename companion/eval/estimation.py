@@ -59,7 +59,9 @@ without the gimbal bias or the GNSS drift, which the figures may sit above.
 
 Function API for other evaluations: :func:`scenario`, :func:`simulate_truth`,
 :func:`run_detections` (range-bearing), :func:`run_measurements` (any ``--sensor``),
-:func:`run_filter`, :func:`run_once`, :func:`evaluate`.
+:func:`run_filter`, :func:`run_once`, :func:`evaluate`; the sensors one at a time (the
+closed loop's, ``companion.eval.closed_loop``): :func:`camera_of`, :func:`frame_measurement`,
+:func:`gnss_receiver`, :func:`gnss_measurement`.
 :func:`run_task` is one Monte Carlo run reduced to its figures, as the worker
 processes of ``--jobs`` and ``--scheduler`` run it (``companion.eval.parallel``).
 """
@@ -103,6 +105,7 @@ from sim_bridge.world.camera import (
     aim,
 )
 from sim_bridge.world.cooperative import GnssErrors, GnssReceiver
+from sim_bridge.world.cooperative import GnssFix as ReceiverFix
 from sim_bridge.world.sensor import RangeBearingSensor
 from sim_bridge.world.target import TargetTruth, make_target, sample
 
@@ -142,6 +145,7 @@ class EstimationScenario:
     gimbal_bias_sigma_rad: float = math.radians(1.0)  # per axis, constant in a run
     gimbal_noise_sigma_rad: float = math.radians(0.1)  # per axis, white
     geo_accuracy_scale: float = 2.0
+    max_range_m: float = math.inf  # camera and geo: slant range beyond which nothing is found
     gnss_sigma_m: float = 3.0
     gnss_sigma_velocity_m_s: float = 0.3
 
@@ -227,10 +231,12 @@ def observer_yaw(sc: EstimationScenario, truth: Truth) -> tuple[FloatArray, floa
 
 def camera_of(sc: EstimationScenario, sensor_seed: int, t0_s: float) -> GimbalCamera:
     """The run's gimbal camera (its bias drawn from ``sensor_seed``); no latency, no dropouts,
-    no gimbal reports (each frame carries its reported attitude)."""
+    no gimbal reports (each frame carries its reported attitude); slant range limit
+    ``max_range_m`` (none by default)."""
     errors = CameraErrors(pixel_sigma_px=sc.pixel_sigma_px,
                           attitude_bias_sigma_rad=sc.gimbal_bias_sigma_rad,
-                          attitude_noise_sigma_rad=sc.gimbal_noise_sigma_rad, latency_s=0.0)
+                          attitude_noise_sigma_rad=sc.gimbal_noise_sigma_rad, latency_s=0.0,
+                          max_range_m=sc.max_range_m)
     return GimbalCamera(camera=PinholeCamera(sc.image_width_px, sc.image_height_px, sc.hfov_rad),
                         errors=errors, rate_hz=sc.rate_hz, gimbal_rate_hz=0.0,
                         seed=sensor_seed, t0_s=t0_s, geolocate=sc.sensor == "geo")
@@ -267,34 +273,52 @@ def _camera_measurements(sc: EstimationScenario, truth: Truth, sensor_seed: int
         if k == 0:  # perfect pointing from the start
             cam.angles = cam.limits.clamp(aim(pose.camera_ned, roi, pose.yaw_rad))
         cam.step(pose, target, roi, float(t - truth.t_s[k - 1]) if k else 0.0)
-        f = cam.frame(float(t))
-        if f is None or f.status is not TrackStatus.ACTIVE:
-            out.append(None)
-        elif sc.sensor == "camera":
-            out.append(line_of_sight(sc, cam, f))
-        elif f.geo is None:
-            out.append(None)
-        else:
-            sigma = f.geo.h_acc_m * sc.geo_accuracy_scale
-            out.append(PositionFix(t_s=f.image_t_s, north_m=f.geo.north_m,
-                                   east_m=f.geo.east_m, sigma_north_m=sigma,
-                                   sigma_east_m=sigma))
+        out.append(frame_measurement(sc, cam, cam.frame(float(t))))
     return out
+
+
+def frame_measurement(sc: EstimationScenario, cam: GimbalCamera, f: CameraFrame | None
+                      ) -> LineOfSight | PositionFix | None:
+    """A camera frame as the service reads it: an ACTIVE one is a :class:`LineOfSight`
+    (``camera``, :func:`line_of_sight`) or the geolocation's :class:`PositionFix` (``geo``,
+    sigma its stated ``h_acc`` times ``geo_accuracy_scale``); anything else is None."""
+    if f is None or f.status is not TrackStatus.ACTIVE:
+        return None
+    if sc.sensor == "camera":
+        return line_of_sight(sc, cam, f)
+    if f.geo is None:
+        return None
+    sigma = f.geo.h_acc_m * sc.geo_accuracy_scale
+    return PositionFix(t_s=f.image_t_s, north_m=f.geo.north_m, east_m=f.geo.east_m,
+                       sigma_north_m=sigma, sigma_east_m=sigma)
 
 
 def _gnss_measurements(sc: EstimationScenario, truth: Truth, sensor_seed: int
                        ) -> list[Measurement | None]:
-    rx = GnssReceiver(GnssErrors(sigma_m=sc.gnss_sigma_m,
-                                 sigma_velocity_m_s=sc.gnss_sigma_velocity_m_s),
-                      rate_hz=sc.rate_hz, seed=sensor_seed, t0_s=float(truth.t_s[0]))
+    rx = gnss_receiver(sc, sensor_seed, float(truth.t_s[0]))
     out: list[Measurement | None] = []
     for k, t in enumerate(truth.t_s):
-        fix = rx.fix(float(t), _target_at(truth, k))
-        out.append(None if fix is None else GnssFix(
-            t_s=fix.t_s, north_m=fix.north_m, east_m=fix.east_m,
-            vel_north_m_s=fix.vel_north_m_s, vel_east_m_s=fix.vel_east_m_s,
-            sigma_position_m=sc.gnss_sigma_m, sigma_velocity_m_s=sc.gnss_sigma_velocity_m_s))
+        out.append(gnss_measurement(sc, rx.fix(float(t), _target_at(truth, k))))
     return out
+
+
+def gnss_receiver(sc: EstimationScenario, sensor_seed: int, t0_s: float) -> GnssReceiver:
+    """The cooperative target's GNSS (``gnss_sigma_m`` per axis, ``gnss_sigma_velocity_m_s``),
+    its fixes due on the grid ``t0_s + k / rate_hz``."""
+    return GnssReceiver(GnssErrors(sigma_m=sc.gnss_sigma_m,
+                                   sigma_velocity_m_s=sc.gnss_sigma_velocity_m_s),
+                        rate_hz=sc.rate_hz, seed=sensor_seed, t0_s=t0_s)
+
+
+def gnss_measurement(sc: EstimationScenario, fix: ReceiverFix | None) -> GnssFix | None:
+    """A receiver's fix as the service reads it: a :class:`GnssFix` with the scenario's
+    sigmas (None: no fix due)."""
+    if fix is None:
+        return None
+    return GnssFix(t_s=fix.t_s, north_m=fix.north_m, east_m=fix.east_m,
+                   vel_north_m_s=fix.vel_north_m_s, vel_east_m_s=fix.vel_east_m_s,
+                   sigma_position_m=sc.gnss_sigma_m,
+                   sigma_velocity_m_s=sc.gnss_sigma_velocity_m_s)
 
 
 def run_measurements(sc: EstimationScenario, truth: Truth, sensor_seed: int

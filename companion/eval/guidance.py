@@ -27,6 +27,15 @@ Scenarios (paper sections 5.2-5.3; R = 200 m, UAV at the origin, 25 m/s):
 ``--turn-ratio X`` (every scenario): the kinematic aircraft turns at
 ``X g tan(bank) / V`` (``AirframeParams.turn_rate_ratio``, default 1).
 
+``--sensor KIND`` (with ``--estimator`` other than truth): what feeds the
+estimator, from the aircraft's true pose: ``range_bearing`` (default, the
+paper's sensor), ``camera`` (the gimbal camera, its own tracker keeping the
+target in the image, ``--altitude`` m above the ground, default 100),
+``geo`` (that camera's geolocation) or ``cooperative`` (the target's own GNSS);
+the error models are ``companion.eval.closed_loop``'s docstring. With a camera
+the report's "in view" column is the fraction of frames with the target in the
+image (``target_in_view_fraction``).
+
 Laws: ``mcg`` (moving-circle guidance, this project's law,
 ``companion.core.guidance.mcg``), ``iclgl`` (paper eq. 21), ``iclgl_sym`` (eq. 21 with the symmetric
 inside branch, this project's variant, see ``companion.core.guidance.iclgl``),
@@ -75,6 +84,7 @@ from companion.eval.battery import (
     case_feasibility,
 )
 from companion.eval.closed_loop import (
+    CAMERA_SENSORS,
     ESTIMATORS,
     LAWS,
     ClosedLoopConfig,
@@ -83,6 +93,7 @@ from companion.eval.closed_loop import (
     metrics,
     run,
 )
+from companion.eval.estimation import SENSORS
 from companion.eval.parallel import ParallelError, map_runs
 from companion.eval.parallel import add_arguments as add_parallel_arguments
 from sim_bridge.dynamics.fixed_wing import AirframeParams, check_turn_rate_ratio
@@ -124,6 +135,9 @@ class Options:
     battery_cases, battery_seed: the ``battery`` scenario's size (>= 1) and seed.
     turn_rate_ratio: the kinematic aircraft's heading rate per ``g tan(bank) / V``,
     in [0.3, 1.5] (``AirframeParams.turn_rate_ratio``), every scenario.
+    sensor: ``ClosedLoopConfig.sensor_kind`` of every case (other than
+    range_bearing only with an estimator); altitude_m (> 0): the aircraft's, the
+    camera's height above the ground.
     """
 
     estimator: str = "truth"
@@ -140,6 +154,8 @@ class Options:
     battery_cases: int = 24
     battery_seed: int = 0
     turn_rate_ratio: float = 1.0
+    sensor: str = "range_bearing"
+    altitude_m: float = 100.0
 
 
 def scenario_cases(name: str, opts: Options) -> list[Case]:
@@ -158,7 +174,9 @@ def scenario_cases(name: str, opts: Options) -> list[Case]:
         lvfg_gains=LvfgGains(RADIUS_M, direction=direction),  # type: ignore[arg-type]
         l1_gains=L1LoiterGains(RADIUS_M, direction=direction),  # type: ignore[arg-type]
         wind=WindModel(opts.wind_ne_m_s[0], opts.wind_ne_m_s[1], opts.gust_sigma_m_s),
+        alt_m=opts.altitude_m,
         estimator=opts.estimator,
+        sensor_kind=opts.sensor,  # type: ignore[arg-type]
         track_init=opts.track_init,  # type: ignore[arg-type]
         dynamics=opts.dynamics,  # type: ignore[arg-type]
         airframe=replace(AirframeParams(), turn_rate_ratio=opts.turn_rate_ratio),
@@ -242,7 +260,8 @@ def _worst(key: str, values: list[Any]) -> float | None:
         return None
     if key == "radial_error_mean_m":
         return float(min(nums, key=lambda x: -abs(x)))
-    return float(min(nums)) if key == "radial_error_min_after_capture_m" else float(max(nums))
+    lowest_is_worst = key in ("radial_error_min_after_capture_m", "target_in_view_fraction")
+    return float(min(nums)) if lowest_is_worst else float(max(nums))
 
 
 @dataclass(frozen=True, slots=True)
@@ -369,6 +388,17 @@ _TABLE_COLS = (
     ("saturated_fraction", "sat."), ("aileron_rms_deg", "ail. rms deg"),
     ("aileron_max_deg", "ail. max deg"),
 )
+_IN_VIEW_COL = ("target_in_view_fraction", "in view")
+
+
+def _sensor_label(summary: dict[str, Any]) -> str:
+    """``camera at 100 m``, ``range_bearing``; ``none`` when guidance sees the truth."""
+    if summary.get("estimator") == "truth":
+        return "none"
+    kind = str(summary.get("sensor", "range_bearing"))
+    if kind in CAMERA_SENSORS and "altitude_m" in summary:
+        return f"{kind} at {summary['altitude_m']:g} m"
+    return kind
 
 
 def _fmt(v: Any) -> str:
@@ -388,18 +418,21 @@ def report_markdown(summary: dict[str, Any]) -> str:
     """
     laws = summary["laws"]
     battery = any("bank_limited_cases" in m for m in laws.values())
-    head = ["law", "converged"] + [t for _, t in _TABLE_COLS[1:] if t]
+    cols = (*_TABLE_COLS, _IN_VIEW_COL) if summary.get("sensor") in CAMERA_SENSORS \
+        else _TABLE_COLS
+    head = ["law", "converged"] + [t for _, t in cols[1:] if t]
     if battery:
         head.append("bank-limited cases")
     wind = "per case" if battery else f"{summary['wind_ne_m_s']} m/s"
-    lines = [f"### {summary['scenario']} (estimator {summary['estimator']}, wind "
+    lines = [f"### {summary['scenario']} (estimator {summary['estimator']}, sensor "
+             f"{_sensor_label(summary)}, wind "
              f"{wind}, {summary['runs']} run(s), seed {summary['seed']}, "
              f"{summary.get('dynamics', 'kinematic')} aircraft, turn-rate ratio "
              f"{summary.get('turn_rate_ratio', 1.0):g})",
              "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for law, m in laws.items():
         row = [law, f"{m['converged_runs']}/{m['total_runs']}"]
-        row += [_fmt(m[k]) for k, _ in _TABLE_COLS[1:]]
+        row += [_fmt(m[k]) for k, _ in cols[1:]]
         if battery:
             row.append(f"{m['bank_limited_cases']}/{m['bank_limited_cases'] + m['feasible_cases']}")
         lines.append("| " + " | ".join(row) + " |")
@@ -409,7 +442,9 @@ def report_markdown(summary: dict[str, Any]) -> str:
                  "run when it never converges); 'cap.': from the first entry into that band. "
                  "'bank rate': RMS of the commanded bank's rate. "
                  "'ail.': aileron deflection after capture (6-DOF aircraft only). "
-                 "Worst cases are in the JSON under `worst`.")
+                 + ("'in view': fraction of the camera's frames with the target in the "
+                    "image. " if cols is not _TABLE_COLS else "")
+                 + "Worst cases are in the JSON under `worst`.")
     if battery:
         lines.append("")
         lines.append("Battery: the law rows are over the feasible cases only. A case is "
@@ -421,23 +456,24 @@ def report_markdown(summary: dict[str, Any]) -> str:
         if len(m["cases"]) <= 1 and not battery:
             continue
         if not battery:
-            lines += ["", f"{law} per case:", "", *_case_table(m["cases"], False)]
+            lines += ["", f"{law} per case:", "", *_case_table(m["cases"], False, cols)]
             continue
         for title, lim in (("feasible cases", False), ("bank-limited cases", True)):
             chosen = [c for c in m["cases"] if c["bank_limited"] == lim]
             if chosen:
-                lines += ["", f"{law}, {title}:", "", *_case_table(chosen, True)]
+                lines += ["", f"{law}, {title}:", "", *_case_table(chosen, True, cols)]
     return "\n".join(lines) + "\n"
 
 
-def _case_table(cases: list[dict[str, Any]], feasibility: bool) -> list[str]:
-    head = ["case", "converged", *(t for _, t in _TABLE_COLS[1:] if t)]
+def _case_table(cases: list[dict[str, Any]], feasibility: bool,
+                cols: tuple[tuple[str, str | None], ...] = _TABLE_COLS) -> list[str]:
+    head = ["case", "converged", *(t for _, t in cols[1:] if t)]
     if feasibility:
         head += ["bank-limited", "peak/usable m/s^2"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for c in cases:
         row = [c["label"], f"{c['converged_runs']}/{c['runs']}"]
-        row += [_fmt(c[k]) for k, _ in _TABLE_COLS[1:]]
+        row += [_fmt(c[k]) for k, _ in cols[1:]]
         if feasibility:
             f = c["feasibility"]
             peak = "inf" if f["peak_accel_m_s2"] is None else _fmt(f["peak_accel_m_s2"])
@@ -552,7 +588,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="guidance law, or all of them side by side (default all)")
     parser.add_argument("--estimator", choices=ESTIMATORS, default="truth",
                         help="target state for guidance: truth, or an estimator fed by the "
-                             "simulated sensor (sigma_r 20 m, sigma_phi 0.01 rad, 10 Hz)")
+                             "simulated --sensor")
+    parser.add_argument("--sensor", choices=SENSORS, default="range_bearing",
+                        help="with an estimator: what measures the target, from the "
+                             "aircraft: range_bearing (default; sigma_r 20 m, sigma_phi "
+                             "0.01 rad, 10 Hz), camera (gimbal camera and its tracker, 1 deg "
+                             "gimbal bias + 0.1 deg noise per axis, 2 px, 10 Hz), geo (its "
+                             "geolocation) or cooperative (the target's GNSS, 3 m, 5 Hz)")
+    parser.add_argument("--altitude", type=float, default=100.0,
+                        help="the aircraft's height above the ground, m; the camera's "
+                             "(default 100)")
     parser.add_argument("--init", choices=("cued", "cold"), default="cued",
                         help="estimator track start: 'cued' = first detection plus a speed/"
                              "heading prior 3 m/s / 0.3 rad (1 sigma) off the truth, as a "
@@ -598,9 +643,18 @@ def main(args: argparse.Namespace) -> int:
                    gust_sigma_m_s=args.gust, direction=args.direction, eps=args.eps, k=args.k,
                    turn_feedforward=args.feedforward, duration_s=args.duration,
                    dynamics=args.dynamics, battery_cases=args.cases,
-                   battery_seed=args.battery_seed, turn_rate_ratio=args.turn_ratio)
+                   battery_seed=args.battery_seed, turn_rate_ratio=args.turn_ratio,
+                   sensor=args.sensor, altitude_m=args.altitude)
     if args.runs < 1:
         print("companion eval guidance: --runs must be >= 1", file=sys.stderr)
+        return 2
+    if args.sensor != "range_bearing" and args.estimator == "truth":
+        print(f"companion eval guidance: --sensor {args.sensor} needs an estimator in the "
+              "loop (--estimator otsckf, ckf_aug, ckf_cv or imm); with --estimator truth "
+              "guidance sees the target itself", file=sys.stderr)
+        return 2
+    if not (math.isfinite(args.altitude) and args.altitude > 0.0):
+        print("companion eval guidance: --altitude must be > 0", file=sys.stderr)
         return 2
     cases = scenario_cases(args.scenario, opts)
     # --plot wants the full time series; --plot-dir alone can do with a thinned one.
@@ -616,6 +670,7 @@ def main(args: argparse.Namespace) -> int:
         return 2
     summary = {
         "scenario": args.scenario, "estimator": args.estimator, "track_init": args.init,
+        "sensor": args.sensor, "altitude_m": args.altitude,
         "wind_ne_m_s": list(args.wind),
         "gust_sigma_m_s": args.gust, "direction": args.direction, "runs": args.runs,
         "seed": args.seed, "radius_m": RADIUS_M, "dt_s": opts.dt_s,

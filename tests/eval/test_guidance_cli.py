@@ -43,3 +43,25 @@ def test_scenarios_have_the_papers_cases() -> None:
     assert weave.config.duration_s == 400.0
     with pytest.raises(ValueError, match="unknown scenario"):
         scenario_cases("paper-9", Options())
+
+
+def test_sensor_other_than_range_bearing_needs_an_estimator(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    rc = main(["eval", "guidance", "--scenario", "paper-5.3", "--sensor", "camera",
+               "--estimator", "truth", "--duration", "10", "--no-progress"])
+    assert rc == 2
+    assert "--sensor camera needs an estimator" in capsys.readouterr().err
+
+
+def test_eval_guidance_with_a_camera_reports_the_sensor_and_the_in_view_fraction(
+        tmp_path: Path) -> None:
+    rc = main(["eval", "guidance", "--scenario", "paper-5.3", "--law", "mcg", "--estimator",
+               "otsckf", "--sensor", "geo", "--altitude", "120", "--duration", "30",
+               "--no-progress", "--json", str(tmp_path / "g.json"),
+               "--report", str(tmp_path / "g.md")])
+    assert rc == 0
+    data = json.loads((tmp_path / "g.json").read_text())
+    assert data["sensor"] == "geo" and data["altitude_m"] == 120.0
+    assert 0.95 <= data["laws"]["mcg"]["target_in_view_fraction"] <= 1.0
+    report = (tmp_path / "g.md").read_text()
+    assert "sensor geo at 120 m" in report and "| in view |" in report
