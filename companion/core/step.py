@@ -147,17 +147,18 @@ class StepOutput:
 
 
 def guidance_accel(cfg: StepConfig, own: gd.OwnKinematics, target: gd.TargetKinematics,
-                   wind_ne_m_s: Wind, memory: StepMemory, dt_s: float = math.nan
-                   ) -> tuple[float, StepMemory]:
+                   wind_ne_m_s: Wind, memory: StepMemory, dt_s: float = math.nan,
+                   own_roll_rad: float = math.nan) -> tuple[float, StepMemory]:
     """The configured standoff law's lateral acceleration (m/s^2, + right).
 
-    ``dt_s`` is the time since the previous step (MCG's integral; NaN: it holds).
+    ``dt_s`` is the time since the previous step (MCG's integral; NaN: it holds);
+    ``own_roll_rad`` the roll flown now (MCG's turn-ratio estimate; NaN: none).
     """
     if cfg.law is not None:
         return cfg.law(own, target, wind_ne_m_s), memory
     if cfg.guidance == "mcg":
         m = gd.mcg(own, target, wind_ne_m_s, cfg.mcg, cfg.limits.bank_limit_rad, dt_s,
-                   memory.mcg)
+                   memory.mcg, own_roll_rad)
         return m.lateral_accel_m_s2, StepMemory(memory.l1_nu_rad, m.memory)
     if cfg.guidance == "iclgl":
         return gd.iclgl(own, target, wind_ne_m_s, cfg.iclgl).lateral_accel_m_s2, memory
@@ -205,7 +206,8 @@ def blend(guidance_accel_m_s2: float, co: CoordinationOutput, limit_m_s2: float)
 def decide(cfg: StepConfig, inp: StepInputs, memory: StepMemory | None = None) -> StepOutput:
     """One step: guidance, coordination, blend, limited command (module docstring)."""
     memory = memory if memory is not None else StepMemory()
-    a, memory = guidance_accel(cfg, inp.own, inp.target, inp.wind_ne_m_s, memory, inp.dt_s)
+    a, memory = guidance_accel(cfg, inp.own, inp.target, inp.wind_ne_m_s, memory, inp.dt_s,
+                               inp.own_roll_rad)
     if not math.isfinite(a):
         return StepOutput(None, a, a, CoordinationOutput(), memory)
     co = coordinate(cfg, inp, a)

@@ -58,7 +58,7 @@ flown about.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 from companion.core.geometry import GRAVITY_M_S2, wrap_angle
@@ -77,6 +77,12 @@ _RATE_STEP_S = 0.05
 # Rounding of the path angle's corners (where the near-circle law meets the tangent
 # line, and at the outward floor), rad.
 _BLEND_RAD = 0.05
+# The turn-ratio estimate: its prior's weight (rad^2/s^2 * s: about 1.3 s of a 0.125 rad/s
+# orbit), and where it takes evidence.
+_RATIO_PRIOR = 0.02
+_RATIO_MAX_STEP_S = 0.5
+_RATIO_MIN_GROUNDSPEED_M_S = 5.0
+_RATIO_MIN_TURN_RAD_S = 0.03
 # Below this ground speed the course is noise: the loop closes on the air heading.
 _MIN_GROUNDSPEED_M_S = 1.0
 # Floor of cos(crab) (a crab beyond ~73 deg is a wind close to the airspeed).
@@ -111,6 +117,9 @@ class McgGains:
     target_accel_feedforward: also differentiate psi_d along the target's
         acceleration omega_t x v_t (off by default: an estimated turn rate is
         noisy enough to cost more than it brings, measured on paper-5.3).
+    turn_ratio_time_s: the memory of the achieved-turn-per-bank estimate, s (0: not
+        estimated, the command assumes the coordinated turn).
+    turn_ratio_min, turn_ratio_max: its bounds.
     min_range_fraction: floor of r / R in (0, 1).
     """
 
@@ -129,6 +138,9 @@ class McgGains:
     target_velocity_time_constant_s: float = 0.6
     target_reset_m: float = 50.0
     target_accel_feedforward: bool = False
+    turn_ratio_time_s: float = 20.0
+    turn_ratio_min: float = 0.5
+    turn_ratio_max: float = 1.5
     min_range_fraction: float = 1e-3
 
     def __post_init__(self) -> None:
@@ -141,7 +153,10 @@ class McgGains:
             raise ValueError(f"integral_time_s {self.integral_time_s} must be > 0 (inf: off)")
         if not (math.isfinite(self.integral_limit_m) and self.integral_limit_m >= 0.0):
             raise ValueError(f"integral_limit_m {self.integral_limit_m} must be finite, >= 0")
-        for name in ("target_position_time_constant_s", "target_velocity_time_constant_s"):
+        if not 0.0 < self.turn_ratio_min <= 1.0 <= self.turn_ratio_max <= 3.0:
+            raise ValueError("need 0 < turn_ratio_min <= 1 <= turn_ratio_max <= 3")
+        for name in ("target_position_time_constant_s", "target_velocity_time_constant_s",
+                     "turn_ratio_time_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"{name} {v} must be finite and >= 0")
@@ -165,6 +180,52 @@ class McgMemory:
     radius_cmd_m: float = math.nan  # NaN: not flown yet (starts at the feasible radius)
     target: TargetKinematics | None = None
     limited: bool = False  # the last step's circle needed more than bank_margin of the limit
+    turn: TurnRatio = field(default_factory=lambda: TurnRatio())
+
+
+@dataclass(frozen=True, slots=True)
+class TurnRatio:
+    """The achieved turn per bank, ``eta`` in ``chi' = eta g tan(bank) cos(crab) / Vg``,
+    by exponentially forgotten least squares of the measured course rate on the one
+    the bank flown implies (docs/guidance.md, "MCG (moving-circle guidance)", 4).
+
+    ``xy`` and ``xx`` are the forgotten sums of (implied * measured) and implied^2
+    (rad^2/s^2 * s); ``course_rad`` and ``roll_rad`` the last step's (NaN: none).
+    """
+
+    xy: float = 0.0
+    xx: float = 0.0
+    course_rad: float = math.nan
+    roll_rad: float = math.nan
+
+    def ratio(self, gains: McgGains) -> float:
+        """The estimate, pulled towards 1 by a prior worth ``_RATIO_PRIOR`` and bounded."""
+        if gains.turn_ratio_time_s <= 0.0:
+            return 1.0
+        eta = (self.xy + _RATIO_PRIOR) / (self.xx + _RATIO_PRIOR)
+        return min(max(eta, gains.turn_ratio_min), gains.turn_ratio_max)
+
+    def update(self, own: OwnKinematics, roll_rad: float, wind: tuple[float, float],
+               dt_s: float, gains: McgGains) -> TurnRatio:
+        """One step's evidence: the course turned since the last step against the turn
+        the mean bank over it implies; only while turning, at speed, over a short step."""
+        course = own.course_rad
+        if not (math.isfinite(roll_rad) and abs(roll_rad) < 1.4):
+            return TurnRatio(self.xy, self.xx, course, math.nan)
+        xy, xx = self.xy, self.xx
+        vg = own.groundspeed_m_s
+        if (gains.turn_ratio_time_s > 0.0 and math.isfinite(self.course_rad)
+                and math.isfinite(self.roll_rad) and math.isfinite(dt_s)
+                and 0.0 < dt_s <= _RATIO_MAX_STEP_S and vg >= _RATIO_MIN_GROUNDSPEED_M_S):
+            crab_cos = max(math.cos(own.air_heading_rad(wind) - course), _MIN_CRAB_COS)
+            implied = (GRAVITY_M_S2 * math.tan(0.5 * (roll_rad + self.roll_rad)) * crab_cos
+                       / vg)
+            if abs(implied) >= _RATIO_MIN_TURN_RAD_S:
+                measured = wrap_angle(course - self.course_rad) / dt_s
+                forget = math.exp(-dt_s / gains.turn_ratio_time_s)
+                xy = forget * xy + implied * measured * dt_s
+                xx = forget * xx + implied * implied * dt_s
+        return TurnRatio(xy, xx, course, roll_rad)
 
 
 def follow_target(previous: TargetKinematics | None, given: TargetKinematics, dt_s: float,
@@ -211,6 +272,7 @@ class McgOutput:
     course_cmd_rate_rad_s: float
     integral_m: float
     memory: McgMemory
+    turn_ratio: float = 1.0  # the achieved turn per bank estimated (the command divided by it)
 
 
 def _soft_min(a: float, b: float, scale: float) -> float:
@@ -284,11 +346,14 @@ def _target_radius_m(target: TargetKinematics, wind: tuple[float, float], va: fl
 
 def mcg(own: OwnKinematics, target: TargetKinematics, wind_ne_m_s: tuple[float, float],
         gains: McgGains, bank_limit_rad: float, dt_s: float,
-        memory: McgMemory | None = None) -> McgOutput:
+        memory: McgMemory | None = None, roll_rad: float = math.nan) -> McgOutput:
     """One MCG step: lateral acceleration (m/s^2, + right) and the memory for the next.
 
     ``bank_limit_rad`` is the command's bank limit (feasibility, anti-windup);
-    ``dt_s`` the time since the previous step (non-finite or <= 0: the memory holds).
+    ``dt_s`` the time since the previous step (non-finite or <= 0: the memory holds);
+    ``roll_rad`` the bank flown now (the turn-ratio estimate; NaN: none taken).
+    The acceleration returned is the one to *command*: the wanted one divided by
+    the estimated turn ratio.
     """
     memory = memory if memory is not None else McgMemory()
     target = follow_target(memory.target, target, dt_s, gains)
@@ -296,8 +361,12 @@ def mcg(own: OwnKinematics, target: TargetKinematics, wind_ne_m_s: tuple[float, 
     va = max(own.airspeed_m_s, 1.0)
     wind = (float(wind_ne_m_s[0]), float(wind_ne_m_s[1]))
     step_ok = math.isfinite(dt_s) and dt_s > 0.0
+    turn = memory.turn.update(own, roll_rad, wind, dt_s, gains)
+    eta = turn.ratio(gains)
+    # The bank limit as the turn it gives: atan(eta tan(limit)) of a coordinated turn.
+    turn_limit_rad = math.atan(eta * math.tan(bank_limit_rad))
     # The flown radius, rate-limited towards the feasible one.
-    wanted_r, limited = _target_radius_m(target, wind, va, bank_limit_rad, gains)
+    wanted_r, limited = _target_radius_m(target, wind, va, turn_limit_rad, gains)
     r_cmd = memory.radius_cmd_m
     if not math.isfinite(r_cmd):
         r_cmd = wanted_r
@@ -336,6 +405,7 @@ def mcg(own: OwnKinematics, target: TargetKinematics, wind_ne_m_s: tuple[float, 
     else:  # no course to speak of: the air heading instead
         psi = own.air_heading_rad(wind)
         accel = va * (gains.course_gain_1_s * wrap_angle(psi_d - psi) + chi_d_rate)
+    accel /= eta  # what to command so that the aircraft turns as wanted
     # The integral, after the command it shaped (conditional integration).
     d = r - r_cmd
     if step_ok and math.isfinite(gains.integral_time_s):
@@ -357,5 +427,6 @@ def mcg(own: OwnKinematics, target: TargetKinematics, wind_ne_m_s: tuple[float, 
         course_cmd_rad=chi_d,
         course_cmd_rate_rad_s=chi_d_rate,
         integral_m=integral,
-        memory=McgMemory(integral, r_cmd, target, limited),
+        memory=McgMemory(integral, r_cmd, target, limited, turn),
+        turn_ratio=eta,
     )

@@ -190,3 +190,45 @@ def test_outrun_flies_the_edge_of_the_reachable_cone() -> None:
     cone = math.degrees(math.asin(VA / 40.0))
     off = math.degrees(abs(math.atan2(rel[1], rel[0]) - math.pi) % (2 * math.pi))
     assert min(off, 360.0 - off) == pytest.approx(cone, abs=1e-6)
+
+
+@pytest.mark.parametrize("eta", [0.7, 1.0, 1.2])
+def test_turn_ratio_estimate_finds_the_turn_the_bank_gives(eta: float) -> None:
+    """An aircraft at 25 deg bank in calm air whose course turns at eta g tan(bank) / V."""
+    from companion.core.guidance.mcg import TurnRatio
+
+    gains = McgGains()
+    bank, dt = math.radians(25.0), 0.05
+    rate = eta * GRAVITY_M_S2 * math.tan(bank) / VA
+    est = TurnRatio()
+    for k in range(int(60.0 / dt)):
+        course = rate * k * dt
+        own = OwnKinematics(0.0, 0.0, VA * math.cos(course), VA * math.sin(course), VA, course)
+        est = est.update(own, bank, (0.0, 0.0), dt, gains)
+    assert est.ratio(gains) == pytest.approx(eta, abs=0.015)
+    # Off: the coordinated turn is assumed.
+    assert est.ratio(McgGains(turn_ratio_time_s=0.0)) == 1.0
+
+
+def test_turn_ratio_takes_no_evidence_flying_straight_or_without_a_roll() -> None:
+    from companion.core.guidance.mcg import TurnRatio
+
+    gains = McgGains()
+    est = TurnRatio()
+    for k in range(200):
+        own = OwnKinematics(0.0, 0.0, VA, 0.0, VA, 0.0)
+        est = est.update(own, 0.0 if k % 2 else math.nan, (0.0, 0.0), 0.05, gains)
+    assert (est.xy, est.xx) == (0.0, 0.0) and est.ratio(gains) == 1.0
+
+
+def test_the_command_is_the_wanted_accel_over_the_estimated_ratio() -> None:
+    from companion.core.guidance.mcg import TurnRatio
+
+    own, target = _on_circle("cw"), TargetKinematics(0.0, 0.0)
+    base = mcg(own, target, (0.0, 0.0), McgGains(R, "cw"), BANK, math.nan)
+    from companion.core.guidance.mcg import _RATIO_PRIOR as PRIOR
+
+    low = McgMemory(turn=TurnRatio(xy=0.7 * (10.0 + PRIOR) - PRIOR, xx=10.0))  # ratio 0.7
+    out = mcg(own, target, (0.0, 0.0), McgGains(R, "cw"), BANK, math.nan, low)
+    assert out.turn_ratio == pytest.approx(0.7)
+    assert out.lateral_accel_m_s2 == pytest.approx(base.lateral_accel_m_s2 / 0.7, rel=1e-9)
