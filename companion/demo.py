@@ -55,9 +55,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also write the JSON summary here (default OUT/demo.json)")
     parser.add_argument("--no-offline", action="store_true",
                         help="skip the offline evaluation shown for comparison")
-    parser.add_argument("--guidance", choices=GUIDANCE_NAMES, default="mcg",
-                        help="the service's tracking.guidance (default mcg, the moving-circle "
-                             "guidance; iclgl: the paper's law)")
+    parser.add_argument("--guidance", choices=("auto", *GUIDANCE_NAMES), default="auto",
+                        help="the service's tracking.guidance (default auto: mcg, the "
+                             "moving-circle guidance, for one UAV; iclgl: the paper's law)")
     parser.add_argument("--iclgl-inside", choices=("symmetric", "paper"), default="symmetric",
                         help="the service's tracking.iclgl_inside (default symmetric; "
                              "paper: eq. 21 as published)")
@@ -250,7 +250,7 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
         "dynamics": dynamics, "turn_rate_ratio": turn_rate_ratio, "sensor": sensor,
         "roi_commands": stats.roi_commands,
         "bank_limited_commands": stats.bank_limited_ticks,
-        "guidance": settings.tracking.guidance,
+        "guidance": settings.guidance,
         "iclgl_inside": settings.tracking.iclgl_inside,
         "wind_ne_m_s": list(wind_ne_m_s), "wind_estimate": settings.tracking.wind_estimate,
         **_flight_figures(a, winds, engaged_s),
@@ -267,7 +267,7 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
     return {"summary": summary, "series": a}
 
 
-def offline(duration_s: float, seed: int, guidance: str = "mcg", inside: str = "symmetric",
+def offline(duration_s: float, seed: int, guidance: str = "auto", inside: str = "symmetric",
             wind_ne_m_s: tuple[float, float] = (0.0, 0.0),
             dynamics: str = "kinematic", turn_rate_ratio: float = 1.0) -> dict[str, Any]:
     """The same scenario and seed through ``companion eval``'s offline closed loop.
@@ -283,6 +283,7 @@ def offline(duration_s: float, seed: int, guidance: str = "mcg", inside: str = "
                                                wind_ne_m_s=wind_ne_m_s,
                                                dynamics=dynamics,
                                                turn_rate_ratio=turn_rate_ratio))[0].config
+    guidance = "mcg" if guidance == "auto" else guidance  # one UAV
     law: LawName = (guidance if guidance != "iclgl"  # type: ignore[assignment]
                     else "iclgl" if inside == "paper" else "iclgl_sym")
     r = run(replace(case, seed=seed, duration_s=duration_s, law=law))

@@ -590,7 +590,7 @@ class TrackingService:
         log_event(LOG, "service_start", personality=self.personality,
                   connection=self.settings.vehicle.connection, rate_hz=1.0 / self.period_s,
                   estimator=self.settings.tracking.estimator,
-                  guidance=self.settings.tracking.guidance)
+                  guidance=self.settings.guidance)
         while not (stop is not None and stop.is_set()):
             now = clock.now_s()
             if self.on_alive is not None:

@@ -35,6 +35,7 @@ from companion.service.setting_fields import setting as _setting
 OriginSource = Literal["home", "fixed"]
 LogFormat = Literal["kv", "json"]
 LogLevel = Literal["debug", "info", "warning", "error"]
+GuidanceSetting = Literal["auto", "mcg", "iclgl", "lvfg", "l1"]
 
 
 _connection = _parses(parse_connection_string, ConnectionStringError)
@@ -104,10 +105,13 @@ class TrackingSettings:
     rate_hz: float = _setting(20.0, "Hz", _in(0.0, 200.0), "must be in (0, 200] Hz",
                               "tracking loop rate")
     estimator: EstimatorName = _setting("otsckf", "", None, "", "target estimator")
-    guidance: GuidanceName = _setting("mcg", "", None, "",
-                                      "standoff guidance law: 'mcg' (moving-circle guidance, "
-                                      "this project's: wind, fast targets, no steady offset), "
-                                      "'iclgl' (the paper's), 'lvfg', 'l1'")
+    guidance: GuidanceSetting = _setting("auto", "", None, "",
+                                         "standoff guidance law: 'auto' (default) is 'mcg' "
+                                         "alone and 'iclgl' with the swarm on (MCG's capture "
+                                         "is not yet validated against the swarm's separation "
+                                         "guard); 'mcg' (moving-circle guidance, this "
+                                         "project's: wind, fast targets, no steady offset), "
+                                         "'iclgl' (the paper's), 'lvfg', 'l1'")
     standoff_radius_m: float = _setting(200.0, "m", _in(20.0, 5000.0),
                                         "must be in (20, 5000] m", "orbit radius about the target")
     direction: OrbitDirection = _setting("cw", "", None, "", "orbit direction seen from above")
@@ -438,6 +442,15 @@ class Settings:
     realtime: RealtimeSettings = field(default_factory=RealtimeSettings)
     live: LiveSettings = field(default_factory=LiveSettings)
     sensor: SensorSettings = field(default_factory=SensorSettings)
+
+    @property
+    def guidance(self) -> GuidanceName:
+        """The law flown: ``tracking.guidance``, with "auto" resolved (MCG alone,
+        ICLGL in a swarm)."""
+        g = self.tracking.guidance
+        if g == "auto":
+            return "iclgl" if self.swarm.enabled else "mcg"
+        return g
 
     def __post_init__(self) -> None:
         if self.tracking.lost_time_s <= self.tracking.coast_time_s:

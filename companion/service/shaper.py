@@ -39,7 +39,7 @@ def step_config(settings: Settings, limits: gd.CommandLimits,
                           inside=t.iclgl_inside)
     coordination = settings.swarm.law if settings.swarm.enabled else "none"
     return StepConfig(
-        guidance=t.guidance, iclgl=iclgl,
+        guidance=settings.guidance, iclgl=iclgl,
         mcg=gd.McgGains(radius_m=t.standoff_radius_m, direction=direction),
         lvfg=gd.LvfgGains(radius_m=t.standoff_radius_m, direction=direction),
         l1=gd.L1LoiterGains(radius_m=t.standoff_radius_m, direction=direction),

@@ -35,7 +35,7 @@ def test_the_example_config_loads_and_documents_every_setting() -> None:
 def test_defaults() -> None:
     s = settings_from_dict({})
     assert (s.tracking.rate_hz, s.tracking.estimator, s.tracking.guidance) == (
-        20.0, "otsckf", "mcg")
+        20.0, "otsckf", "auto")
     assert s.vehicle.compid == 191 and s.vehicle.heartbeat_timeout_s == 3.0
     assert s.tracking.iclgl_inside == "symmetric"
 
@@ -60,7 +60,7 @@ def test_defaults() -> None:
     # Words: refused at load with the setting's name and the allowed words, never
     # narrowed to a default later (an unknown law must not become L1).
     ({"tracking": {"guidance": "npfg"}},
-     r"tracking\.guidance = 'npfg': must be one of 'mcg', 'iclgl', 'lvfg', 'l1'$"),
+     r"tracking\.guidance = 'npfg': must be one of 'auto', 'mcg', 'iclgl', 'lvfg', 'l1'$"),
     ({"tracking": {"direction": "left"}}, r"tracking\.direction = 'left': must be one of 'cw'"),
     ({"swarm": {"law": "consensus"}},
      r"swarm\.law = 'consensus': must be one of 'none', 'paper', 'improved'$"),
@@ -116,3 +116,12 @@ def test_the_signed_example_turns_signing_on_with_the_key_out_of_the_file() -> N
     v = s.vehicle
     assert v.signing_passphrase_file and v.signing_timestamp_file and not v.signing_passphrase
     assert v.autopilot_address and s.engage.state_file
+
+
+def test_auto_guidance_is_mcg_alone_and_iclgl_in_a_swarm() -> None:
+    assert settings_from_dict({}).guidance == "mcg"
+    assert settings_from_dict({"swarm": {"enabled": True}}).guidance == "iclgl"
+    # A law named is flown, swarm or not.
+    assert settings_from_dict({"tracking": {"guidance": "mcg"},
+                               "swarm": {"enabled": True}}).guidance == "mcg"
+    assert settings_from_dict({"tracking": {"guidance": "lvfg"}}).guidance == "lvfg"
