@@ -381,6 +381,11 @@ def main(args: argparse.Namespace) -> int:
         print("companion demo: --turn-ratio applies to the kinematic aircraft only; the 6-DOF "
               "airframe turns as its physics says", file=sys.stderr)
         return 2
+    from companion.service.logs import configure_logging
+
+    # The service's warnings (a bank-limited orbit, a restarted track) as the daemon
+    # writes them, not as Python's bare last-resort line.
+    configure_logging("kv", "warning")
     if args.uavs > 1:
         from companion import demo_swarm
 

@@ -79,6 +79,8 @@ from companion.service.track import Track, TrackStats
 from tracking_dialect import mavlink
 
 LOG = logging.getLogger("companion.service")
+# A bank-limited orbit is told to the pilot once it has lasted this long, s.
+BANK_LIMITED_WARN_S = 2.0
 
 OWN_FIX_TIMEOUT_S = 1.0  # an own position older than this is not flown on
 HOUSEKEEPING_PERIOD_S = 2.0  # re-ask for what has not arrived (home, params, rates)
@@ -179,7 +181,7 @@ class TrackingService:
             self.swarm = SwarmLink(settings, clock.now_s, lambda: self.tracker.origin,
                                    self.tracker.position_at, self.use_detection)
         self.operator = OperatorFeedback(self.personality, t.standoff_radius_m, self.send)
-        self._was_bank_limited = False
+        self._bank_limited_since_s = math.nan  # when the present bank-limited stretch began
         self._bank_limited_told_s = -math.inf
         self.shaper = CommandShaper(settings, self.tracker, self.period_s, self.sender.thrust,
                                     self.swarm, guidance_law)
@@ -394,18 +396,23 @@ class TrackingService:
 
     def _bank_limited(self, t_s: float, sent: bool) -> None:
         """MCG says the circle needs more bank than the limit leaves it: counted, and the
-        pilot told when it starts (at most every REPEAT_S), in the log and by STATUSTEXT."""
+        pilot told once it has lasted ``BANK_LIMITED_WARN_S`` (a fresh track's noisy
+        speed does not), at most every REPEAT_S, in the log and by STATUSTEXT."""
         limited = sent and self.shaper.bank_limited
-        if limited:
-            self.stats.bank_limited_ticks += 1
-        if limited and not self._was_bank_limited and \
-                t_s - self._bank_limited_told_s >= REPEAT_S:
+        if not limited:
+            self._bank_limited_since_s = math.nan
+            return
+        self.stats.bank_limited_ticks += 1
+        if not math.isfinite(self._bank_limited_since_s):
+            self._bank_limited_since_s = t_s
+        lasted = t_s - self._bank_limited_since_s >= BANK_LIMITED_WARN_S
+        if lasted and t_s - self._bank_limited_told_s >= REPEAT_S and \
+                self._bank_limited_told_s < self._bank_limited_since_s:
             self._bank_limited_told_s = t_s
             log_event(LOG, "orbit_bank_limited", logging.WARNING, t_s=round(t_s, 3),
                       radius_m=self.settings.tracking.standoff_radius_m)
             self.operator.text(mavlink.MAV_SEVERITY_WARNING,
                                "TRK: orbit needs more bank than the limit")
-        self._was_bank_limited = limited
 
     def _send_command(self, t_s: float, vs: VehicleState, cmd: GuidanceCommand) -> bool:
         msg = self.sender.attitude_target(self.time_boot_ms(t_s), cmd.bank_rad,
