@@ -13,6 +13,7 @@ from scipy.integrate import solve_ivp
 
 from sim_bridge.world.target import (
     ManoeuvringTarget,
+    TargetScript,
     TargetTruth,
     TurnSegment,
     WeavingTarget,
@@ -65,9 +66,8 @@ def test_paper_5_1_turn_rate_law() -> None:
 
 
 @settings(max_examples=25, deadline=None)
-@given(st.lists(st.floats(0.01, 7.0), min_size=1, max_size=60))
-def test_arbitrary_steps_agree_with_state_at(steps: list[float]) -> None:
-    script = paper_5_1_target()
+def _steps_agree_with_state_at(script: TargetScript, steps: list[float]) -> None:
+    """Advancing by arbitrary steps lands where ``state_at`` says (to 1e-8 m)."""
     truth = script.initial()
     for dt in steps:
         truth = script.advance(truth, dt)
@@ -75,6 +75,11 @@ def test_arbitrary_steps_agree_with_state_at(steps: list[float]) -> None:
     assert math.hypot(truth.north_m - ref.north_m, truth.east_m - ref.east_m) < 1e-8
     assert abs(math.remainder(truth.heading_rad - ref.heading_rad, 2 * math.pi)) < 1e-12
     assert truth.turn_rate_rad_s == ref.turn_rate_rad_s
+
+
+@given(st.lists(st.floats(0.01, 7.0), min_size=1, max_size=60))
+def test_arbitrary_steps_agree_with_state_at(steps: list[float]) -> None:
+    _steps_agree_with_state_at(paper_5_1_target(), steps)
 
 
 def test_constant_turn_closes_its_circle() -> None:
@@ -204,11 +209,5 @@ def test_battery_target_shorter_duration_is_a_prefix() -> None:
 @given(st.integers(0, 2**31), st.lists(st.floats(0.01, 7.0), min_size=1, max_size=60))
 def test_battery_target_arbitrary_steps_agree_with_state_at(seed: int,
                                                             steps: list[float]) -> None:
-    script = make_target("battery", seed=seed, speed_m_s=15.0, max_turn_rate_rad_s=0.1)
-    truth = script.initial()
-    for dt in steps:
-        truth = script.advance(truth, dt)
-    ref = script.state_at(truth.t_s)
-    assert math.hypot(truth.north_m - ref.north_m, truth.east_m - ref.east_m) < 1e-8
-    assert abs(math.remainder(truth.heading_rad - ref.heading_rad, 2 * math.pi)) < 1e-12
-    assert truth.turn_rate_rad_s == ref.turn_rate_rad_s
+    _steps_agree_with_state_at(
+        make_target("battery", seed=seed, speed_m_s=15.0, max_turn_rate_rad_s=0.1), steps)
