@@ -33,6 +33,7 @@ import numpy as np
 
 from companion.adapters.aio import run_bounded
 from companion.core.step import GUIDANCE_NAMES
+from sim_bridge.dynamics.fixed_wing import turn_ratio_arg
 
 if TYPE_CHECKING:
     from sim_bridge.config import EmulatorConfig
@@ -68,7 +69,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the emulator's aircraft: kinematic (fast) or jsbsim (the "
                              "paper's UAV as a 6-DOF airframe with its autopilot loops) "
                              "(default kinematic)")
-    parser.add_argument("--turn-ratio", type=_turn_ratio, default=1.0, metavar="X",
+    parser.add_argument("--turn-ratio", type=turn_ratio_arg, default=1.0, metavar="X",
                         help="heading rate flown per g tan(bank)/V (kinematic aircraft; "
                              "default 1.0): the emulator's aircraft turning less than its bank "
                              "implies, as an ArduPlane was measured to (0.7); in [0.3, 1.5]")
@@ -116,15 +117,6 @@ def _wind(text: str) -> tuple[float, float]:
     if not (math.isfinite(north) and math.isfinite(east)):
         raise argparse.ArgumentTypeError(f"{text!r}: wind must be finite")
     return north, east
-
-
-def _turn_ratio(text: str) -> float:
-    from sim_bridge.dynamics.fixed_wing import check_turn_rate_ratio
-
-    try:
-        return check_turn_rate_ratio(float(text))
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from exc
 
 
 def _after(t_s: np.ndarray, range_m: np.ndarray, start_s: float | None

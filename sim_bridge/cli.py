@@ -29,7 +29,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from sim_bridge.autopilot.telemetry import DEFAULT_EPOCH_S
-from sim_bridge.dynamics.fixed_wing import check_turn_rate_ratio
+from sim_bridge.dynamics.fixed_wing import turn_ratio_arg
 from sim_bridge.endpoint import Emulator, EmulatorConfig
 from sim_bridge.scenario import PRESETS, SENSOR_KINDS, load_scenario
 from sim_bridge.transport import Signing
@@ -43,14 +43,6 @@ def _param(text: str) -> tuple[str, float]:
         return name.strip().upper(), float(value)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(f"{name}: {value!r} is not a number") from exc
-
-
-def turn_ratio_arg(text: str) -> float:
-    """``--turn-ratio``'s X: the kinematic aircraft's turn_rate_ratio (finite, [0.3, 1.5])."""
-    try:
-        return check_turn_rate_ratio(float(text))
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from exc
 
 
 def _version_text() -> str:

@@ -96,7 +96,7 @@ from companion.eval.closed_loop import (
 from companion.eval.estimation import SENSORS
 from companion.eval.parallel import ParallelError, map_runs
 from companion.eval.parallel import add_arguments as add_parallel_arguments
-from sim_bridge.dynamics.fixed_wing import AirframeParams, check_turn_rate_ratio
+from sim_bridge.dynamics.fixed_wing import AirframeParams, turn_ratio_arg
 from sim_bridge.world.target import WeavingTarget, static_target
 from sim_bridge.world.wind import WindModel
 
@@ -627,7 +627,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="battery: number of cases (default 24)")
     parser.add_argument("--battery-seed", type=int, default=0, metavar="S",
                         help="battery: the seed the cases are drawn from (default 0)")
-    parser.add_argument("--turn-ratio", type=_turn_ratio, default=1.0, metavar="X",
+    parser.add_argument("--turn-ratio", type=turn_ratio_arg, default=1.0, metavar="X",
                         help="kinematic aircraft's heading rate per g tan(bank)/V, in "
                              "[0.3, 1.5] (default 1.0: a coordinated turn)")
     parser.add_argument("--plot-dir", type=Path, default=None, metavar="DIR",
@@ -721,13 +721,6 @@ def _positive_int(text: str) -> int:
     if n < 1:
         raise argparse.ArgumentTypeError(f"must be >= 1, got {n}")
     return n
-
-
-def _turn_ratio(text: str) -> float:
-    try:
-        return check_turn_rate_ratio(float(text))
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from exc
 
 
 def _json_default(v: Any) -> Any:

@@ -12,6 +12,7 @@ constant ``bank_time_constant_s``, rate- and angle-limited), airspeed and altitu
 
 from __future__ import annotations
 
+import argparse
 import math
 from dataclasses import dataclass
 
@@ -29,6 +30,15 @@ def check_turn_rate_ratio(turn_rate_ratio: float) -> float:
         raise ValueError(f"turn_rate_ratio must be finite and in [{TURN_RATE_RATIO_MIN:g}, "
                          f"{TURN_RATE_RATIO_MAX:g}], got {turn_rate_ratio}")
     return turn_rate_ratio
+
+
+def turn_ratio_arg(text: str) -> float:
+    """A ``--turn-ratio`` command-line value (every command that has one): the
+    kinematic aircraft's turn_rate_ratio, or argparse's error."""
+    try:
+        return check_turn_rate_ratio(float(text))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from exc
 
 
 @dataclass(frozen=True, slots=True)
