@@ -82,5 +82,27 @@ def azimuth_depression(ned: Vec3) -> tuple[float, float]:
     return math.atan2(e, n), math.atan2(d, math.hypot(n, e))
 
 
-__all__ = ["Quaternion", "Vec3", "azimuth_depression", "camera_ray", "quaternion_to_euler",
-           "rotate_to_ned", "slerp"]
+MIN_COS_DEPRESSION = 0.02
+"""Floor on ``cos(depression)`` in :func:`line_of_sight_sigmas` (about 88.9 deg): at the
+nadir the azimuth is undefined and its sigma would be infinite."""
+
+
+def line_of_sight_sigmas(depression_rad: float, gimbal_sigma_rad: float,
+                         pixel_sigma_rad: float) -> tuple[float, float]:
+    """``(sigma_azimuth, sigma_depression)`` of a line of sight near the image centre.
+
+    The gimbal's yaw error turns the azimuth one for one and its pitch error the
+    depression (its roll turns the image about the point). An angular error
+    ``e`` across the ray (the image point's) moves the azimuth by
+    ``e / cos(depression)``: a sight near the nadir has its azimuth from a short
+    ground range. So ``sigma_az = hypot(gimbal, pixel / cos(depression))``,
+    ``sigma_dep = hypot(gimbal, pixel)``, the cosine floored at
+    ``MIN_COS_DEPRESSION``.
+    """
+    cos_dep = max(math.cos(depression_rad), MIN_COS_DEPRESSION)
+    return (math.hypot(gimbal_sigma_rad, pixel_sigma_rad / cos_dep),
+            math.hypot(gimbal_sigma_rad, pixel_sigma_rad))
+
+
+__all__ = ["MIN_COS_DEPRESSION", "Quaternion", "Vec3", "azimuth_depression", "camera_ray",
+           "line_of_sight_sigmas", "quaternion_to_euler", "rotate_to_ned", "slerp"]

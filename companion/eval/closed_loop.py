@@ -27,7 +27,8 @@ sensor seed, and its measurements are made as ``companion eval estimation
   px, 60 deg image; the reported gimbal attitude off by a per-run constant bias
   (``gimbal_bias_sigma_rad``, 1 deg per axis) plus white noise
   (``gimbal_noise_sigma_rad``, 0.1 deg). An ACTIVE frame is a ``LineOfSight``
-  (the reported attitude, sigma hypot(1 deg, 2 px)); a frame without the
+  (the reported attitude, sigma hypot(0.2 deg, 2 px), the filters estimating
+  the bias: ``companion eval estimation``'s defaults); a frame without the
   target in the image, or beyond the range, is none.
 - ``geo``: the same camera's geolocation (flat ground), a ``PositionFix`` with
   sigma twice its stated ``h_acc``.
@@ -73,6 +74,7 @@ from companion.eval.estimation import (
     EstimationScenario,
     SensorKind,
     camera_of,
+    filter_config,
     frame_measurement,
     gnss_measurement,
     gnss_receiver,
@@ -407,7 +409,8 @@ def run(config: ClosedLoopConfig) -> ClosedLoopResult:
     dynamics = make_dynamics(cfg.dynamics, ac, cfg.airframe, origin.lat_deg, origin.lon_deg,
                              origin.alt_m)
     estimator = None if cfg.estimator == "truth" else EstimatorLoop(
-        cfg.estimator, cfg.track_init, init_rng, cfg.estimator_config)
+        cfg.estimator, cfg.track_init, init_rng,
+        filter_config(sensor_scenario(cfg), cfg.estimator_config))
     sensor = onboard_sensor(cfg, sensor_seed, t0) if estimator is not None else None
     n = round(cfg.duration_s / cfg.dt_s)
     cols = np.empty((n, 13))

@@ -30,8 +30,15 @@ draws all its sensor errors from the run's sensor seed):
   latency (the image time is the grid time). Each ACTIVE frame becomes a
   :class:`LineOfSight` as the MAVLink adapter makes one, with the REPORTED
   gimbal attitude (its quaternion through :mod:`companion.core.camera`) and
-  sigma ``hypot(1 deg, 2 px / 1280 px x 60 deg)`` on both angles (the
-  service's ``sensor.sigma_gimbal_deg`` and ``sigma_pixel`` defaults).
+  sigmas :func:`companion.core.camera.line_of_sight_sigmas` of 0.2 deg of gimbal
+  and 2 px / 1280 px x 60 deg of image noise (the azimuth's image part over
+  ``cos(depression)``), the white part (the service's ``sensor.sigma_gimbal_deg``
+  and ``sigma_pixel`` defaults).
+  The filters carry the bias as two line-of-sight bias states with a 1 deg prior
+  (``EstimatorConfig.los_bias_sigma_rad``, the service's
+  ``sensor.gimbal_bias_sigma_deg``; ``--gimbal-bias-prior-deg``). With that prior
+  at 0 they carry none, and the stated sigma (``--gimbal-sigma-deg``) must then
+  cover the bias as white noise (1 deg: the figures before the bias states).
 * ``geo``: the same camera geolocating (its reported attitude, flat ground):
   a :class:`PositionFix` with sigma the camera's stated ``h_acc`` times 2 (the
   service's ``sensor.geo_accuracy_scale`` default).
@@ -80,7 +87,13 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
-from companion.core.camera import azimuth_depression, camera_ray, quaternion_to_euler, rotate_to_ned
+from companion.core.camera import (
+    azimuth_depression,
+    camera_ray,
+    line_of_sight_sigmas,
+    quaternion_to_euler,
+    rotate_to_ned,
+)
 from companion.core.estimation import ESTIMATOR_NAMES, EstimatorConfig, make_estimator
 from companion.core.estimation.base import RejectionReason
 from companion.core.estimation.ckf import TurnRateStateModel
@@ -141,7 +154,8 @@ class EstimationScenario:
     image_height_px: int = 720
     hfov_rad: float = math.radians(60.0)
     pixel_sigma_px: float = 2.0
-    gimbal_sigma_rad: float = math.radians(1.0)  # what the LineOfSight states
+    gimbal_sigma_rad: float = math.radians(0.2)  # what the LineOfSight states (white part)
+    gimbal_bias_prior_rad: float = math.radians(1.0)  # camera: the filters' bias prior; 0: none
     gimbal_bias_sigma_rad: float = math.radians(1.0)  # per axis, constant in a run
     gimbal_noise_sigma_rad: float = math.radians(0.1)  # per axis, white
     geo_accuracy_scale: float = 2.0
@@ -251,10 +265,11 @@ def line_of_sight(sc: EstimationScenario, cam: GimbalCamera, f: CameraFrame) -> 
                                    cam.camera.vfov_rad), roll, pitch,
                         gimbal_yaw + f.vehicle_yaw_rad)
     azimuth, depression = azimuth_depression(ray)
-    sigma = math.hypot(sc.gimbal_sigma_rad,
-                       sc.pixel_sigma_px / sc.image_width_px * cam.camera.hfov_rad)
+    sigma_az, sigma_dep = line_of_sight_sigmas(
+        depression, sc.gimbal_sigma_rad,
+        sc.pixel_sigma_px / sc.image_width_px * cam.camera.hfov_rad)
     return LineOfSight(t_s=f.image_t_s, azimuth_rad=azimuth, depression_rad=depression,
-                       sigma_azimuth_rad=sigma, sigma_depression_rad=sigma,
+                       sigma_azimuth_rad=sigma_az, sigma_depression_rad=sigma_dep,
                        camera_north_m=f.camera_north_m, camera_east_m=f.camera_east_m,
                        camera_height_m=f.camera_alt_m)
 
@@ -432,8 +447,18 @@ def run_once(sc: EstimationScenario, filters: Sequence[str], seed: int, run: int
     sensor_seed, prior_rng = _run_seeds(seed, run)
     dets = run_measurements(sc, truth, sensor_seed)
     prior = draw_prior(sc, truth, prior_rng)
+    cfg = filter_config(sc, config)
     return RunResult(truth, dets,
-                     {f: run_filter(f, dets, prior, config, truth.t_s) for f in filters})
+                     {f: run_filter(f, dets, prior, cfg, truth.t_s) for f in filters})
+
+
+def filter_config(sc: EstimationScenario, config: EstimatorConfig | None
+                  ) -> EstimatorConfig | None:
+    """The filters' settings for the scenario's sensor: a camera's with the line-of-sight
+    bias states (prior ``gimbal_bias_prior_rad``, when above 0), any other as given."""
+    if sc.sensor != "camera" or sc.gimbal_bias_prior_rad <= 0.0:
+        return config
+    return replace(config or EstimatorConfig(), los_bias_sigma_rad=sc.gimbal_bias_prior_rad)
 
 
 @dataclass(frozen=True, slots=True)
@@ -611,6 +636,8 @@ def sensor_summary(sc: EstimationScenario, measurements: int, missed: int) -> di
                 "image_height_px": sc.image_height_px, "hfov_deg": math.degrees(sc.hfov_rad),
                 "pixel_sigma_px": sc.pixel_sigma_px,
                 "gimbal_sigma_deg": math.degrees(sc.gimbal_sigma_rad),
+                "gimbal_bias_prior_deg": (math.degrees(sc.gimbal_bias_prior_rad)
+                                          if sc.sensor == "camera" else 0.0),
                 "gimbal_bias_sigma_deg": math.degrees(sc.gimbal_bias_sigma_rad),
                 "gimbal_noise_sigma_deg": math.degrees(sc.gimbal_noise_sigma_rad),
                 "pointing": "perfect (region of interest at the true target)"}
@@ -729,7 +756,11 @@ def markdown_report(summary: dict[str, Any]) -> str:
                 f"error {sensor['gimbal_bias_sigma_deg']:g} deg constant bias + "
                 f"{sensor['gimbal_noise_sigma_deg']:g} deg white noise per axis, "
                 f"{sensor['pixel_sigma_px']:g} px pixel noise on {sensor['image_width_px']} px "
-                f"at {sensor['hfov_deg']:g} deg.")
+                f"at {sensor['hfov_deg']:g} deg; each line of sight states "
+                f"{sensor['gimbal_sigma_deg']:g} deg." + (
+                    f" The filters estimate the bias (two line-of-sight bias states, "
+                    f"{sensor['gimbal_bias_prior_deg']:g} deg prior)."
+                    if sensor.get("gimbal_bias_prior_deg", 0.0) > 0.0 else ""))
     return "\n".join(lines) + "\n"
 
 
@@ -798,6 +829,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gimbal-noise-deg", type=float, default=0.1,
                         help="camera and geo: white gimbal noise sigma per axis, deg "
                              "(default 0.1)")
+    parser.add_argument("--gimbal-sigma-deg", type=float, default=0.2,
+                        help="camera: the gimbal attitude sigma a line of sight states, deg "
+                             "(default 0.2: the white part, beside the bias states)")
+    parser.add_argument("--gimbal-bias-prior-deg", type=float, default=1.0,
+                        help="camera: the filters' line-of-sight bias prior sigma, deg "
+                             "(default 1; 0: no bias states)")
     parser.add_argument("--json", type=Path, default=None, help="write the JSON summary here")
     parser.add_argument("--report", type=Path, default=None, help="write a Markdown table here")
     parser.add_argument("--plot", type=Path, default=None, help="write a PNG plot here")
@@ -818,15 +855,22 @@ def main(args: argparse.Namespace) -> int:
         print("companion eval estimation: --altitude must be > 0", file=sys.stderr)
         return 2
     if not all(math.isfinite(v) and 0.0 <= v <= 30.0
-               for v in (args.gimbal_bias_deg, args.gimbal_noise_deg)):
-        print("companion eval estimation: --gimbal-bias-deg and --gimbal-noise-deg must be "
-              "in [0, 30]", file=sys.stderr)
+               for v in (args.gimbal_bias_deg, args.gimbal_noise_deg,
+                         args.gimbal_bias_prior_deg)):
+        print("companion eval estimation: --gimbal-bias-deg, --gimbal-noise-deg and "
+              "--gimbal-bias-prior-deg must be in [0, 30]", file=sys.stderr)
+        return 2
+    if not (math.isfinite(args.gimbal_sigma_deg) and 0.0 < args.gimbal_sigma_deg <= 30.0):
+        print("companion eval estimation: --gimbal-sigma-deg must be in (0, 30]",
+              file=sys.stderr)
         return 2
     sc = scenario(args.scenario)
     if args.sensor != "range_bearing":
         sc = replace(sc, sensor=args.sensor, altitude_m=args.altitude,
                      gimbal_bias_sigma_rad=math.radians(args.gimbal_bias_deg),
-                     gimbal_noise_sigma_rad=math.radians(args.gimbal_noise_deg))
+                     gimbal_noise_sigma_rad=math.radians(args.gimbal_noise_deg),
+                     gimbal_sigma_rad=math.radians(args.gimbal_sigma_deg),
+                     gimbal_bias_prior_rad=math.radians(args.gimbal_bias_prior_deg))
     try:
         summary, series = evaluate(sc, filters, args.runs, args.seed,
                                    progress=not args.no_progress, jobs=args.jobs,

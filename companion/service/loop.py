@@ -46,6 +46,7 @@ from companion.adapters.mavlink.detections import DetectionDecoder, Rejected
 from companion.adapters.mavlink.modes import Personality, external_control_mode_name
 from companion.adapters.mavlink.sensors import CameraDecoder, CooperativeDecoder, GeoDecoder
 from companion.adapters.mavlink.tracker import Plausibility, VehicleTracker
+from companion.core.estimation import EstimatorConfig, make_estimator
 from companion.core.geometry import GeodeticOrigin
 from companion.core.step import GuidanceLaw
 from companion.core.types import (
@@ -154,7 +155,9 @@ class TrackingService:
         self.modes = ModeWatch(e.mode_flap_max, e.mode_flap_window_s)
         self._flapping_logged_t_s = -math.inf
         self._closed_links_refused: Counter[str] = Counter()
-        self.track = Track(t, estimator, self._record_detection)
+        self.track = Track(t, estimator if estimator is not None
+                           else make_estimator(t.estimator, estimator_config(settings)),
+                           self._record_detection)
         self.t_start_s = clock.now_s()
         st = settings.status
         self.health = InputHealth(HealthLimits(st.late_detection_s, st.tick_late_s,
@@ -636,6 +639,15 @@ class TrackingService:
                   max_tick_late_s=round(h.max_tick_late_s, 3), health_warnings=h.warnings,
                   bank_limited_ticks=self.stats.bank_limited_ticks,
                   refused=",".join(f"{r}:{n}" for r, n in h.refused.items()) or "none")
+
+
+def estimator_config(settings: Settings) -> EstimatorConfig:
+    """The estimator's settings: its defaults, with a camera's line-of-sight bias states
+    (prior ``sensor.gimbal_bias_sigma_deg``) when the sensor is a camera."""
+    s = settings.sensor
+    if s.kind == "camera" and s.gimbal_bias_sigma_deg > 0.0:
+        return EstimatorConfig(los_bias_sigma_rad=math.radians(s.gimbal_bias_sigma_deg))
+    return EstimatorConfig()
 
 
 def sensor_decoder(settings: Settings, tracker: VehicleTracker

@@ -398,8 +398,16 @@ class SensorSettings:
     image_width_px: int = _setting(1280, "px", _in(1, 100_000, lo_open=False),
                                    "must be in 1..100000 px",
                                    "image width the pixel noise refers to")
-    sigma_gimbal_deg: float = _setting(1.0, "deg", _in(0.0, 30.0), "must be in (0, 30] deg",
-                                       "gimbal attitude error (bias and noise), per axis")
+    sigma_gimbal_deg: float = _setting(0.2, "deg", _in(0.0, 30.0), "must be in (0, 30] deg",
+                                       "gimbal attitude noise per axis, white: what is left "
+                                       "beside the bias the filter estimates (with "
+                                       "gimbal_bias_sigma_deg = 0 it must cover the bias too, "
+                                       "about 1 deg)")
+    gimbal_bias_sigma_deg: float = _setting(1.0, "deg", _in(0.0, 30.0, lo_open=False),
+                                            "must be in [0, 30] deg",
+                                            "prior sigma of the gimbal's constant attitude "
+                                            "bias, per axis: the filter estimates it as two "
+                                            "line-of-sight bias states (0: it does not)")
     gimbal_max_age_s: float = _setting(0.3, "s", _in(0.0, 5.0), "must be in (0, 5] s",
                                        "a gimbal attitude older than this at the image time "
                                        "refuses the image point (stale_gimbal)")

@@ -84,8 +84,13 @@ def test_an_image_point_and_the_gimbal_attitude_give_the_true_line_of_sight(
     assert los.azimuth_rad == pytest.approx(true_az, abs=1e-6)
     assert los.depression_rad == pytest.approx(true_dep, abs=1e-6)
     assert (los.camera_north_m, los.camera_east_m, los.camera_height_m) == (40.0, -25.0, 100.0)
+    pixel = 2.0 / 1280 * HFOV
+    ground = math.hypot(target[0] - OWN[0], target[1] - OWN[1])
+    slant = math.hypot(ground, OWN[2])
+    assert los.sigma_depression_rad == pytest.approx(math.hypot(math.radians(1.0), pixel))
+    # across the ray, the image's error moves the azimuth by slant / ground range times it
     assert los.sigma_azimuth_rad == pytest.approx(math.hypot(
-        math.radians(1.0), 2.0 / 1280 * HFOV))
+        math.radians(1.0), pixel * slant / ground))
 
 
 def test_camera_refusals_say_why() -> None:

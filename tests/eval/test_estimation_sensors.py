@@ -94,9 +94,12 @@ def test_each_kind_states_the_configured_sigmas() -> None:
     assert fix.sigma_north_m == pytest.approx(2.0 * cam.claimed_h_acc_m(dist, 100.0), rel=0.02)
     assert fix.sigma_east_m == fix.sigma_north_m
     los = estimation.run_measurements(replace(sc, sensor="camera"), truth, 3)[0]
-    assert isinstance(los, LineOfSight)  # the adapter's sigma: hypot(gimbal, pixel angle)
-    assert los.sigma_azimuth_rad == los.sigma_depression_rad == pytest.approx(
-        math.hypot(math.radians(1.0), 2.0 / 1280 * math.radians(60.0)))
+    assert isinstance(los, LineOfSight)  # the adapter's sigmas: gimbal and pixel angle
+    pixel = 2.0 / 1280 * math.radians(60.0)
+    assert los.sigma_depression_rad == pytest.approx(math.hypot(math.radians(0.2), pixel))
+    # the image part of the azimuth over cos(depression) = ground range / slant distance
+    assert los.sigma_azimuth_rad == pytest.approx(
+        math.hypot(math.radians(0.2), pixel * dist / 200.0), rel=0.02)
     gnss = estimation.run_measurements(replace(sc, sensor="cooperative"), truth, 3)[0]
     assert isinstance(gnss, GnssFix)
     assert (gnss.sigma_position_m, gnss.sigma_velocity_m_s) == (3.0, 0.3)

@@ -4,10 +4,11 @@ The emulator's gimbal camera, geolocating camera and cooperative target send
 their real MAVLink messages; the service decodes them, tracks, flies the orbit
 and, with a camera, points it at its estimate (DO_SET_ROI_LOCATION) and hands
 the mount back (DO_SET_ROI_NONE) when the pilot takes over. Bounds are the
-figures measured on seed 1 (200 s demo: camera 13.9 m RMS / 20.4 m max after
-capture, geolocation 10.4 / 16.1, cooperative 3.3 / 9.8; the camera's and the
-geolocation's error is mostly the gimbal's 1 deg bias, which no filter here
-estimates) with a margin.
+figures measured on seed 1 with a margin (this 160 s flight: camera 3.4 m RMS /
+10.0 m max after capture, the filter estimating the gimbal's bias as two
+line-of-sight bias states, 13.9 / 20.4 before it did; geolocation 9.4 / 13.4,
+its error mostly that bias, which its position fixes do not let a filter
+estimate; cooperative 3.5 / 9.9).
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ def _designate(emu: Any) -> None:
 
 
 @pytest.mark.parametrize(("kind", "rms_m", "max_m"), [
-    ("camera", 20.0, 40.0), ("geo", 16.0, 32.0), ("cooperative", 6.0, 20.0)])
+    ("camera", 8.0, 20.0), ("geo", 16.0, 32.0), ("cooperative", 6.0, 20.0)])
 async def test_each_sensor_kind_tracks_and_holds_the_orbit(kind: str, rms_m: float,
                                                            max_m: float) -> None:
     flight = Flight("ardupilot", sensor={"kind": kind})
@@ -43,6 +44,8 @@ async def test_each_sensor_kind_tracks_and_holds_the_orbit(kind: str, rms_m: flo
             _designate(emu)
 
     svc, emu = await flight.fly(FLIGHT_S, script)
+    # Only a camera's track carries the line-of-sight bias states (sensor.gimbal_bias_sigma_deg).
+    assert svc.track.estimator.config.los_bias == (kind == "camera")
     assert svc.supervisor.state.value == "tracking"
     assert svc.stats.detections_used > 0.8 * FLIGHT_S * (5.0 if kind == "cooperative" else 10.0)
     rms, worst = flight.radial()

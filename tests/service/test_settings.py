@@ -125,3 +125,16 @@ def test_auto_guidance_is_mcg_alone_and_iclgl_in_a_swarm() -> None:
     assert settings_from_dict({"tracking": {"guidance": "mcg"},
                                "swarm": {"enabled": True}}).guidance == "mcg"
     assert settings_from_dict({"tracking": {"guidance": "lvfg"}}).guidance == "lvfg"
+
+
+def test_a_camera_track_estimates_the_gimbal_bias_unless_told_not_to() -> None:
+    from companion.service.loop import estimator_config
+
+    cam = settings_from_dict({"sensor": {"kind": "camera"}})
+    assert estimator_config(cam).los_bias_sigma_rad == pytest.approx(math.radians(1.0))
+    assert not estimator_config(settings_from_dict(
+        {"sensor": {"kind": "camera", "gimbal_bias_sigma_deg": 0.0}})).los_bias
+    for kind in ("range_bearing", "geo", "cooperative"):
+        assert not estimator_config(settings_from_dict({"sensor": {"kind": kind}})).los_bias
+    with pytest.raises(SettingsError, match="gimbal_bias_sigma_deg"):
+        settings_from_dict({"sensor": {"kind": "camera", "gimbal_bias_sigma_deg": -1.0}})

@@ -47,6 +47,7 @@ from companion.adapters.mavlink.detections import Rejected
 from companion.core.camera import (
     azimuth_depression,
     camera_ray,
+    line_of_sight_sigmas,
     quaternion_to_euler,
     rotate_to_ned,
     slerp,
@@ -188,10 +189,11 @@ class CameraDecoder:
         height = self.terrain_down_m - own[2]
         if not height > 0.0:
             return Rejected("below_terrain")
-        sigma = math.hypot(self.sigma_gimbal_rad,
-                           self.sigma_pixel / self.image_width_px * self.hfov_rad)
+        sigma_az, sigma_dep = line_of_sight_sigmas(
+            depression, self.sigma_gimbal_rad,
+            self.sigma_pixel / self.image_width_px * self.hfov_rad)
         return LineOfSight(t_s=t_s, azimuth_rad=azimuth, depression_rad=depression,
-                           sigma_azimuth_rad=sigma, sigma_depression_rad=sigma,
+                           sigma_azimuth_rad=sigma_az, sigma_depression_rad=sigma_dep,
                            camera_north_m=own[0], camera_east_m=own[1],
                            camera_height_m=height, sensor_id=self.camera_compid)
 

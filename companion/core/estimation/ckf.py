@@ -15,6 +15,9 @@ Every measurement kind goes through its model's ``h`` (:mod:`.measurements`):
   "Peers behind the same interface").
 * ``ckf_cv``: state ``[n, e, psi, v]``, straight-line step, heading random walk:
   the no-bias filter the paper improves on.
+
+With ``EstimatorConfig.los_bias`` either state is followed by the camera's two
+line-of-sight biases (:mod:`.los_bias`), which a ``LineOfSight``'s ``h`` adds.
 """
 
 from __future__ import annotations
@@ -39,6 +42,12 @@ from companion.core.estimation.cubature import (
     mean_and_deviations,
     mean_and_deviations_of,
     symmetrise,
+)
+from companion.core.estimation.los_bias import (
+    LosBiasedModel,
+    append_bias,
+    base_dim,
+    widened_for_prior,
 )
 from companion.core.estimation.measurements import (
     MeasurementModel,
@@ -179,7 +188,8 @@ class MeasurementStats:
 
 
 def measurement_stats(x: FloatArray, P: FloatArray | None, measurement: Measurement,
-                      offsets: FloatArray | None = None) -> MeasurementStats | None:
+                      offsets: FloatArray | None = None, *,
+                      los_bias: bool = False) -> MeasurementStats | None:
     """Cubature measurement prediction (eqs. 36-38) through the measurement's ``h``;
     None when Pzz is not PD.
 
@@ -191,7 +201,7 @@ def measurement_stats(x: FloatArray, P: FloatArray | None, measurement: Measurem
             raise ValueError("need P or offsets")
         offsets = cubature_offsets(P)
     offs = offsets
-    model = measurement_model(measurement)
+    model = measurement_model(measurement, los_bias=los_bias)
     z_hat, Dz = mean_and_deviations_of(model.h(x + offs), model.angles)
     k = offs.shape[0]
     Pzz = symmetrise(Dz.T @ Dz / k + model.R)
@@ -212,10 +222,12 @@ def _rejected(state: CKFState, reason: RejectionReason, message: str,
 
 @dataclass(frozen=True, slots=True)
 class CubatureKalmanFilter:
-    """A CKF over a motion model; ``ckf_aug`` and ``ckf_cv`` are two instances."""
+    """A CKF over a motion model; ``ckf_aug`` and ``ckf_cv`` are two instances. With
+    ``config.los_bias`` the model is a :class:`LosBiasedModel` (the two line-of-sight
+    biases after the motion's state)."""
 
     name: str
-    model: TurnRateStateModel | ConstantVelocityModel | PinnedTurnRateCVModel
+    model: TurnRateStateModel | ConstantVelocityModel | PinnedTurnRateCVModel | LosBiasedModel
     config: EstimatorConfig
 
     def initialise(self, measurement: Measurement, *, speed_m_s: float = 0.0,
@@ -224,17 +236,21 @@ class CubatureKalmanFilter:
                    turn_rate_sigma_rad_s: float = 0.05) -> CKFState:
         """State from a first measurement (:func:`measurements.initial_prior`); turn-rate
         prior if modelled."""
-        x4, P4 = initial_prior(measurement, self.config.min_range_m, speed_m_s=speed_m_s,
+        c = self.config
+        x4, P4 = initial_prior(widened_for_prior(measurement, c.los_bias_sigma_rad),
+                               c.min_range_m, speed_m_s=speed_m_s,
                                heading_rad=heading_rad, speed_sigma_m_s=speed_sigma_m_s,
                                heading_sigma_rad=heading_sigma_rad,
                                turn_rate_rad_s=turn_rate_rad_s,
                                turn_rate_sigma_rad_s=turn_rate_sigma_rad_s)
-        if self.model.dim == 4:
-            return CKFState(measurement.t_s, x4, P4)
-        x = np.append(x4, turn_rate_rad_s)
-        P = np.zeros((5, 5))
-        P[:4, :4] = P4
-        P[4, 4] = turn_rate_sigma_rad_s**2
+        x, P = x4, P4
+        if base_dim(self.model) == 5:
+            x = np.append(x4, turn_rate_rad_s)
+            P = np.zeros((5, 5))
+            P[:4, :4] = P4
+            P[4, 4] = turn_rate_sigma_rad_s**2
+        if c.los_bias:
+            x, P = append_bias(x, P, c.los_bias_sigma_rad)
         return CKFState(measurement.t_s, x, P)
 
     def predict(self, state: CKFState, t_s: float) -> CKFState:
@@ -250,7 +266,8 @@ class CubatureKalmanFilter:
             return UpdateResult(state, False, rej, math.nan)
         prior = self.predict(state, measurement.t_s)
         try:
-            ms = measurement_stats(prior.x, prior.P, measurement)
+            ms = measurement_stats(prior.x, prior.P, measurement,
+                                   los_bias=self.config.los_bias)
         except np.linalg.LinAlgError:
             ms = None
         if ms is None:
@@ -268,19 +285,29 @@ class CubatureKalmanFilter:
         return UpdateResult(CKFState(measurement.t_s, x, P), True, None, ms.nis)
 
     def estimate(self, state: CKFState) -> TargetEstimate:
-        if self.model.dim == 5:
+        if base_dim(self.model) == 5:
             return TargetEstimate(state.t_s, state.x[:4].copy(), state.P[:4, :4].copy(),
                                   float(state.x[4]), float(state.P[4, 4]))
-        return TargetEstimate(state.t_s, state.x.copy(), state.P.copy(), 0.0, 0.0)
+        return TargetEstimate(state.t_s, state.x[:4].copy(), state.P[:4, :4].copy(), 0.0, 0.0)
 
 
 def augmented_ckf(config: EstimatorConfig | None = None) -> CubatureKalmanFilter:
     c = config or EstimatorConfig()
-    return CubatureKalmanFilter("ckf_aug", TurnRateStateModel(
-        c.position_noise_m2_s, c.speed_noise_m2_s3, c.turn_rate_noise_rad2_s3), c)
+    return CubatureKalmanFilter("ckf_aug", with_los_bias(TurnRateStateModel(
+        c.position_noise_m2_s, c.speed_noise_m2_s3, c.turn_rate_noise_rad2_s3), c), c)
 
 
 def cv_ckf(config: EstimatorConfig | None = None) -> CubatureKalmanFilter:
     c = config or EstimatorConfig()
-    return CubatureKalmanFilter("ckf_cv", ConstantVelocityModel(
-        c.position_noise_m2_s, c.speed_noise_m2_s3, c.heading_noise_rad2_s), c)
+    return CubatureKalmanFilter("ckf_cv", with_los_bias(ConstantVelocityModel(
+        c.position_noise_m2_s, c.speed_noise_m2_s3, c.heading_noise_rad2_s), c), c)
+
+
+def with_los_bias(model: MotionModel, config: EstimatorConfig
+                  ) -> TurnRateStateModel | ConstantVelocityModel | PinnedTurnRateCVModel \
+        | LosBiasedModel:
+    """``model`` with the line-of-sight bias states when ``config.los_bias``, else itself."""
+    if config.los_bias:
+        return LosBiasedModel(model, config.los_bias_noise_rad2_s)
+    assert isinstance(model, TurnRateStateModel | ConstantVelocityModel | PinnedTurnRateCVModel)
+    return model

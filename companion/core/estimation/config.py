@@ -41,6 +41,13 @@ class EstimatorConfig:
     - ``imm_ct_turn_rate_noise_rad2_s3`` > 0: the IMM's coordinated-turn mode ``q_b``.
     - ``imm_cv_turn_rate_sigma_rad_s`` > 0: the turn-rate spread the CV mode keeps
       (its turn rate is pinned to zero; a small floor keeps the 5x5 covariance PD).
+    - ``los_bias_sigma_rad`` >= 0: prior sigma of a camera's line-of-sight bias
+      (azimuth and depression, the gimbal's attitude bias). Above 0 every filter
+      carries the two biases as constant states of its own (the last two of its
+      state; the OTSCKF's first stage) and estimates them from the
+      ``LineOfSight`` measurements; 0 (the default) leaves them out, and the
+      ``LineOfSight``'s own sigmas must then cover the bias.
+    - ``los_bias_noise_rad2_s`` >= 0: random walk of those biases (0: constant).
     """
 
     position_noise_m2_s: float = 0.01
@@ -54,14 +61,18 @@ class EstimatorConfig:
     imm_cv_heading_noise_rad2_s: float = 1e-4
     imm_ct_turn_rate_noise_rad2_s3: float = 5e-4
     imm_cv_turn_rate_sigma_rad_s: float = 1e-3
+    los_bias_sigma_rad: float = 0.0
+    los_bias_noise_rad2_s: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
             val = getattr(self, f.name)
             if not math.isfinite(val):
                 raise ValueError(f"{f.name} = {val} must be finite")
-        if self.position_noise_m2_s < 0.0 or self.min_range_m < 0.0:
-            raise ValueError("position_noise_m2_s and min_range_m must be >= 0")
+        for name in ("position_noise_m2_s", "min_range_m", "los_bias_sigma_rad",
+                     "los_bias_noise_rad2_s"):
+            if getattr(self, name) < 0.0:
+                raise ValueError(f"{name} must be >= 0")
         for name in ("speed_noise_m2_s3", "turn_rate_noise_rad2_s3", "heading_noise_rad2_s",
                      "imm_cv_sojourn_s", "imm_ct_sojourn_s", "imm_ct_turn_rate_noise_rad2_s3",
                      "imm_cv_heading_noise_rad2_s",
@@ -70,3 +81,10 @@ class EstimatorConfig:
                 raise ValueError(f"{name} must be > 0")
         if not 0.0 < self.gate_probability < 1.0:
             raise ValueError("gate_probability must be in (0, 1)")
+        if self.los_bias_sigma_rad >= 0.5 * math.pi:
+            raise ValueError("los_bias_sigma_rad must be below pi / 2")
+
+    @property
+    def los_bias(self) -> bool:
+        """Whether the filters carry the line-of-sight bias states."""
+        return self.los_bias_sigma_rad > 0.0

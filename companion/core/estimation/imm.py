@@ -14,7 +14,9 @@ with any measurement kind (:func:`ckf.measurement_stats`) and re-weights by the
 Gaussian likelihoods ``N(nu; 0, Pzz)`` (in logs, so no underflow; the
 ``(2 pi)^dim`` factor is common to both modes and dropped). The gate, with the
 measurement's degrees of freedom, is applied to the smallest mode NIS. Heading
-deviations are wrapped when mixing and combining.
+deviations are wrapped when mixing and combining. With ``EstimatorConfig.los_bias``
+both modes carry the camera's two line-of-sight biases after ``omega``
+(:mod:`.los_bias`): the state is the modes' common one, so they mix as the rest.
 """
 
 from __future__ import annotations
@@ -37,9 +39,11 @@ from companion.core.estimation.ckf import (
     TurnRateStateModel,
     ckf_predict,
     measurement_stats,
+    with_los_bias,
 )
 from companion.core.estimation.config import EstimatorConfig
 from companion.core.estimation.cubature import symmetrise
+from companion.core.estimation.los_bias import append_bias, widened_for_prior
 from companion.core.estimation.measurements import check_measurement, initial_prior
 from companion.core.estimation.models import HEADING, non_negative_speed
 from companion.core.geometry import FloatArray, wrap_angle, wrap_deviations
@@ -48,7 +52,8 @@ from companion.core.types import Measurement, TargetEstimate
 
 @dataclass(frozen=True, slots=True)
 class IMMState:
-    """Per-mode means ``(2, 5)``, covariances ``(2, 5, 5)`` and probabilities ``(2,)``."""
+    """Per-mode means ``(2, n)``, covariances ``(2, n, n)`` (n = 5, 7 with the line-of-sight
+    biases) and probabilities ``(2,)``."""
 
     t_s: float
     means: FloatArray
@@ -87,11 +92,11 @@ class IMM:
     @property
     def models(self) -> tuple[MotionModel, MotionModel]:
         c = self.config
-        return (PinnedTurnRateCVModel(c.position_noise_m2_s, c.speed_noise_m2_s3,
-                                      c.imm_cv_heading_noise_rad2_s,
-                                      c.imm_cv_turn_rate_sigma_rad_s),
-                TurnRateStateModel(c.position_noise_m2_s, c.speed_noise_m2_s3,
-                                   c.imm_ct_turn_rate_noise_rad2_s3))
+        return (with_los_bias(PinnedTurnRateCVModel(c.position_noise_m2_s, c.speed_noise_m2_s3,
+                                                    c.imm_cv_heading_noise_rad2_s,
+                                                    c.imm_cv_turn_rate_sigma_rad_s), c),
+                with_los_bias(TurnRateStateModel(c.position_noise_m2_s, c.speed_noise_m2_s3,
+                                                 c.imm_ct_turn_rate_noise_rad2_s3), c))
 
     def transition(self, dt_s: float) -> FloatArray:
         """``Pi[i, j] = P(mode j at t + dt | mode i at t)`` of the two-state Markov chain."""
@@ -107,7 +112,9 @@ class IMM:
                    turn_rate_sigma_rad_s: float = 0.05) -> IMMState:
         """Both modes from :func:`measurements.initial_prior`; mode probabilities at the
         chain's stationary distribution; CV mode's turn rate pinned at zero."""
-        x4, P4 = initial_prior(measurement, self.config.min_range_m, speed_m_s=speed_m_s,
+        cfg = self.config
+        x4, P4 = initial_prior(widened_for_prior(measurement, cfg.los_bias_sigma_rad),
+                               cfg.min_range_m, speed_m_s=speed_m_s,
                                heading_rad=heading_rad, speed_sigma_m_s=speed_sigma_m_s,
                                heading_sigma_rad=heading_sigma_rad,
                                turn_rate_rad_s=turn_rate_rad_s,
@@ -119,6 +126,10 @@ class IMM:
         covs[:, :4, :4] = P4
         covs[0, 4, 4] = self.config.imm_cv_turn_rate_sigma_rad_s**2
         covs[1, 4, 4] = turn_rate_sigma_rad_s**2
+        if cfg.los_bias:
+            pairs = [append_bias(means[j], covs[j], cfg.los_bias_sigma_rad) for j in range(2)]
+            means = np.array([p[0] for p in pairs])
+            covs = np.array([p[1] for p in pairs])
         a = 1.0 / self.config.imm_cv_sojourn_s
         c = 1.0 / self.config.imm_ct_sojourn_s
         return IMMState(measurement.t_s, means, covs, np.array([c, a]) / (a + c))
@@ -144,8 +155,8 @@ class IMM:
             return UpdateResult(state, False, rej, math.nan)
         try:
             prior = self.predict(state, measurement.t_s)
-            stats = [measurement_stats(prior.means[j], prior.covs[j], measurement)
-                     for j in range(2)]
+            stats = [measurement_stats(prior.means[j], prior.covs[j], measurement,
+                                       los_bias=cfg.los_bias) for j in range(2)]
         except np.linalg.LinAlgError:
             stats = [None, None]
         if any(s is None for s in stats):

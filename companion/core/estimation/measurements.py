@@ -18,6 +18,12 @@ camera's height above the terrain plane. The azimuth and the bearing are
 angles: their means are circular and their residuals and deviations wrapped.
 The depression needs neither: for any point it lies in ``(0, pi/2]``.
 
+A camera's line of sight can carry a bias of its own (the gimbal's attitude
+bias, constant over a flight): with ``los_bias=True`` a ``LineOfSight``'s ``h``
+adds the points' last two components, ``[bias_azimuth_rad, bias_depression_rad]``,
+to the geometric angles (the filters that estimate the bias carry it there,
+``EstimatorConfig.los_bias_sigma_rad``). The other kinds ignore those components.
+
 :func:`check_measurement` validates a measurement with the typed rejections of
 :mod:`companion.core.estimation.base`; :func:`measurement_model` gives what a
 cubature update needs (``z``, ``R`` and its factor, ``h``, the angle components,
@@ -118,8 +124,17 @@ def gnss_has_velocity(m: GnssFix) -> bool:
     return not any(map(math.isnan, (m.vel_north_m_s, m.vel_east_m_s, m.sigma_velocity_m_s)))
 
 
-def measurement_model(m: Measurement) -> MeasurementModel:
-    """``z``, ``R``, ``h`` and the angle components of a (valid) measurement."""
+def biased_line_of_sight(X: FloatArray, camera_north_m: float, camera_east_m: float,
+                         camera_height_m: float) -> FloatArray:
+    """:func:`line_of_sight` plus the bias the points carry last: ``X[:, -2:]``."""
+    Z = line_of_sight(X, camera_north_m, camera_east_m, camera_height_m)
+    Z += X[:, -2:]
+    return Z
+
+
+def measurement_model(m: Measurement, *, los_bias: bool = False) -> MeasurementModel:
+    """``z``, ``R``, ``h`` and the angle components of a (valid) measurement; with
+    ``los_bias`` a line of sight's ``h`` adds the bias states (module docstring)."""
     if isinstance(m, Detection):
         return _diagonal_model((m.range_m, m.bearing_rad), (m.sigma_range_m, m.sigma_bearing_rad),
                                (1,), partial(range_bearing, observer_north_m=m.observer_north_m,
@@ -127,7 +142,8 @@ def measurement_model(m: Measurement) -> MeasurementModel:
     if isinstance(m, LineOfSight):
         return _diagonal_model((m.azimuth_rad, m.depression_rad),
                                (m.sigma_azimuth_rad, m.sigma_depression_rad), (0,),
-                               partial(line_of_sight, camera_north_m=m.camera_north_m,
+                               partial(biased_line_of_sight if los_bias else line_of_sight,
+                                       camera_north_m=m.camera_north_m,
                                        camera_east_m=m.camera_east_m,
                                        camera_height_m=m.camera_height_m))
     if isinstance(m, PositionFix):

@@ -76,13 +76,16 @@ from companion.core.estimation.config import EstimatorConfig
 from companion.core.estimation.cubature import (
     cubature_offsets_from_factor,
     inverse_if_positive_definite,
+    mean_and_deviations,
     solve_lower,
     tria,
 )
+from companion.core.estimation.los_bias import append_bias, widened_for_prior
 from companion.core.estimation.measurements import check_measurement, initial_prior
 from companion.core.estimation.models import (
     HEADING,
     SPEED,
+    constant_turn,
     constant_turn_bias_jacobian_terms,
     turn_rate_noise,
 )
@@ -309,7 +312,8 @@ def _bias_sensitivity(prior: OTSCKFState, ms: MeasurementStats) -> FloatArray | 
 
     ``Pxz = Sbar Delta`` for the points ``x +- sqrt(n) Sbar e_k`` (see :func:`_plus_minus`).
     """
-    delta = (ms.z_dev[:_N] - ms.z_dev[_N:]) * _HALF_INV_SQRT_N
+    n = prior.xbar.shape[0]
+    delta = (ms.z_dev[:n] - ms.z_dev[n:]) * (0.5 / math.sqrt(n))
     s = np.asarray(delta.T @ np.array(solve_lower(prior.Sbar.tolist(), prior.V.tolist())),
                    dtype=np.float64)
     return s if bool(np.isfinite(s).all()) else None
@@ -325,7 +329,8 @@ def _generic_bias_free_update(prior: OTSCKFState, offs: FloatArray, ms: Measurem
     K = ms.Pxz @ ms.Pzz_inv
     xbar = prior.xbar + K @ (ms.innovation + s * prior.b)
     V = prior.V - K @ s
-    A = np.hstack(((offs.T - K @ ms.z_dev.T) * _INV_SQRT_M, K @ ms.model.R_factor))
+    A = np.hstack(((offs.T - K @ ms.z_dev.T) / math.sqrt(offs.shape[0]),
+                   K @ ms.model.R_factor))
     return xbar.tolist(), V.tolist(), tria(A)
 
 
@@ -352,20 +357,27 @@ class OTSCKF:
         """From a first measurement (:func:`measurements.initial_prior`) and a turn-rate prior.
 
         Prior cross-covariance ``P_xb0 = 0``, so ``V0 = 0``, ``xbar0 = x0``,
-        ``Pbar0 = Px0`` (docs/estimation.md, "Initialisation").
+        ``Pbar0 = Px0`` (docs/estimation.md, "Initialisation"). With ``config.los_bias``
+        the first stage carries the two line-of-sight biases after ``[n, e, psi, v]``.
         """
-        x, P = initial_prior(measurement, self.config.min_range_m, speed_m_s=speed_m_s,
+        c = self.config
+        x, P = initial_prior(widened_for_prior(measurement, c.los_bias_sigma_rad),
+                             c.min_range_m, speed_m_s=speed_m_s,
                              heading_rad=heading_rad, speed_sigma_m_s=speed_sigma_m_s,
                              heading_sigma_rad=heading_sigma_rad,
                              turn_rate_rad_s=turn_rate_rad_s,
                              turn_rate_sigma_rad_s=turn_rate_sigma_rad_s)
+        if c.los_bias:
+            x, P = append_bias(x, P, c.los_bias_sigma_rad)
         return OTSCKFState(measurement.t_s, x, np.asarray(np.linalg.cholesky(P)),
-                           turn_rate_rad_s, turn_rate_sigma_rad_s**2, np.zeros(4))
+                           turn_rate_rad_s, turn_rate_sigma_rad_s**2, np.zeros(x.shape[0]))
 
     def predict(self, state: OTSCKFState, t_s: float) -> OTSCKFState:
         dt = check_predict_time(state.t_s, t_s)
         if dt == 0.0:
             return state
+        if state.xbar.shape[0] != _N:
+            return self._predict_generic(state, t_s, dt)
         c = self.config
         b, Pb = state.b, state.Pb
         S = state.Sbar.tolist()
@@ -405,10 +417,53 @@ class OTSCKF:
         xbar[HEADING] = _wrapped_heading_bar(xbar[HEADING], U[HEADING], b)
         return OTSCKFState(t_s, np.array(xbar), Sbar, b, Pb_pred, np.array(U))
 
+    def _predict_generic(self, state: OTSCKFState, t_s: float, dt: float) -> OTSCKFState:
+        """:meth:`predict` in numpy for a first stage beyond ``[n, e, psi, v]`` (the
+        line-of-sight biases after it: unchanged by the step, a random walk of
+        ``los_bias_noise_rad2_s``). The same recursion and the same one Tria of the
+        joint ``[b, x]`` factor; the fast path gives this at ``n = 4`` to round-off.
+        """
+        c = self.config
+        n = state.xbar.shape[0]
+        b, Pb = state.b, state.Pb
+        x = state.xbar + state.V * b
+        offs = cubature_offsets_from_factor(state.Sbar)
+        Y = x + offs
+        Y[:, :4] = constant_turn(Y[:, :4], b, dt)
+        m, D = mean_and_deviations(Y, HEADING)
+        m[HEADING] = wrap_angle(float(m[HEADING]))
+        w = np.array(solve_lower(state.Sbar.tolist(), state.V.tolist()))
+        B = np.zeros(n)
+        B[:4] = constant_turn_bias_jacobian_terms(float(x[SPEED]), float(x[HEADING]), b, dt)
+        Ubar = B + (D.T @ np.concatenate((w, -w))) * (0.5 / math.sqrt(n))
+        q_pp, q_pb, q_bb = turn_rate_noise(dt, c.turn_rate_noise_rad2_s3)
+        Pb_pred = Pb + q_bb
+        U = Ubar * (Pb / Pb_pred)
+        U[HEADING] += q_pb / Pb_pred
+        sq_pb = math.sqrt(Pb)
+        l_bb = math.sqrt(q_bb)
+        l_xb = np.zeros(n)
+        l_xb[HEADING] = q_pb / l_bb
+        q_diag = np.full(n, c.los_bias_noise_rad2_s * dt)
+        q_diag[:4] = (c.position_noise_m2_s * dt, c.position_noise_m2_s * dt,
+                      max(q_pp - l_xb[HEADING] ** 2, 0.0), c.speed_noise_m2_s3 * dt)
+        joint = np.zeros((n + 1, 3 * n + 2))
+        joint[0, 2 * n] = sq_pb
+        joint[0, 2 * n + 1] = l_bb
+        joint[1:, :2 * n] = D.T / math.sqrt(2 * n)
+        joint[1:, 2 * n] = sq_pb * Ubar
+        joint[1:, 2 * n + 1] = l_xb
+        joint[1:, 2 * n + 2:] = np.diag(np.sqrt(q_diag))
+        Sbar = tria(joint, lead=1)
+        xbar = m - U * b
+        xbar[HEADING] = _wrapped_heading_bar(float(xbar[HEADING]), float(U[HEADING]), b)
+        return OTSCKFState(t_s, xbar, Sbar, b, Pb_pred, U)
+
     def update(self, state: OTSCKFState, measurement: Measurement
                ) -> UpdateResult[OTSCKFState]:
-        """A range-bearing detection on the float fast path, any other kind on the generic."""
-        if isinstance(measurement, Detection):
+        """A range-bearing detection on the float fast path, any other kind (and any
+        measurement with the line-of-sight biases in the state) on the generic."""
+        if isinstance(measurement, Detection) and state.xbar.shape[0] == _N:
             return self._update_range_bearing(state, measurement)
         return self.update_generic(state, measurement)
 
@@ -468,7 +523,8 @@ class OTSCKF:
         try:
             prior = self.predict(state, measurement.t_s)
             offs = cubature_offsets_from_factor(prior.Sbar)
-            ms = measurement_stats(prior.mean, None, measurement, offsets=offs)
+            ms = measurement_stats(prior.mean, None, measurement, offsets=offs,
+                                   los_bias=prior.xbar.shape[0] > _N)
             s = None if ms is None else _bias_sensitivity(prior, ms)
         except np.linalg.LinAlgError:
             return _singular(state)
@@ -495,6 +551,9 @@ class OTSCKF:
         On floats like predict and update: the service asks for it after every
         accepted detection.
         """
+        if state.xbar.shape[0] != _N:  # the line-of-sight biases follow [n, e, psi, v]
+            return TargetEstimate(state.t_s, state.mean[:_N], state.covariance[:_N, :_N],
+                                  state.b, state.Pb)
         S = state.Sbar.tolist()
         V = state.V.tolist()
         b, Pb = state.b, state.Pb
