@@ -256,7 +256,27 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
         "health": asdict(stats.health),
         "wall_s": wall, "cpu_s": cpu,
     }
+    if sensor in ("camera", "geo"):
+        summary["target_in_image_fraction"] = in_image_fraction(out / "truth.jsonl",
+                                                                engaged_s)
     return {"summary": summary, "series": a}
+
+
+def in_image_fraction(truth_path: Path, from_s: float | None) -> float | None:
+    """The fraction of the camera's frames from ``from_s`` (tracking) on that had the target
+    in the image, from the emulator's truth records; None before tracking or with no frame."""
+    if from_s is None:
+        return None
+    seen = frames = 0
+    with truth_path.open() as f:
+        for line in f:
+            if '"camera_frame"' not in line:
+                continue
+            rec = json.loads(line)
+            if rec.get("kind") == "camera_frame" and rec["image_t_s"] >= from_s:
+                frames += 1
+                seen += bool(rec["in_image"])
+    return seen / frames if frames else None
 
 
 def offline(duration_s: float, seed: int, guidance: str = "auto", inside: str = "symmetric",
@@ -315,10 +335,14 @@ def table(summary: dict[str, Any], off: dict[str, Any] | None) -> str:
                        ("detections sent by the sensor", "detections_sent"),
                        ("detections used by the estimator", "detections_used"),
                        ("target estimate error RMS (m)", "estimate_error_rms_m"),
+                       ("camera frames with the target in the image, tracking",
+                        "target_in_image_fraction"),
                        ("final mode / supervisor state", "final_mode"),
                        ("detections late / stale / dropped", "health"),
                        ("ticks late / longest gap between ticks (s)", "ticks_late"),
                        ("wall / CPU seconds", "wall_s")):
+        if key == "target_in_image_fraction" and key not in summary:
+            continue
         value = _fmt(summary.get(key))
         if key == "commands_received_by_autopilot":
             value += f" / {summary['commands_used_by_autopilot']}"

@@ -43,3 +43,18 @@ def test_demo_writes_its_table_json_plot_and_records(tmp_path: Path) -> None:
     assert replay["start_utc"].startswith("20")  # the tlog's clock, UTC
     health = summary["health"]
     assert health["detections"] >= summary["detections_used"] and health["ticks"] > 0
+
+
+def test_in_image_fraction_counts_the_frames_from_tracking_on(tmp_path: Path) -> None:
+    from companion.demo import in_image_fraction
+
+    truth = tmp_path / "truth.jsonl"
+    rows = [{"kind": "header", "t_s": 0.0}]
+    rows += [{"kind": "camera_frame", "t_s": 0.1 * k, "image_t_s": 0.1 * k - 0.05,
+              "in_image": k % 10 != 3 and k > 5} for k in range(1, 101)]
+    rows.append({"kind": "state", "t_s": 10.0, "camera_frame": "not one"})
+    truth.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    # Frames from image time 2.0 s on: 80 of them (k = 21..100), 8 without the target.
+    assert in_image_fraction(truth, 2.0) == 72 / 80
+    assert in_image_fraction(truth, None) is None
+    assert in_image_fraction(truth, 100.0) is None
