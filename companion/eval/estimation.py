@@ -98,6 +98,7 @@ from companion.core.estimation import ESTIMATOR_NAMES, EstimatorConfig, make_est
 from companion.core.estimation.base import RejectionReason
 from companion.core.estimation.ckf import TurnRateStateModel
 from companion.core.estimation.divergence import DivergenceMonitor, restart
+from companion.core.estimation.los_bias import LOS_BIAS_DIM
 from companion.core.geometry import FloatArray, wrap_angle
 from companion.core.types import Detection, GnssFix, LineOfSight, Measurement, PositionFix
 from companion.eval.metrics import anees_band, nees, rmse, state_errors
@@ -606,24 +607,31 @@ def _bound(sc: EstimationScenario, truth: Truth, track0: Track,
 
     Range-bearing: the analytic bound of the scenario's sigmas. Other kinds: the
     information of ``measurements`` (run 0's, each with its own ``R``) at the
-    true state (:func:`companion.eval.pcrlb.measurement_information`).
+    true state (:func:`companion.eval.pcrlb.measurement_information`); with the
+    filters' line-of-sight bias states (a camera), those two constants with their
+    prior in the state too.
     """
-    cfg = config or EstimatorConfig()
+    cfg = filter_config(sc, config) or EstimatorConfig()
     model = TurnRateStateModel(cfg.position_noise_m2_s, cfg.speed_noise_m2_s3,
                                cfg.turn_rate_noise_rad2_s3)
-    prior_cov = np.zeros((5, 5))
+    d = 5 + (LOS_BIAS_DIM if cfg.los_bias else 0)
+    prior_cov = np.zeros((d, d))
     prior_cov[:4, :4] = track0.cov[0]
     prior_cov[4, 4] = sc.prior_turn_rate_sigma_rad_s**2
+    for i in range(5, d):
+        prior_cov[i, i] = cfg.los_bias_sigma_rad**2
     # The truth is one deterministic trajectory in every run, so the Monte Carlo
     # expectation over true trajectories is the value along it.
     if sc.sensor == "range_bearing":
         return pcrlb_position([truth.state], [truth.observer_ne_m], truth.t_s, model,
                               prior_cov, sc.sigma_range_m, sc.sigma_bearing_rad)
-    info = np.zeros((len(truth.t_s), 5, 5))
+    states = np.zeros((len(truth.t_s), d))  # the biases' H does not depend on their value
+    states[:, :5] = truth.state
+    info = np.zeros((len(truth.t_s), d, d))
     for k, m in enumerate(measurements):
         if k and m is not None:
-            info[k] = measurement_information(m, truth.state[k])
-    return pcrlb_position_from_information([truth.state], [info], truth.t_s, model, prior_cov)
+            info[k] = measurement_information(m, states[k], los_bias=cfg.los_bias)
+    return pcrlb_position_from_information([states], [info], truth.t_s, model, prior_cov)
 
 
 def sensor_summary(sc: EstimationScenario, measurements: int, missed: int) -> dict[str, Any]:

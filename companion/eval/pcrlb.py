@@ -22,9 +22,18 @@ true state, by central finite differences (:func:`numerical_jacobian`;
 angle components' differences wrapped), so one function serves every kind.
 The range-bearing bound keeps its analytic :func:`measurement_jacobian`. Either
 way the bound is that of the sensor's WHITE-noise model with the stated ``R``:
-errors that are not white and not in ``R`` (a camera's constant gimbal bias,
-a GNSS receiver's Gauss-Markov drift) are not in it, so a filter's error may
-sit above the bound for that reason alone.
+errors that are not white and not in ``R`` (a GNSS receiver's Gauss-Markov
+drift) are not in it, so a filter's error may sit above the bound for that
+reason alone.
+
+A camera's constant gimbal bias is in it when the filters estimate it
+(``los_bias_sigma_rad``): the state then carries the two line-of-sight biases
+after ``omega`` (:mod:`companion.core.estimation.los_bias`), constant, with the
+filters' prior, and a sight's ``H`` has the identity in their columns. The
+recursion needs ``Q^-1``, so a constant is given a random walk of
+``BIAS_NOISE_FLOOR_RAD2_S`` (1e-14 rad^2/s: 2e-6 rad over 400 s), far below
+anything a run can tell. That is the bound for a filter that knows the bias is
+constant and must learn it, the floor for the filters that do.
 """
 
 from __future__ import annotations
@@ -42,14 +51,16 @@ from companion.core.geometry import FloatArray, wrap_deviations
 from companion.core.types import Measurement
 
 STATE_DIM = 5
+BIAS_NOISE_FLOOR_RAD2_S = 1e-14
 
 
 def motion_jacobian(x: FloatArray, dt_s: float) -> FloatArray:
-    """Jacobian of the exact constant-turn step of ``[n, e, psi, v, omega]``."""
+    """Jacobian of the exact constant-turn step of ``[n, e, psi, v, omega, ...]`` (any
+    components after ``omega``, the line-of-sight biases, constant: the identity)."""
     psi, v, w = float(x[2]), float(x[3]), float(x[4])
     h, chord_per_speed = half_turn_and_chord(w, dt_s)
     mid = psi + h
-    F = np.eye(5)
+    F = np.eye(x.shape[0])
     chord = v * chord_per_speed
     F[0, 2] = -chord * math.sin(mid)
     F[1, 2] = chord * math.cos(mid)
@@ -92,13 +103,15 @@ def numerical_jacobian(h: Callable[[FloatArray], FloatArray], x: FloatArray,
     return np.asarray((dZ / (2.0 * step)[:, None]).T, dtype=np.float64)
 
 
-def measurement_information(m: Measurement, x: FloatArray) -> FloatArray:
-    """``H^T R^-1 H`` of one measurement at the true state ``x`` (``[n, e, psi, v, omega]``).
+def measurement_information(m: Measurement, x: FloatArray, *,
+                            los_bias: bool = False) -> FloatArray:
+    """``H^T R^-1 H`` of one measurement at the true state ``x`` (``[n, e, psi, v, omega]``,
+    then the two line-of-sight biases with ``los_bias``).
 
     ``R`` is the measurement's own; ``H`` the finite-difference Jacobian of its
     kind's ``h`` (:func:`numerical_jacobian`).
     """
-    model = measurement_model(m)
+    model = measurement_model(m, los_bias=los_bias)
     H = numerical_jacobian(model.h, x, model.angles)
     return np.asarray(H.T @ np.linalg.solve(model.R, H), dtype=np.float64)
 
@@ -131,9 +144,11 @@ def pcrlb_position_from_information(truths: Sequence[FloatArray],
                                     ) -> FloatArray:
     """Bound on the position RMSE at each time of ``t_s``, any measurement kind.
 
-    ``informations[i]`` is an ``(n, 5, 5)`` array: at each time the measurement
+    ``informations[i]`` is an ``(n, d, d)`` array: at each time the measurement
     information ``H^T R^-1 H`` along ``truths[i]`` (zero where there was no
     measurement; row 0, the prior's time, is not used). See the module docstring.
+    ``d`` is 5, or 7 with the line-of-sight biases (``prior_cov`` is then 7 x 7 and
+    ``truths[i]`` carries them, or zeros, in its last two columns).
     """
     if len(truths) != len(informations) or not truths:
         raise ValueError("need as many information sequences as true trajectories, "
@@ -145,12 +160,17 @@ def pcrlb_position_from_information(truths: Sequence[FloatArray],
     out = np.empty(n_steps)
     out[0] = math.sqrt(float(np.trace(np.linalg.inv(J)[:2, :2])))
     m = len(truths)
+    d = prior_cov.shape[0]
     for k in range(1, n_steps):
         dt = float(t_s[k] - t_s[k - 1])
-        Q_inv = np.linalg.inv(model.noise(dt))
-        D11 = np.zeros((5, 5))
-        EF = np.zeros((5, 5))
-        EHRH = np.zeros((5, 5))
+        Q = np.zeros((d, d))
+        Q[:STATE_DIM, :STATE_DIM] = model.noise(dt)
+        for i in range(STATE_DIM, d):
+            Q[i, i] = BIAS_NOISE_FLOOR_RAD2_S * dt
+        Q_inv = np.linalg.inv(Q)
+        D11 = np.zeros((d, d))
+        EF = np.zeros((d, d))
+        EHRH = np.zeros((d, d))
         for truth, info in zip(truths, informations, strict=True):
             F = motion_jacobian(truth[k - 1], dt)
             D11 += F.T @ Q_inv @ F

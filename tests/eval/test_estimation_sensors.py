@@ -131,7 +131,8 @@ def test_the_bound_holds_for_a_white_camera_on_a_target_the_model_describes() ->
     """
     sc = replace(BASE, sensor="camera", target="straight", duration_s=60.0,
                  target_kwargs={"north_m": 500.0, "east_m": 500.0, "heading_rad": 0.8},
-                 gimbal_bias_sigma_rad=0.0, gimbal_noise_sigma_rad=math.radians(1.0))
+                 gimbal_bias_sigma_rad=0.0, gimbal_noise_sigma_rad=math.radians(1.0),
+                 gimbal_sigma_rad=math.radians(1.0), gimbal_bias_prior_rad=0.0)
     truth = estimation.simulate_truth(sc)
     keep = truth.t_s > sc.skip_s
     sq = {f: 0.0 for f in FILTERS}
@@ -158,6 +159,25 @@ def test_the_bound_holds_for_a_white_camera_on_a_target_the_model_describes() ->
     # And with the filters' own process noise (what evaluate reports) it is finite too.
     own = estimation._bound(sc, truth, runs[0].tracks["otsckf"], None, runs[0].detections)
     assert np.all(np.isfinite(own)) and np.all(own[keep] >= bound[keep] - 1e-9)
+
+
+def test_the_bound_with_the_bias_states_is_the_white_one_plus_the_bias() -> None:
+    # The same sights: with the two bias states (1 deg prior) the bound must be above the
+    # white-noise one; with a prior of 1e-6 rad the bias is known and the two agree.
+    sc = replace(BASE, sensor="camera", duration_s=60.0)
+    truth = estimation.simulate_truth(sc)
+    res = estimation.run_once(sc, ("otsckf",), seed=2, truth=truth)
+    track0 = res.tracks["otsckf"]
+    keep = truth.t_s > sc.skip_s
+
+    def bound(prior_rad: float) -> float:
+        b = estimation._bound(replace(sc, gimbal_bias_prior_rad=prior_rad), truth, track0,
+                              None, res.detections)
+        return math.sqrt(float(np.mean(b[keep] ** 2)))
+
+    white, known, learnt = bound(0.0), bound(1e-6), bound(math.radians(1.0))
+    assert known == pytest.approx(white, rel=1e-3)
+    assert learnt > 1.5 * white
 
 
 def test_finite_difference_information_matches_the_analytic_range_bearing_bound() -> None:
