@@ -66,6 +66,9 @@ class SwarmRunConfig:
     dynamics: str = "kinematic"  # the emulator's aircraft: or "jsbsim" (6-DOF)
     # Heading rate the emulator's kinematic aircraft flies per g tan(bank)/V, [0.3, 1.5].
     turn_rate_ratio: float = 1.0
+    # What detects the target on every UAV: the emulator's sensor and each service's
+    # sensor.kind (docs/sensors.md); a camera starts pointed at the target.
+    sensor: str = "range_bearing"
 
     def __post_init__(self) -> None:
         if not 2 <= self.uavs <= len(CLOCK_OFFSETS_S):
@@ -86,7 +89,8 @@ class SwarmRunConfig:
                               personality=self.personality,  # type: ignore[arg-type]
                               vehicles=self.uavs, speedup=self.speedup, seed=self.seed,
                               dynamics=self.dynamics,  # type: ignore[arg-type]
-                              turn_rate_ratio=self.turn_rate_ratio)
+                              turn_rate_ratio=self.turn_rate_ratio,
+                              sensor_kind=self.sensor)
 
 
 @dataclass
@@ -122,6 +126,7 @@ def _settings(cfg: SwarmRunConfig, sysid: int, host: str, port: int, broker: Any
                     "personality": cfg.personality},
         "engage": {"auto_engage": True},
         "status": {"rate_hz": 0.0},
+        "sensor": {"kind": cfg.sensor},
         "swarm": {"enabled": True, "uav_id": uav, "swarm_id": "demo", "host": broker.host,
                   "port": broker.port, "password": broker.users[uav], "law": cfg.law,
                   "fuse_estimates": cfg.fuse_estimates,
@@ -201,6 +206,7 @@ async def fly_swarm(cfg: SwarmRunConfig, broker: Any,
     from companion.service.live import LiveView, serving
     from companion.service.loop import TrackingService
     from companion.service.swarm import OffsetClock
+    from sim_bridge.autopilot.vehicle import RegionOfInterest
     from sim_bridge.endpoint import Emulator
 
     emu_cfg = cfg.emulator_config()
@@ -209,6 +215,12 @@ async def fly_swarm(cfg: SwarmRunConfig, broker: Any,
     faults = _Faults(cfg, broker)
     wall0, cpu0 = time.perf_counter(), time.process_time()
     async with Emulator(emu_cfg) as emu:
+        if cfg.sensor in ("camera", "geo"):
+            # The operator designates the target to every camera at the start (as the
+            # single-UAV demo does); each service points its camera at its estimate then.
+            truth = emu.target_truth
+            for sysid in range(1, cfg.uavs + 1):
+                emu.vehicles[sysid].sim.roi = RegionOfInterest(truth.north_m, truth.east_m, 0.0)
         services: list[TrackingService] = []
         tasks: list[asyncio.Task[Any]] = []
         for sysid in range(1, cfg.uavs + 1):
@@ -260,7 +272,8 @@ def phase_table(run: SwarmRun, m: dict[str, Any]) -> str:
     k = len(run.t_s) - 1
     tn, te = run.target_ne_m[k]
     lines = [f"## companion demo --uavs {m['uavs']}: paper-5.4, law {m['law']}, seed "
-             f"{m['seed']}, {m['duration_s']:g} s at x{m['speedup']:g}, MQTT (Mosquitto)", "",
+             f"{m['seed']}, {m['duration_s']:g} s at x{m['speedup']:g}, MQTT (Mosquitto), "
+             f"{m.get('sensor', 'range_bearing')} sensor", "",
              "| UAV | alive | phase at end (deg) | gap ahead (deg) | radial RMS (m) | "
              "own est RMSE (m) | fused est RMSE (m) | MQTT connects | rejected |",
              "|---|---|---|---|---|---|---|---|---|"]
@@ -385,7 +398,8 @@ def main(args: argparse.Namespace) -> int:
                          fuse_estimates=not args.no_fusion, kill_broker=args.kill_broker,
                          drop_uav=args.drop_uav, drop_crash=args.crash,
                          dynamics=getattr(args, "dynamics", "kinematic"),
-                         turn_rate_ratio=getattr(args, "turn_ratio", 1.0))
+                         turn_rate_ratio=getattr(args, "turn_ratio", 1.0),
+                         sensor=getattr(args, "sensor", "range_bearing"))
     try:
         with MosquittoBroker(broker_users(cfg.uavs)) as broker:
             run = run_bounded(fly_swarm(cfg, broker, getattr(args, "live", None)))

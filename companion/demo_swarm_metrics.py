@@ -144,6 +144,7 @@ def metrics(run: SwarmRun) -> dict[str, Any]:
     outage = broker_outage(run, rng, worst)
     return {
         "scenario": "paper-5.4", "uavs": cfg.uavs, "law": cfg.law, "seed": cfg.seed,
+        "sensor": cfg.sensor,
         "duration_s": cfg.duration_s, "speedup": cfg.speedup, "personality": cfg.personality,
         "radius_m": RADIUS_M, "events": run.events,
         "settled": settle is not None,

@@ -17,10 +17,12 @@ from companion.cli import main
 def test_swarm_demo_prints_the_phase_table_and_writes_json_and_plot(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "swarm"
+    # Every UAV with its gimbal camera (the range-bearing team is the end-to-end tests').
     rc = main(["demo", "--uavs", "3", "--out", str(out), "--duration", "40", "--seed", "2",
-               "--json", str(tmp_path / "s.json")])
+               "--json", str(tmp_path / "s.json"), "--sensor", "camera"])
     assert rc == 0
     text = capsys.readouterr().out
+    assert "MQTT (Mosquitto), camera sensor" in text
     assert "| UAV | alive | phase at end (deg) | gap ahead (deg)" in text
     assert text.count("| uav") == 3
     m = json.loads((tmp_path / "s.json").read_text())
@@ -29,6 +31,9 @@ def test_swarm_demo_prints_the_phase_table_and_writes_json_and_plot(
                 "estimate_rmse_own_m", "estimate_rmse_fused_m"):
         assert key in m
     assert len(m["radial_error_rms_m"]) == 3
+    assert m["sensor"] == "camera"
+    # Each companion tracked on its camera's sights (10 Hz; the first seconds engage).
+    assert all(c["detections_used"] > 200 for c in m["companions"])
     # 40 s is too short to settle (about 60 s on paper-5.4: the end-to-end tests measure
     # that); unsettled, the figures are taken over the second half, and are finite.
     assert not m["settled"] and math.isfinite(m["phase_error_rms_deg"])
