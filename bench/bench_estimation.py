@@ -7,13 +7,18 @@ process noise), the same detections (``paper-5.1``, observer orbiting the true
 target, 10 Hz) and angle-aware mean/residual functions, as a FilterPy user
 would write them. Each filter runs the same sequence; the best of several
 repeats is reported, as microseconds per step and as a ratio to FilterPy.
+
+A second table runs every estimator on a gimbal camera's lines of sight
+(``companion eval estimation --sensor camera``'s, 100 m), with and without the
+two line-of-sight bias states, against the same FilterPy baseline (its
+range-bearing run, in the same repeats).
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 
 import numpy as np
@@ -21,7 +26,7 @@ import numpy as np
 from companion.core.estimation import ESTIMATOR_NAMES, EstimatorConfig, make_estimator
 from companion.core.estimation.ckf import ConstantVelocityModel
 from companion.core.estimation.models import range_bearing
-from companion.core.types import Detection
+from companion.core.types import Detection, Measurement
 from companion.eval import estimation
 
 STEPS = 1500
@@ -90,7 +95,14 @@ def _filterpy_runner(dets: list[Detection], config: EstimatorConfig) -> Callable
     return run
 
 
-def _project_runner(name: str, dets: list[Detection],
+def _sights() -> list[Measurement]:
+    sc = replace(estimation.scenario("paper-5.1"), duration_s=STEPS / 10.0, sensor="camera")
+    truth = estimation.simulate_truth(sc)
+    return [m for m in estimation.run_measurements(sc, truth, sensor_seed=12345)
+            if m is not None]
+
+
+def _project_runner(name: str, dets: Sequence[Measurement],
                     config: EstimatorConfig) -> Callable[[], None]:
     est = make_estimator(name, config)
     init = est.initialise(dets[0], speed_m_s=8.0, heading_rad=math.pi / 4,
@@ -123,12 +135,17 @@ def main() -> int:
     steps = len(dets) - 1
     runners = {"filterpy_ukf": _filterpy_runner(dets, config)}
     runners.update({n: _project_runner(n, dets, config) for n in ESTIMATOR_NAMES})
+    sights = _sights()
+    biased = replace(config, los_bias_sigma_rad=math.radians(1.0))
+    for n in ESTIMATOR_NAMES:
+        runners[f"{n} camera"] = _project_runner(n, sights, config)
+        runners[f"{n} camera+bias"] = _project_runner(n, sights, biased)
     cost = _best_us_per_step(runners, steps)
     base = cost["filterpy_ukf"]
     print(f"estimation step cost, predict + update, {steps} steps, best of {REPEATS}")
-    print(f"{'filter':<14}{'us/step':>10}{'ratio':>8}")
+    print(f"{'filter':<22}{'us/step':>10}{'ratio':>8}")
     for name, us in cost.items():
-        print(f"{name:<14}{us:>10.1f}{us / base:>8.2f}")
+        print(f"{name:<22}{us:>10.1f}{us / base:>8.2f}")
     return 0
 
 

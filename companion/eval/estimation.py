@@ -749,14 +749,17 @@ def markdown_report(summary: dict[str, Any]) -> str:
         "truth is smoother (straight legs and scripted turns), so a filter can beat it.",
     ]
     if sensor["kind"] != "range_bearing":
+        bias_states = sensor.get("gimbal_bias_prior_deg", 0.0) > 0.0
         lines += [
             "",
             f"Sensor `{sensor['kind']}`: {sensor.get('measurements', 0)} measurements, "
             f"{sensor.get('missed_frames', 0)} grid times without one (not seen). The bound "
             "is that of the sensor's white-noise model (each measurement's stated R, H by "
-            "central finite differences at the true state); a constant gimbal bias (camera, "
-            "geo) and the GNSS's Gauss-Markov drift are not in it, so the figures may sit "
-            "above it for that reason.",
+            "central finite differences at the true state)" + (
+                ", with the two line-of-sight bias states the filters carry (constants with "
+                "their prior); the GNSS's Gauss-Markov drift is not in it." if bias_states
+                else "; a constant gimbal bias (camera, geo) and the GNSS's Gauss-Markov "
+                "drift are not in it, so the figures may sit above it for that reason."),
         ]
         if sensor["kind"] in ("camera", "geo"):
             lines.append(

@@ -14,7 +14,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from companion.core.estimation import ESTIMATOR_NAMES, RejectionReason, make_estimator
+from companion.core.estimation import (
+    ESTIMATOR_NAMES,
+    EstimatorConfig,
+    RejectionReason,
+    make_estimator,
+)
 from companion.core.estimation.base import gate_threshold
 from companion.core.estimation.ckf import CKFState, cv_ckf
 from companion.core.estimation.imm import IMMState, imm
@@ -320,10 +325,13 @@ def _random_measurement(kind: int, t: float, rng: np.random.Generator, near: Tar
 @settings(max_examples=60, deadline=None)
 @given(name=st.sampled_from(ESTIMATOR_NAMES), seed=st.integers(0, 2**31 - 1),
        steps=st.lists(st.tuples(st.floats(0.01, 5.0), st.integers(0, 4), st.floats(0.0, 100.0),
-                                st.floats(1e-3, 1.0)), min_size=1, max_size=20))
+                                st.floats(1e-3, 1.0)), min_size=1, max_size=20),
+       los_bias_deg=st.sampled_from([0.0, 1.0, 5.0]))
 def test_covariances_stay_symmetric_positive_definite_under_mixed_kinds(
-        name: str, seed: int, steps: list[tuple[float, int, float, float]]) -> None:
-    est = make_estimator(name)
+        name: str, seed: int, steps: list[tuple[float, int, float, float]],
+        los_bias_deg: float) -> None:
+    # With the line-of-sight bias states too (every kind then goes through them).
+    est = make_estimator(name, EstimatorConfig(los_bias_sigma_rad=math.radians(los_bias_deg)))
     rng = np.random.default_rng(seed)
     state = est.initialise(START, speed_m_s=float(rng.uniform(0, 20)),
                            heading_rad=float(rng.uniform(-math.pi, math.pi)))
