@@ -79,6 +79,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "and the service's sensor.kind; camera and geo start pointed at "
                              "the target, as an operator's designation would (default "
                              "range_bearing)")
+    parser.add_argument("--geo-as-sight", action="store_true",
+                        help="with --sensor geo: the service's sensor.geo_as_sight (each "
+                             "geolocated point as the sight to it, the gimbal bias estimated)")
     parser.add_argument("--no-wind-estimate", action="store_true",
                         help="the service flies on calm air (tracking.wind_estimate = false)")
     parser.add_argument("--live", nargs="?", const="127.0.0.1:8321", default=None,
@@ -188,7 +191,7 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
               wind_ne_m_s: tuple[float, float] = (0.0, 0.0),
               live: tuple[str, int] | None = None,
               dynamics: str = "kinematic", sensor: str = "range_bearing",
-              turn_rate_ratio: float = 1.0) -> dict[str, Any]:
+              turn_rate_ratio: float = 1.0, geo_as_sight: bool = False) -> dict[str, Any]:
     """One end-to-end flight; returns the summary and the sampled series.
 
     ``live``: serve the live view on that (host, port) during the flight.
@@ -211,7 +214,7 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
         settings = settings_from_dict({
             "vehicle": {"connection": f"udpout://{host}:{port}", "personality": personality},
             "engage": {"auto_engage": True}, "tracking": dict(tracking or {}),
-            "sensor": {"kind": sensor}})
+            "sensor": {"kind": sensor, "geo_as_sight": geo_as_sight}})
         if sensor in ("camera", "geo"):
             # The operator designates the target at the start: the camera looks there and
             # its tracker locks on; the service points it at its estimate from then on.
@@ -240,6 +243,7 @@ async def fly(personality: str, duration_s: float, seed: int, speedup: float,
         "scenario": "paper-5.3", "personality": personality, "seed": seed,
         "duration_s": duration_s, "speedup": speedup, "radius_m": RADIUS_M,
         "dynamics": dynamics, "turn_rate_ratio": turn_rate_ratio, "sensor": sensor,
+        "geo_as_sight": geo_as_sight,
         "roi_commands": stats.roi_commands,
         "bank_limited_commands": stats.bank_limited_ticks,
         "guidance": settings.guidance,
@@ -324,7 +328,8 @@ def table(summary: dict[str, Any], off: dict[str, Any] | None) -> str:
     lines = [f"## companion demo: paper-5.3, {summary['personality']}, seed {summary['seed']}, "
              f"{summary['duration_s']:g} s at x{summary['speedup']:g}, {law}, "
              f"{summary.get('dynamics', 'kinematic')} aircraft{turn}, "
-             f"{summary.get('sensor', 'range_bearing')} sensor", "",
+             f"{summary.get('sensor', 'range_bearing')} sensor"
+             f"{' (its points as sights)' if summary.get('geo_as_sight') else ''}", "",
              "| figure | end to end (MAVLink/UDP) | offline evaluation |", "|---|---|---|"]
     for label, key in rows:
         lines.append(f"| {label} | {_fmt(summary.get(key))} | "
@@ -413,7 +418,8 @@ def main(args: argparse.Namespace) -> int:
     result = run_bounded(fly(args.personality, args.duration, args.seed, args.speedup, out,
                              {"guidance": args.guidance, "iclgl_inside": args.iclgl_inside,
                               "wind_estimate": not args.no_wind_estimate}, args.wind,
-                             args.live, args.dynamics, args.sensor, args.turn_ratio))
+                             args.live, args.dynamics, args.sensor, args.turn_ratio,
+                             args.geo_as_sight))
     summary = result["summary"]
     # The offline evaluation flies the range-bearing sensor only.
     off = None if (args.no_offline or args.sensor != "range_bearing") else offline(

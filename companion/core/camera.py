@@ -104,5 +104,35 @@ def line_of_sight_sigmas(depression_rad: float, gimbal_sigma_rad: float,
             math.hypot(gimbal_sigma_rad, pixel_sigma_rad))
 
 
-__all__ = ["MIN_COS_DEPRESSION", "Quaternion", "Vec3", "azimuth_depression", "camera_ray",
-           "line_of_sight_sigmas", "quaternion_to_euler", "rotate_to_ned", "slerp"]
+def point_as_sight(north_m: float, east_m: float, camera_north_m: float, camera_east_m: float,
+                   height_m: float, sigma_m: float) -> tuple[float, float, float, float] | None:
+    """A geolocated ground point as the line of sight from a camera ``height_m`` above that
+    ground: ``(azimuth, depression, sigma_azimuth, sigma_depression)``, None for a point
+    within its own accuracy of the camera's nadir (its azimuth undefined within the
+    error) or a camera not above the ground.
+
+    ``sigma_m``, the point's stated accuracy on the ground, becomes the angles'
+    sigmas at the point: ``sigma / R`` across (``R`` the ground range) and
+    ``sigma h / d^2`` along the range (``d`` the slant distance; ``dR/d(depression)
+    = d^2 / h``).
+    """
+    dn, de = north_m - camera_north_m, east_m - camera_east_m
+    ground = math.hypot(dn, de)
+    if not (ground > sigma_m and height_m > 0.0):
+        return None
+    return (math.atan2(de, dn), math.atan2(height_m, ground), sigma_m / ground,
+            sigma_m * height_m / (ground * ground + height_m * height_m))
+
+
+__all__ = [
+    "MIN_COS_DEPRESSION",
+    "Quaternion",
+    "Vec3",
+    "azimuth_depression",
+    "camera_ray",
+    "line_of_sight_sigmas",
+    "point_as_sight",
+    "quaternion_to_euler",
+    "rotate_to_ned",
+    "slerp",
+]

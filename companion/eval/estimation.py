@@ -91,6 +91,7 @@ from companion.core.camera import (
     azimuth_depression,
     camera_ray,
     line_of_sight_sigmas,
+    point_as_sight,
     quaternion_to_euler,
     rotate_to_ned,
 )
@@ -160,6 +161,7 @@ class EstimationScenario:
     gimbal_bias_sigma_rad: float = math.radians(1.0)  # per axis, constant in a run
     gimbal_noise_sigma_rad: float = math.radians(0.1)  # per axis, white
     geo_accuracy_scale: float = 2.0
+    geo_as_sight: bool = False  # geo: each point as the sight from the observer (bias states)
     max_range_m: float = math.inf  # camera and geo: slant range beyond which nothing is found
     gnss_sigma_m: float = 3.0
     gnss_sigma_velocity_m_s: float = 0.3
@@ -297,7 +299,9 @@ def frame_measurement(sc: EstimationScenario, cam: GimbalCamera, f: CameraFrame 
                       ) -> LineOfSight | PositionFix | None:
     """A camera frame as the service reads it: an ACTIVE one is a :class:`LineOfSight`
     (``camera``, :func:`line_of_sight`) or the geolocation's :class:`PositionFix` (``geo``,
-    sigma its stated ``h_acc`` times ``geo_accuracy_scale``); anything else is None."""
+    sigma its stated ``h_acc`` times ``geo_accuracy_scale``; with ``geo_as_sight`` the
+    sight from the camera to that point, :func:`companion.core.camera.point_as_sight`);
+    anything else is None."""
     if f is None or f.status is not TrackStatus.ACTIVE:
         return None
     if sc.sensor == "camera":
@@ -305,6 +309,13 @@ def frame_measurement(sc: EstimationScenario, cam: GimbalCamera, f: CameraFrame 
     if f.geo is None:
         return None
     sigma = f.geo.h_acc_m * sc.geo_accuracy_scale
+    if sc.geo_as_sight:  # as the service's sensor.geo_as_sight takes it
+        sight = point_as_sight(f.geo.north_m, f.geo.east_m, f.camera_north_m,
+                               f.camera_east_m, f.camera_alt_m, sigma)
+        if sight is None:
+            return None
+        return LineOfSight(f.image_t_s, *sight, f.camera_north_m, f.camera_east_m,
+                           f.camera_alt_m)
     return PositionFix(t_s=f.image_t_s, north_m=f.geo.north_m, east_m=f.geo.east_m,
                        sigma_north_m=sigma, sigma_east_m=sigma)
 
@@ -455,9 +466,11 @@ def run_once(sc: EstimationScenario, filters: Sequence[str], seed: int, run: int
 
 def filter_config(sc: EstimationScenario, config: EstimatorConfig | None
                   ) -> EstimatorConfig | None:
-    """The filters' settings for the scenario's sensor: a camera's with the line-of-sight
-    bias states (prior ``gimbal_bias_prior_rad``, when above 0), any other as given."""
-    if sc.sensor != "camera" or sc.gimbal_bias_prior_rad <= 0.0:
+    """The filters' settings for the scenario's sensor: sights' (a camera, or a geolocation
+    taken as sights) with the line-of-sight bias states (prior ``gimbal_bias_prior_rad``,
+    when above 0), any other as given."""
+    sights = sc.sensor == "camera" or (sc.sensor == "geo" and sc.geo_as_sight)
+    if not sights or sc.gimbal_bias_prior_rad <= 0.0:
         return config
     return replace(config or EstimatorConfig(), los_bias_sigma_rad=sc.gimbal_bias_prior_rad)
 
@@ -645,12 +658,13 @@ def sensor_summary(sc: EstimationScenario, measurements: int, missed: int) -> di
                 "pixel_sigma_px": sc.pixel_sigma_px,
                 "gimbal_sigma_deg": math.degrees(sc.gimbal_sigma_rad),
                 "gimbal_bias_prior_deg": (math.degrees(sc.gimbal_bias_prior_rad)
-                                          if sc.sensor == "camera" else 0.0),
+                                          if filter_config(sc, None) is not None else 0.0),
                 "gimbal_bias_sigma_deg": math.degrees(sc.gimbal_bias_sigma_rad),
                 "gimbal_noise_sigma_deg": math.degrees(sc.gimbal_noise_sigma_rad),
                 "pointing": "perfect (region of interest at the true target)"}
         if sc.sensor == "geo":
             out["geo_accuracy_scale"] = sc.geo_accuracy_scale
+            out["geo_as_sight"] = sc.geo_as_sight
     else:
         out |= {"gnss_sigma_m": sc.gnss_sigma_m,
                 "gnss_sigma_velocity_m_s": sc.gnss_sigma_velocity_m_s}
@@ -767,8 +781,12 @@ def markdown_report(summary: dict[str, Any]) -> str:
                 f"error {sensor['gimbal_bias_sigma_deg']:g} deg constant bias + "
                 f"{sensor['gimbal_noise_sigma_deg']:g} deg white noise per axis, "
                 f"{sensor['pixel_sigma_px']:g} px pixel noise on {sensor['image_width_px']} px "
-                f"at {sensor['hfov_deg']:g} deg; each line of sight states "
-                f"{sensor['gimbal_sigma_deg']:g} deg." + (
+                f"at {sensor['hfov_deg']:g} deg; " + (
+                    "each geolocated point is taken as the sight to it, its stated accuracy "
+                    "as angles." if sensor.get("geo_as_sight") else
+                    "each geolocated point states its h_acc times "
+                    f"{sensor.get('geo_accuracy_scale', 1.0):g}." if sensor["kind"] == "geo"
+                    else f"each line of sight states {sensor['gimbal_sigma_deg']:g} deg.") + (
                     f" The filters estimate the bias (two line-of-sight bias states, "
                     f"{sensor['gimbal_bias_prior_deg']:g} deg prior)."
                     if sensor.get("gimbal_bias_prior_deg", 0.0) > 0.0 else ""))
@@ -846,6 +864,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gimbal-bias-prior-deg", type=float, default=1.0,
                         help="camera: the filters' line-of-sight bias prior sigma, deg "
                              "(default 1; 0: no bias states)")
+    parser.add_argument("--geo-as-sight", action="store_true",
+                        help="geo: each geolocated point as the line of sight from the "
+                             "observer to it, the bias estimated (sensor.geo_as_sight)")
     parser.add_argument("--json", type=Path, default=None, help="write the JSON summary here")
     parser.add_argument("--report", type=Path, default=None, help="write a Markdown table here")
     parser.add_argument("--plot", type=Path, default=None, help="write a PNG plot here")
@@ -881,7 +902,8 @@ def main(args: argparse.Namespace) -> int:
                      gimbal_bias_sigma_rad=math.radians(args.gimbal_bias_deg),
                      gimbal_noise_sigma_rad=math.radians(args.gimbal_noise_deg),
                      gimbal_sigma_rad=math.radians(args.gimbal_sigma_deg),
-                     gimbal_bias_prior_rad=math.radians(args.gimbal_bias_prior_deg))
+                     gimbal_bias_prior_rad=math.radians(args.gimbal_bias_prior_deg),
+                     geo_as_sight=bool(args.geo_as_sight))
     try:
         summary, series = evaluate(sc, filters, args.runs, args.seed,
                                    progress=not args.no_progress, jobs=args.jobs,

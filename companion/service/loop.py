@@ -643,9 +643,11 @@ class TrackingService:
 
 def estimator_config(settings: Settings) -> EstimatorConfig:
     """The estimator's settings: its defaults, with a camera's line-of-sight bias states
-    (prior ``sensor.gimbal_bias_sigma_deg``) when the sensor is a camera."""
+    (prior ``sensor.gimbal_bias_sigma_deg``) when the sensor gives sights (a camera, or a
+    geolocating one with ``sensor.geo_as_sight``)."""
     s = settings.sensor
-    if s.kind == "camera" and s.gimbal_bias_sigma_deg > 0.0:
+    sights = s.kind == "camera" or (s.kind == "geo" and s.geo_as_sight)
+    if sights and s.gimbal_bias_sigma_deg > 0.0:
         return EstimatorConfig(los_bias_sigma_rad=math.radians(s.gimbal_bias_sigma_deg))
     return EstimatorConfig()
 
@@ -664,7 +666,9 @@ def sensor_decoder(settings: Settings, tracker: VehicleTracker
     if s.kind == "geo":
         return GeoDecoder(v.sysid, v.sensor_compid, lambda: tracker.origin,
                           latency_s=s.image_latency_s, accuracy_scale=s.geo_accuracy_scale,
-                          default_sigma_m=s.geo_sigma_m)
+                          default_sigma_m=s.geo_sigma_m,
+                          own_at=tracker.ned_at if s.geo_as_sight else None,
+                          terrain_down_m=-s.terrain_alt_m)
     if s.kind == "cooperative":
         return CooperativeDecoder(s.target_sysid, lambda: tracker.origin, sigma_m=s.gnss_sigma_m,
                                   sigma_velocity_m_s=s.gnss_sigma_velocity_m_s,

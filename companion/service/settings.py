@@ -419,6 +419,12 @@ class SensorSettings:
                                          "(vendors are optimistic)")
     geo_sigma_m: float = _setting(15.0, "m", _in(0.0, 10_000.0), "must be in (0, 10000] m",
                                   "geolocation accuracy when the camera states none")
+    geo_as_sight: bool = _setting(False, "", None, "",
+                                  "a geolocating camera without a rangefinder (its point is "
+                                  "its ray meeting the ground): take each point as the line "
+                                  "of sight from the aircraft to it, so the filter estimates "
+                                  "the gimbal's bias as for camera (gimbal_bias_sigma_deg); "
+                                  "leave it off for a camera that ranges with a laser")
     target_sysid: int = _setting(200, "", _in(1, 255, lo_open=False), "must be in 1..255",
                                  "system id of a cooperative target")
     gnss_sigma_m: float = _setting(3.0, "m", _in(0.0, 1000.0), "must be in (0, 1000] m",

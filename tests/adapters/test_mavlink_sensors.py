@@ -146,6 +146,36 @@ def test_a_geolocating_camera_gives_a_position_with_its_inflated_accuracy() -> N
     assert geo.decode(status(4.0, 0), 20.0) == Rejected("not_tracking")
 
 
+def test_a_geolocation_taken_as_a_sight_is_the_ray_from_the_aircraft_to_the_point() -> None:
+    own: tuple[float, float, float] | None = OWN
+    geo = GeoDecoder(1, 100, lambda: ORIGIN, latency_s=0.05, accuracy_scale=2.0,
+                     default_sigma_m=15.0, own_at=lambda t: own, terrain_down_m=0.0)
+    lat, lon, _ = ORIGIN.to_geodetic(300.0, -120.0, 0.0)
+    msg = _decoded(mavlink.MAVLink_camera_tracking_geo_status_message(
+        mavlink.CAMERA_TRACKING_STATUS_FLAGS_ACTIVE, round(math.degrees(lat) * 1e7),
+        round(math.degrees(lon) * 1e7), 488.0, 4.0, math.nan, math.nan, math.nan, math.nan,
+        math.nan, math.nan, math.nan, math.nan, 1))
+    los = geo.decode(msg, 20.0)
+    assert isinstance(los, LineOfSight)
+    dn, de = 300.0 - OWN[0], -120.0 - OWN[1]
+    ground = math.hypot(dn, de)
+    assert los.azimuth_rad == pytest.approx(math.atan2(de, dn), abs=1e-4)
+    assert los.depression_rad == pytest.approx(math.atan2(100.0, ground), abs=1e-4)
+    assert (los.camera_north_m, los.camera_east_m, los.camera_height_m) == (40.0, -25.0, 100.0)
+    # Its 8 m (4 m stated, doubled) as angles at the point: across over the ground range,
+    # along over dR/d(depression) = slant^2 / height.
+    assert los.sigma_azimuth_rad == pytest.approx(8.0 / ground, rel=1e-3)
+    assert los.sigma_depression_rad == pytest.approx(8.0 * 100.0 / (ground**2 + 100.0**2),
+                                                     rel=1e-3)
+    assert los.t_s == pytest.approx(19.95)
+    own = None
+    assert geo.decode(msg, 20.0) == Rejected("no_own_position")
+    own = (300.0, -120.0, -100.0)  # right above the point: no azimuth
+    assert geo.decode(msg, 20.0) == Rejected("singular")
+    own = (40.0, -25.0, 5.0)
+    assert geo.decode(msg, 20.0) == Rejected("below_terrain")
+
+
 def test_a_cooperative_target_gives_its_gnss_position_and_velocity_on_the_service_clock(
 ) -> None:
     coop = CooperativeDecoder(200, lambda: ORIGIN, sigma_m=3.0, sigma_velocity_m_s=0.3)

@@ -234,3 +234,31 @@ def test_cli_sensor_and_altitude(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
         parser.parse_args(["--sensor", "sonar"])
     assert estimation.main(parser.parse_args(["--sensor", "camera", "--altitude", "-5"])) == 2
     assert estimation.main(parser.parse_args(["--gimbal-bias-deg", "nan"])) == 2
+
+
+def test_a_geolocation_as_sights_meets_the_ground_at_its_point_and_learns_the_bias() -> None:
+    from companion.core.estimation.measurements import ground_position
+
+    sc = replace(BASE, sensor="geo", duration_s=60.0)
+    sight_sc = replace(sc, geo_as_sight=True)
+    truth = estimation.simulate_truth(sc)
+    fixes = estimation.run_measurements(sc, truth, 3)
+    sights = estimation.run_measurements(sight_sc, truth, 3)
+    for fix, los in zip(fixes[:50], sights[:50], strict=True):
+        assert isinstance(fix, PositionFix) and isinstance(los, LineOfSight)
+        pos = ground_position(los, min_range_m=1.0)
+        assert pos is not None
+        assert (pos[0], pos[1]) == (pytest.approx(fix.north_m, abs=1e-6),
+                                    pytest.approx(fix.east_m, abs=1e-6))
+    cfg = estimation.filter_config(sight_sc, None)
+    assert cfg is not None and cfg.los_bias
+    assert estimation.filter_config(sc, None) is None
+    keep = truth.t_s > sc.skip_s
+    rmse = {}
+    for name, s, ms in (("fixes", sc, fixes), ("sights", sight_sc, sights)):
+        prior = estimation.draw_prior(s, truth, np.random.default_rng(0))
+        track = estimation.run_filter("otsckf", ms, prior, estimation.filter_config(s, None),
+                                      truth.t_s)
+        err = state_errors(track.mean, truth.state[:, :4])
+        rmse[name] = math.sqrt(float(np.mean(err[keep, 0] ** 2 + err[keep, 1] ** 2)))
+    assert rmse["sights"] < 0.6 * rmse["fixes"], rmse

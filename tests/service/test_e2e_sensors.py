@@ -6,9 +6,10 @@ and, with a camera, points it at its estimate (DO_SET_ROI_LOCATION) and hands
 the mount back (DO_SET_ROI_NONE) when the pilot takes over. Bounds are the
 figures measured on seed 1 with a margin (this 160 s flight: camera 3.4 m RMS /
 10.0 m max after capture, the filter estimating the gimbal's bias as two
-line-of-sight bias states, 13.9 / 20.4 before it did; geolocation 9.4 / 13.4,
+line-of-sight bias states, 13.9 / 20.4 before it did; geolocation 9.3 / 13.2,
 its error mostly that bias, which its position fixes do not let a filter
-estimate; cooperative 3.5 / 9.9).
+estimate, and 5.6 / 11.7 with its points taken as sights (sensor.geo_as_sight),
+whose bias it does; cooperative 3.5 / 9.9).
 """
 
 from __future__ import annotations
@@ -33,10 +34,13 @@ def _designate(emu: Any) -> None:
 
 
 @pytest.mark.parametrize(("kind", "rms_m", "max_m"), [
-    ("camera", 8.0, 20.0), ("geo", 16.0, 32.0), ("cooperative", 6.0, 20.0)])
+    ("camera", 8.0, 20.0), ("geo", 16.0, 32.0), ("geo_as_sight", 8.0, 20.0),
+    ("cooperative", 6.0, 20.0)])
 async def test_each_sensor_kind_tracks_and_holds_the_orbit(kind: str, rms_m: float,
                                                            max_m: float) -> None:
-    flight = Flight("ardupilot", sensor={"kind": kind})
+    as_sight = kind == "geo_as_sight"
+    kind = "geo" if as_sight else kind
+    flight = Flight("ardupilot", sensor={"kind": kind, "geo_as_sight": as_sight})
     flight.cfg = replace(flight.cfg, sensor_kind=kind)
 
     async def script(emu: Any, svc: TrackingService) -> None:
@@ -44,8 +48,9 @@ async def test_each_sensor_kind_tracks_and_holds_the_orbit(kind: str, rms_m: flo
             _designate(emu)
 
     svc, emu = await flight.fly(FLIGHT_S, script)
-    # Only a camera's track carries the line-of-sight bias states (sensor.gimbal_bias_sigma_deg).
-    assert svc.track.estimator.config.los_bias == (kind == "camera")
+    # Only sights carry the line-of-sight bias states (sensor.gimbal_bias_sigma_deg): a
+    # camera's, or a geolocation's taken as sights (sensor.geo_as_sight).
+    assert svc.track.estimator.config.los_bias == (kind == "camera" or as_sight)
     assert svc.supervisor.state.value == "tracking"
     assert svc.stats.detections_used > 0.8 * FLIGHT_S * (5.0 if kind == "cooperative" else 10.0)
     rms, worst = flight.radial()

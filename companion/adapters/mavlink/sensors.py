@@ -48,6 +48,7 @@ from companion.core.camera import (
     azimuth_depression,
     camera_ray,
     line_of_sight_sigmas,
+    point_as_sight,
     quaternion_to_euler,
     rotate_to_ned,
     slerp,
@@ -199,23 +200,36 @@ class CameraDecoder:
 
 
 class GeoDecoder:
-    """CAMERA_TRACKING_GEO_STATUS -> :class:`PositionFix` (the camera's geolocation)."""
+    """CAMERA_TRACKING_GEO_STATUS -> :class:`PositionFix` (the camera's geolocation), or with
+    ``own_at`` -> the :class:`LineOfSight` from the aircraft to that point.
+
+    A camera with no rangefinder geolocates by meeting its ray with the ground, so
+    its point carries its gimbal's bias as a position error no filter can tell from
+    the target's motion. Taken back as the sight from the aircraft (its position at
+    the image time, ``own_at``; the ground at ``terrain_down_m``) it is that ray
+    again, whose bias the filters can estimate (docs/sensors.md). The sight's
+    sigmas are the stated accuracy (``h_acc`` times the scale) turned into angles
+    at the point (:func:`companion.core.camera.point_as_sight`).
+    """
 
     def __init__(self, sysid: int, camera_compid: int, origin: OriginOf, *, latency_s: float,
-                 accuracy_scale: float, default_sigma_m: float) -> None:
+                 accuracy_scale: float, default_sigma_m: float, own_at: OwnAt | None = None,
+                 terrain_down_m: float = 0.0) -> None:
         self.sysid = sysid
         self.camera_compid = camera_compid
         self.origin = origin
         self.latency_s = latency_s
         self.accuracy_scale = accuracy_scale
         self.default_sigma_m = default_sigma_m
+        self.own_at = own_at
+        self.terrain_down_m = terrain_down_m
 
     def is_fix(self, msg: Any) -> bool:
         return bool(msg.get_type() == "CAMERA_TRACKING_GEO_STATUS"
                     and msg.get_srcSystem() == self.sysid
                     and msg.get_srcComponent() == self.camera_compid)
 
-    def decode(self, msg: Any, arrival_s: float) -> PositionFix | Rejected:
+    def decode(self, msg: Any, arrival_s: float) -> PositionFix | LineOfSight | Rejected:
         if not msg.tracking_status & TRACKING_ACTIVE:
             return Rejected("not_tracking")
         origin = self.origin()
@@ -228,9 +242,30 @@ class GeoDecoder:
         h_acc = float(msg.h_acc)
         sigma = (h_acc * self.accuracy_scale if math.isfinite(h_acc) and h_acc > 0.0
                  else self.default_sigma_m)
-        return PositionFix(t_s=arrival_s - self.latency_s, north_m=north, east_m=east,
+        t_s = arrival_s - self.latency_s
+        if self.own_at is not None:
+            return self._sight(t_s, north, east, sigma)
+        return PositionFix(t_s=t_s, north_m=north, east_m=east,
                            sigma_north_m=sigma, sigma_east_m=sigma,
                            sensor_id=self.camera_compid)
+
+    def _sight(self, t_s: float, north: float, east: float, sigma: float
+               ) -> LineOfSight | Rejected:
+        assert self.own_at is not None
+        own = self.own_at(t_s)
+        if own is None:
+            return Rejected("no_own_position")
+        height = self.terrain_down_m - own[2]
+        if not height > 0.0:
+            return Rejected("below_terrain")
+        sight = point_as_sight(north, east, own[0], own[1], height, sigma)
+        if sight is None:
+            return Rejected("singular")  # the point under the aircraft: no azimuth
+        azimuth, depression, sigma_az, sigma_dep = sight
+        return LineOfSight(t_s=t_s, azimuth_rad=azimuth, depression_rad=depression,
+                           sigma_azimuth_rad=sigma_az, sigma_depression_rad=sigma_dep,
+                           camera_north_m=own[0], camera_east_m=own[1],
+                           camera_height_m=height, sensor_id=self.camera_compid)
 
 
 class CooperativeDecoder:
