@@ -33,6 +33,12 @@ an ``m``-vector, ``Pzz``, ``C = Pzz + Pb S S^T`` and ``Kbar`` ``m``-wide, the
 update's Tria ``4 x (2n + m)``); on a detection both give the same state to
 round-off.
 
+A camera's two line-of-sight biases (``EstimatorConfig.los_bias``, :mod:`.los_bias`)
+go in the first stage after ``[n, e, psi, v]`` (constants of the measurement, not
+of the motion: ``B`` has no entry for them); the float paths are for four states,
+so a six-state filter predicts in numpy (:meth:`OTSCKF._predict_generic`, the same
+recursion and Tria) and updates through :meth:`OTSCKF.update_generic`.
+
 Form: square root (Arasaratnam & Haykin 2009, section V). The state carries the
 lower-triangular factor ``Sbar`` of ``Pbar``; points are drawn from it without a
 Cholesky factorisation, and every covariance update is a QR (``Tria``) of a
