@@ -415,7 +415,7 @@ def run_filter(name: str, detections: Sequence[Measurement | None], prior: dict[
                 rejected[key] = rejected.get(key, 0) + 1
                 state = est.predict(state, det.t_s)
                 if res.rejection.reason is RejectionReason.GATED and monitor.gated(det):
-                    state = restart(est, list(monitor.run))
+                    state = restart(est, list(monitor.run), state)
                     restarts += 1
                     monitor.accepted()
         e = est.estimate(state)

@@ -239,7 +239,7 @@ class Track:
         run = sorted(self._divergence.run, key=lambda m: m.t_s)
         self._divergence.accepted()
         try:
-            state = restart(self.estimator, run)
+            state = restart(self.estimator, run, self.filter_state)
         except ValueError as exc:
             self._count("initialise")
             log_event(LOG, "track_init_failed", logging.WARNING, reason=str(exc))

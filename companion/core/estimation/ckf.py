@@ -45,8 +45,11 @@ from companion.core.estimation.cubature import (
 )
 from companion.core.estimation.los_bias import (
     LosBiasedModel,
+    LosBiasPrior,
     append_bias,
     base_dim,
+    bias_of,
+    replace_bias,
     widened_for_prior,
 )
 from companion.core.estimation.measurements import (
@@ -252,6 +255,15 @@ class CubatureKalmanFilter:
         if c.los_bias:
             x, P = append_bias(x, P, c.los_bias_sigma_rad)
         return CKFState(measurement.t_s, x, P)
+
+    def los_bias(self, state: CKFState) -> LosBiasPrior | None:
+        """The line-of-sight biases' mean and covariance (None without them)."""
+        return bias_of(state.x, state.P) if self.config.los_bias else None
+
+    def with_los_bias(self, state: CKFState, prior: LosBiasPrior) -> CKFState:
+        """A state fresh from :meth:`initialise` with its biases set to ``prior``."""
+        x, P = replace_bias(state.x, state.P, prior)
+        return CKFState(state.t_s, x, P)
 
     def predict(self, state: CKFState, t_s: float) -> CKFState:
         dt = check_predict_time(state.t_s, t_s)

@@ -75,13 +75,17 @@ class DivergenceMonitor:
         return self._count >= lim.min_gated and m.t_s - self._first_t_s >= lim.window_s
 
 
-def restart(estimator: Estimator[Any], run: list[Measurement]) -> Any:
+def restart(estimator: Estimator[Any], run: list[Measurement], previous: Any = None) -> Any:
     """A new filter state from a diverged track's gated run: on its newest measurement,
-    with the velocity fitted to the run (the estimator's own prior without a fit)."""
+    with the velocity fitted to the run (the estimator's own prior without a fit). The
+    camera's line-of-sight biases, when the filter carries them, are kept from
+    ``previous`` (the diverged state): the target was lost, not the gimbal's bias."""
     if not run:
         raise ValueError("restart needs the gated measurements")
     ordered = sorted(run, key=lambda m: m.t_s)
-    return estimator.initialise(ordered[-1], **prior_kwargs(velocity_prior(ordered)))
+    state = estimator.initialise(ordered[-1], **prior_kwargs(velocity_prior(ordered)))
+    bias = None if previous is None else estimator.los_bias(previous)
+    return state if bias is None else estimator.with_los_bias(state, bias)
 
 
 __all__ = ["DivergenceLimits", "DivergenceMonitor", "restart"]

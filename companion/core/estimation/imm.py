@@ -43,7 +43,13 @@ from companion.core.estimation.ckf import (
 )
 from companion.core.estimation.config import EstimatorConfig
 from companion.core.estimation.cubature import symmetrise
-from companion.core.estimation.los_bias import append_bias, widened_for_prior
+from companion.core.estimation.los_bias import (
+    LosBiasPrior,
+    append_bias,
+    bias_of,
+    replace_bias,
+    widened_for_prior,
+)
 from companion.core.estimation.measurements import check_measurement, initial_prior
 from companion.core.estimation.models import HEADING, non_negative_speed
 from companion.core.geometry import FloatArray, wrap_angle, wrap_deviations
@@ -133,6 +139,18 @@ class IMM:
         a = 1.0 / self.config.imm_cv_sojourn_s
         c = 1.0 / self.config.imm_ct_sojourn_s
         return IMMState(measurement.t_s, means, covs, np.array([c, a]) / (a + c))
+
+    def los_bias(self, state: IMMState) -> LosBiasPrior | None:
+        """The line-of-sight biases' mean and covariance over the modes (None without)."""
+        if not self.config.los_bias:
+            return None
+        return bias_of(*_combine(state.means, state.covs, state.probs))
+
+    def with_los_bias(self, state: IMMState, prior: LosBiasPrior) -> IMMState:
+        """A state fresh from :meth:`initialise` with both modes' biases set to ``prior``."""
+        pairs = [replace_bias(state.means[j], state.covs[j], prior) for j in range(2)]
+        return IMMState(state.t_s, np.array([p[0] for p in pairs]),
+                        np.array([p[1] for p in pairs]), state.probs.copy())
 
     def predict(self, state: IMMState, t_s: float) -> IMMState:
         dt = check_predict_time(state.t_s, t_s)

@@ -12,8 +12,9 @@ model: the apparent circle is locked to the aircraft's phase, which no target
 model explains (docs/estimation.md, "Line-of-sight bias (a camera's gimbal)").
 
 Here: the motion-model wrapper that carries them (identity dynamics, an
-optional random walk), the prior they start with, and the first measurement's
-prior widened by them (the position a biased sight implies).
+optional random walk), the prior they start with (or the one a restarted track
+keeps from the track before), and the first measurement's prior widened by them
+(the position a biased sight implies).
 """
 
 from __future__ import annotations
@@ -29,6 +30,10 @@ from companion.core.types import LineOfSight, Measurement
 
 LOS_BIAS_DIM = 2
 """``[bias_azimuth_rad, bias_depression_rad]``, the last two components of a state."""
+
+LosBiasPrior = tuple[FloatArray, FloatArray]
+"""The biases' mean ``(2,)`` and covariance ``(2, 2)``: what a restarted track keeps of the
+one before (the gimbal is the same gimbal)."""
 
 
 class _Model(Protocol):
@@ -84,6 +89,23 @@ def append_bias(x: FloatArray, P: FloatArray, sigma_rad: float) -> tuple[FloatAr
     Pa[:n, :n] = P
     Pa[n, n] = Pa[n + 1, n + 1] = sigma_rad**2
     return xa, Pa
+
+
+def replace_bias(x: FloatArray, P: FloatArray, prior: LosBiasPrior
+                 ) -> tuple[FloatArray, FloatArray]:
+    """Copies of ``x`` and ``P`` with the biases' mean and covariance ``prior`` and no
+    correlation with the rest."""
+    xa, Pa = x.copy(), P.copy()
+    xa[-LOS_BIAS_DIM:] = prior[0]
+    Pa[-LOS_BIAS_DIM:, :] = 0.0
+    Pa[:, -LOS_BIAS_DIM:] = 0.0
+    Pa[-LOS_BIAS_DIM:, -LOS_BIAS_DIM:] = prior[1]
+    return xa, Pa
+
+
+def bias_of(x: FloatArray, P: FloatArray) -> LosBiasPrior:
+    """The biases' mean and covariance: the last two components of ``x`` and ``P``."""
+    return np.array(x[-LOS_BIAS_DIM:]), np.array(P[-LOS_BIAS_DIM:, -LOS_BIAS_DIM:])
 
 
 def widened_for_prior(m: Measurement, sigma_rad: float) -> Measurement:

@@ -86,7 +86,13 @@ from companion.core.estimation.cubature import (
     solve_lower,
     tria,
 )
-from companion.core.estimation.los_bias import append_bias, widened_for_prior
+from companion.core.estimation.los_bias import (
+    LosBiasPrior,
+    append_bias,
+    bias_of,
+    replace_bias,
+    widened_for_prior,
+)
 from companion.core.estimation.measurements import check_measurement, initial_prior
 from companion.core.estimation.models import (
     HEADING,
@@ -377,6 +383,18 @@ class OTSCKF:
             x, P = append_bias(x, P, c.los_bias_sigma_rad)
         return OTSCKFState(measurement.t_s, x, np.asarray(np.linalg.cholesky(P)),
                            turn_rate_rad_s, turn_rate_sigma_rad_s**2, np.zeros(x.shape[0]))
+
+    def los_bias(self, state: OTSCKFState) -> LosBiasPrior | None:
+        """The line-of-sight biases' mean and covariance (the first stage's last two;
+        None without them)."""
+        return bias_of(state.mean, state.covariance) if self.config.los_bias else None
+
+    def with_los_bias(self, state: OTSCKFState, prior: LosBiasPrior) -> OTSCKFState:
+        """A state fresh from :meth:`initialise` (``V = 0``, so ``xbar = x``) with its
+        biases set to ``prior``."""
+        xbar, Pbar = replace_bias(state.xbar, state.bias_free_covariance, prior)
+        return OTSCKFState(state.t_s, xbar, np.asarray(np.linalg.cholesky(Pbar)), state.b,
+                           state.Pb, state.V.copy())
 
     def predict(self, state: OTSCKFState, t_s: float) -> OTSCKFState:
         dt = check_predict_time(state.t_s, t_s)

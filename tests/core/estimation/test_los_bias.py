@@ -131,3 +131,36 @@ def test_config_refuses_a_negative_or_right_angle_bias() -> None:
         EstimatorConfig(los_bias_noise_rad2_s=-1e-9)
     assert not EstimatorConfig().los_bias
     assert replace(EstimatorConfig(), los_bias_sigma_rad=0.01).los_bias
+
+
+@pytest.mark.parametrize("name", ESTIMATOR_NAMES)
+def test_a_restarted_track_keeps_the_bias_it_had_learnt(name: str) -> None:
+    from companion.core.estimation.divergence import restart
+
+    cfg = EstimatorConfig(los_bias_sigma_rad=math.radians(1.0))
+    est = make_estimator(name, cfg)
+    rng = np.random.default_rng(3)
+    sights = [_sight(0.1 * k, (0.0, 6.0 * 0.1 * k),
+                     (200.0 * math.cos(0.0125 * k), 6.0 * 0.1 * k - 200.0 * math.sin(0.0125 * k)),
+                     rng) for k in range(600)]
+    state = est.initialise(sights[0], speed_m_s=6.0, heading_rad=math.pi / 2,
+                           speed_sigma_m_s=2.0, heading_sigma_rad=0.2)
+    for m in sights[1:550]:
+        res = est.update(state, m)
+        state = res.state if res.accepted else est.predict(state, m.t_s)
+    learnt = est.los_bias(state)
+    assert learnt is not None
+    assert np.all(np.sqrt(np.diag(learnt[1])) < math.radians(0.8))  # it has learnt some
+    kept = restart(est, sights[550:580], state)
+    fresh = restart(est, sights[550:580])
+    kept_bias, fresh_bias = est.los_bias(kept), est.los_bias(fresh)
+    assert kept_bias is not None and fresh_bias is not None
+    assert np.allclose(kept_bias[0], learnt[0]) and np.allclose(kept_bias[1], learnt[1])
+    assert np.allclose(fresh_bias[0], 0.0)
+    assert np.allclose(fresh_bias[1], np.eye(2) * math.radians(1.0) ** 2)
+    # Only the biases differ: the target's part of the restarted state is the same.
+    a, b = est.estimate(kept), est.estimate(fresh)
+    assert np.allclose(a.mean, b.mean) and np.allclose(a.covariance, b.covariance)
+    # Without the states there is nothing to keep.
+    plain = make_estimator(name)
+    assert plain.los_bias(plain.initialise(sights[0])) is None
