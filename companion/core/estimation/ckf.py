@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 
@@ -60,6 +59,7 @@ from companion.core.estimation.measurements import (
 )
 from companion.core.estimation.models import (
     HEADING,
+    MotionModel,
     constant_turn,
     non_negative_speed,
     speed_heading_noise,
@@ -76,15 +76,6 @@ class CKFState:
     t_s: float
     x: FloatArray
     P: FloatArray
-
-
-class MotionModel(Protocol):
-    @property
-    def dim(self) -> int: ...
-
-    def propagate(self, X: FloatArray, dt_s: float) -> FloatArray: ...
-
-    def noise(self, dt_s: float) -> FloatArray: ...
 
 
 @dataclass(frozen=True, slots=True)

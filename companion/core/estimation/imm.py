@@ -34,7 +34,6 @@ from companion.core.estimation.base import (
     gate_threshold,
 )
 from companion.core.estimation.ckf import (
-    MotionModel,
     PinnedTurnRateCVModel,
     TurnRateStateModel,
     ckf_predict,
@@ -51,7 +50,7 @@ from companion.core.estimation.los_bias import (
     widened_for_prior,
 )
 from companion.core.estimation.measurements import check_measurement, initial_prior
-from companion.core.estimation.models import HEADING, non_negative_speed
+from companion.core.estimation.models import HEADING, MotionModel, non_negative_speed
 from companion.core.geometry import FloatArray, wrap_angle, wrap_deviations
 from companion.core.types import Measurement, TargetEstimate
 

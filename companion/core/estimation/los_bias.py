@@ -21,10 +21,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Protocol
 
 import numpy as np
 
+from companion.core.estimation.models import MotionModel
 from companion.core.geometry import FloatArray
 from companion.core.types import LineOfSight, Measurement
 
@@ -36,21 +36,12 @@ LosBiasPrior = tuple[FloatArray, FloatArray]
 one before (the gimbal is the same gimbal)."""
 
 
-class _Model(Protocol):
-    @property
-    def dim(self) -> int: ...
-
-    def propagate(self, X: FloatArray, dt_s: float) -> FloatArray: ...
-
-    def noise(self, dt_s: float) -> FloatArray: ...
-
-
 @dataclass(frozen=True, slots=True)
 class LosBiasedModel:
     """``inner``'s state followed by the two line-of-sight biases (a random walk of
     ``noise_rad2_s`` each; constant at 0)."""
 
-    inner: _Model
+    inner: MotionModel
     noise_rad2_s: float = 0.0
 
     @property
@@ -74,7 +65,7 @@ class LosBiasedModel:
         return Q
 
 
-def base_dim(model: _Model) -> int:
+def base_dim(model: MotionModel) -> int:
     """The motion's own dimension: without the biases a :class:`LosBiasedModel` adds."""
     return model.base_dim if isinstance(model, LosBiasedModel) else model.dim
 

@@ -17,11 +17,25 @@ at ``omega -> 0``.
 from __future__ import annotations
 
 import math
+from typing import Protocol
 
 import numpy as np
 
 from companion.core.arc import constant_turn_arc
 from companion.core.geometry import FloatArray, wrap_angle
+
+
+class MotionModel(Protocol):
+    """A filter's motion: its state dimension, the step of ``k x dim`` points over
+    ``dt_s`` and the process noise of that step."""
+
+    @property
+    def dim(self) -> int: ...
+
+    def propagate(self, X: FloatArray, dt_s: float) -> FloatArray: ...
+
+    def noise(self, dt_s: float) -> FloatArray: ...
+
 
 HEADING = 2  # index of the heading in every state vector here
 SPEED = 3  # index of the speed
