@@ -99,6 +99,7 @@ from companion.core.estimation import ESTIMATOR_NAMES, EstimatorConfig, make_est
 from companion.core.estimation.base import RejectionReason
 from companion.core.estimation.ckf import TurnRateStateModel
 from companion.core.estimation.divergence import DivergenceMonitor, restart
+from companion.core.estimation.gnss_error import gnss_error_sigma
 from companion.core.estimation.los_bias import LOS_BIAS_DIM
 from companion.core.geometry import FloatArray, wrap_angle
 from companion.core.types import Detection, GnssFix, LineOfSight, Measurement, PositionFix
@@ -165,6 +166,10 @@ class EstimationScenario:
     max_range_m: float = math.inf  # camera and geo: slant range beyond which nothing is found
     gnss_sigma_m: float = 3.0
     gnss_sigma_velocity_m_s: float = 0.3
+    # cooperative: the filters' GNSS error states (tau > 0; 0: none, the fix then states
+    # gnss_sigma_m as white) and the white part the fix then states.
+    gnss_error_tau_s: float = 60.0
+    gnss_white_sigma_m: float = 1.0
 
 
 SCENARIOS: dict[str, EstimationScenario] = {
@@ -339,12 +344,14 @@ def gnss_receiver(sc: EstimationScenario, sensor_seed: int, t0_s: float) -> Gnss
 
 def gnss_measurement(sc: EstimationScenario, fix: ReceiverFix | None) -> GnssFix | None:
     """A receiver's fix as the service reads it: a :class:`GnssFix` with the scenario's
-    sigmas (None: no fix due)."""
+    sigmas, its position's the white part when the filters carry the GNSS error states
+    (None: no fix due)."""
     if fix is None:
         return None
     return GnssFix(t_s=fix.t_s, north_m=fix.north_m, east_m=fix.east_m,
                    vel_north_m_s=fix.vel_north_m_s, vel_east_m_s=fix.vel_east_m_s,
-                   sigma_position_m=sc.gnss_sigma_m,
+                   sigma_position_m=(sc.gnss_white_sigma_m if sc.gnss_error_tau_s > 0.0
+                                     else sc.gnss_sigma_m),
                    sigma_velocity_m_s=sc.gnss_sigma_velocity_m_s)
 
 
@@ -468,7 +475,12 @@ def filter_config(sc: EstimationScenario, config: EstimatorConfig | None
                   ) -> EstimatorConfig | None:
     """The filters' settings for the scenario's sensor: sights' (a camera, or a geolocation
     taken as sights) with the line-of-sight bias states (prior ``gimbal_bias_prior_rad``,
-    when above 0), any other as given."""
+    when above 0), a cooperative target's with the GNSS error states (``gnss_error_tau_s``
+    above 0), any other as given."""
+    if sc.sensor == "cooperative" and sc.gnss_error_tau_s > 0.0:
+        return replace(config or EstimatorConfig(), gnss_error_tau_s=sc.gnss_error_tau_s,
+                       gnss_error_sigma_m=gnss_error_sigma(sc.gnss_sigma_m,
+                                                           sc.gnss_white_sigma_m))
     sights = sc.sensor == "camera" or (sc.sensor == "geo" and sc.geo_as_sight)
     if not sights or sc.gimbal_bias_prior_rad <= 0.0:
         return config
@@ -667,7 +679,9 @@ def sensor_summary(sc: EstimationScenario, measurements: int, missed: int) -> di
             out["geo_as_sight"] = sc.geo_as_sight
     else:
         out |= {"gnss_sigma_m": sc.gnss_sigma_m,
-                "gnss_sigma_velocity_m_s": sc.gnss_sigma_velocity_m_s}
+                "gnss_sigma_velocity_m_s": sc.gnss_sigma_velocity_m_s,
+                "gnss_error_tau_s": sc.gnss_error_tau_s,
+                "gnss_white_sigma_m": sc.gnss_white_sigma_m}
     out |= {"measurements": measurements, "missed_frames": missed}
     return out
 
@@ -867,6 +881,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--geo-as-sight", action="store_true",
                         help="geo: each geolocated point as the line of sight from the "
                              "observer to it, the bias estimated (sensor.geo_as_sight)")
+    parser.add_argument("--gnss-error-tau", type=float, default=60.0,
+                        help="cooperative: the filters' GNSS error time constant, s (default "
+                             "60; 0: no error states, the fix's 3 m taken as white)")
     parser.add_argument("--json", type=Path, default=None, help="write the JSON summary here")
     parser.add_argument("--report", type=Path, default=None, help="write a Markdown table here")
     parser.add_argument("--plot", type=Path, default=None, help="write a PNG plot here")
@@ -896,6 +913,9 @@ def main(args: argparse.Namespace) -> int:
         print("companion eval estimation: --gimbal-sigma-deg must be in (0, 30]",
               file=sys.stderr)
         return 2
+    if not (math.isfinite(args.gnss_error_tau) and args.gnss_error_tau >= 0.0):
+        print("companion eval estimation: --gnss-error-tau must be >= 0", file=sys.stderr)
+        return 2
     sc = scenario(args.scenario)
     if args.sensor != "range_bearing":
         sc = replace(sc, sensor=args.sensor, altitude_m=args.altitude,
@@ -903,7 +923,8 @@ def main(args: argparse.Namespace) -> int:
                      gimbal_noise_sigma_rad=math.radians(args.gimbal_noise_deg),
                      gimbal_sigma_rad=math.radians(args.gimbal_sigma_deg),
                      gimbal_bias_prior_rad=math.radians(args.gimbal_bias_prior_deg),
-                     geo_as_sight=bool(args.geo_as_sight))
+                     geo_as_sight=bool(args.geo_as_sight),
+                     gnss_error_tau_s=float(args.gnss_error_tau))
     try:
         summary, series = evaluate(sc, filters, args.runs, args.seed,
                                    progress=not args.no_progress, jobs=args.jobs,

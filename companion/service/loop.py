@@ -47,6 +47,7 @@ from companion.adapters.mavlink.modes import Personality, external_control_mode_
 from companion.adapters.mavlink.sensors import CameraDecoder, CooperativeDecoder, GeoDecoder
 from companion.adapters.mavlink.tracker import Plausibility, VehicleTracker
 from companion.core.estimation import EstimatorConfig, make_estimator
+from companion.core.estimation.gnss_error import gnss_error_sigma
 from companion.core.geometry import GeodeticOrigin
 from companion.core.step import GuidanceLaw
 from companion.core.types import (
@@ -644,8 +645,13 @@ class TrackingService:
 def estimator_config(settings: Settings) -> EstimatorConfig:
     """The estimator's settings: its defaults, with a camera's line-of-sight bias states
     (prior ``sensor.gimbal_bias_sigma_deg``) when the sensor gives sights (a camera, or a
-    geolocating one with ``sensor.geo_as_sight``)."""
+    geolocating one with ``sensor.geo_as_sight``), with the GNSS error states for a
+    cooperative target (``sensor.gnss_error_tau_s`` above 0)."""
     s = settings.sensor
+    if s.kind == "cooperative" and s.gnss_error_tau_s > 0.0:
+        return EstimatorConfig(gnss_error_tau_s=s.gnss_error_tau_s,
+                               gnss_error_sigma_m=gnss_error_sigma(s.gnss_sigma_m,
+                                                                   s.gnss_white_sigma_m))
     sights = s.kind == "camera" or (s.kind == "geo" and s.geo_as_sight)
     if sights and s.gimbal_bias_sigma_deg > 0.0:
         return EstimatorConfig(los_bias_sigma_rad=math.radians(s.gimbal_bias_sigma_deg))
@@ -670,7 +676,9 @@ def sensor_decoder(settings: Settings, tracker: VehicleTracker
                           own_at=tracker.ned_at if s.geo_as_sight else None,
                           terrain_down_m=-s.terrain_alt_m)
     if s.kind == "cooperative":
-        return CooperativeDecoder(s.target_sysid, lambda: tracker.origin, sigma_m=s.gnss_sigma_m,
+        return CooperativeDecoder(s.target_sysid, lambda: tracker.origin,
+                                  sigma_m=(min(s.gnss_white_sigma_m, s.gnss_sigma_m)
+                                           if s.gnss_error_tau_s > 0.0 else s.gnss_sigma_m),
                                   sigma_velocity_m_s=s.gnss_sigma_velocity_m_s,
                                   max_age_s=settings.tracking.detection_max_age_s)
     return None

@@ -433,6 +433,15 @@ class SensorSettings:
     gnss_sigma_velocity_m_s: float = _setting(0.3, "m/s", _in(0.0, 100.0),
                                               "must be in (0, 100] m/s",
                                               "its GNSS velocity accuracy")
+    gnss_error_tau_s: float = _setting(60.0, "s", _in(0.0, 3600.0, lo_open=False),
+                                       "must be in [0, 3600] s",
+                                       "time constant of its GNSS position error, which the "
+                                       "filter estimates as two Gauss-Markov states (0: "
+                                       "it does not, and takes gnss_sigma_m as white)")
+    gnss_white_sigma_m: float = _setting(1.0, "m", _in(0.0, 1000.0, lo_open=False),
+                                         "must be in [0, 1000] m",
+                                         "the white part of gnss_sigma_m, what each fix "
+                                         "states beside those states")
     point_camera: bool = _setting(True, "", None, "",
                                   "while tracking, point the camera at the estimate "
                                   "(DO_SET_ROI_LOCATION to the autopilot; DO_SET_ROI_NONE "

@@ -102,7 +102,15 @@ def test_each_kind_states_the_configured_sigmas() -> None:
         math.hypot(math.radians(0.2), pixel * dist / 200.0), rel=0.02)
     gnss = estimation.run_measurements(replace(sc, sensor="cooperative"), truth, 3)[0]
     assert isinstance(gnss, GnssFix)
-    assert (gnss.sigma_position_m, gnss.sigma_velocity_m_s) == (3.0, 0.3)
+    # its white part beside the filters' GNSS error states; all of it without them
+    assert (gnss.sigma_position_m, gnss.sigma_velocity_m_s) == (1.0, 0.3)
+    white = estimation.run_measurements(replace(sc, sensor="cooperative", gnss_error_tau_s=0.0),
+                                        truth, 3)[0]
+    assert isinstance(white, GnssFix) and white.sigma_position_m == 3.0
+    cfg = estimation.filter_config(replace(sc, sensor="cooperative"), None)
+    assert cfg is not None and cfg.gnss_error_sigma_m == pytest.approx(math.sqrt(8.0))
+    assert estimation.filter_config(replace(sc, sensor="cooperative", gnss_error_tau_s=0.0),
+                                    None) is None
 
 
 def test_missing_frames_are_predicted_through() -> None:

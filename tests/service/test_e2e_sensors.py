@@ -9,7 +9,8 @@ figures measured on seed 1 with a margin (this 160 s flight: camera 3.4 m RMS /
 line-of-sight bias states, 13.9 / 20.4 before it did; geolocation 9.3 / 13.2,
 its error mostly that bias, which its position fixes do not let a filter
 estimate, and 5.6 / 11.7 with its points taken as sights (sensor.geo_as_sight),
-whose bias it does; cooperative 3.5 / 9.9).
+whose bias it does; cooperative 2.0 / 9.9 with the receiver's correlated error
+as two filter states, 3.5 / 9.9 without).
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ def _designate(emu: Any) -> None:
 
 @pytest.mark.parametrize(("kind", "rms_m", "max_m"), [
     ("camera", 8.0, 20.0), ("geo", 16.0, 32.0), ("geo_as_sight", 8.0, 20.0),
-    ("cooperative", 6.0, 20.0)])
+    ("cooperative", 3.0, 20.0)])
 async def test_each_sensor_kind_tracks_and_holds_the_orbit(kind: str, rms_m: float,
                                                            max_m: float) -> None:
     as_sight = kind == "geo_as_sight"
@@ -51,6 +52,7 @@ async def test_each_sensor_kind_tracks_and_holds_the_orbit(kind: str, rms_m: flo
     # Only sights carry the line-of-sight bias states (sensor.gimbal_bias_sigma_deg): a
     # camera's, or a geolocation's taken as sights (sensor.geo_as_sight).
     assert svc.track.estimator.config.los_bias == (kind == "camera" or as_sight)
+    assert svc.track.estimator.config.gnss_error == (kind == "cooperative")
     assert svc.supervisor.state.value == "tracking"
     assert svc.stats.detections_used > 0.8 * FLIGHT_S * (5.0 if kind == "cooperative" else 10.0)
     rms, worst = flight.radial()

@@ -138,3 +138,21 @@ def test_a_camera_track_estimates_the_gimbal_bias_unless_told_not_to() -> None:
         assert not estimator_config(settings_from_dict({"sensor": {"kind": kind}})).los_bias
     with pytest.raises(SettingsError, match="gimbal_bias_sigma_deg"):
         settings_from_dict({"sensor": {"kind": "camera", "gimbal_bias_sigma_deg": -1.0}})
+
+
+def test_a_cooperative_track_estimates_the_receivers_correlated_error() -> None:
+    from companion.adapters.mavlink.sensors import CooperativeDecoder
+    from companion.adapters.mavlink.tracker import VehicleTracker
+    from companion.service.loop import estimator_config, sensor_decoder
+
+    coop = settings_from_dict({"sensor": {"kind": "cooperative"}})
+    cfg = estimator_config(coop)
+    assert cfg.gnss_error_sigma_m == pytest.approx(math.sqrt(3.0**2 - 1.0**2))
+    assert cfg.gnss_error_tau_s == 60.0 and not cfg.los_bias
+    tracker = VehicleTracker(1, "ardupilot")
+    dec = sensor_decoder(coop, tracker)
+    assert isinstance(dec, CooperativeDecoder) and dec.sigma_m == 1.0  # the white part
+    white = settings_from_dict({"sensor": {"kind": "cooperative", "gnss_error_tau_s": 0.0}})
+    assert not estimator_config(white).error_states
+    dec = sensor_decoder(white, tracker)
+    assert isinstance(dec, CooperativeDecoder) and dec.sigma_m == 3.0

@@ -42,6 +42,7 @@ from companion.core.estimation.cubature import (
     mean_and_deviations_of,
     symmetrise,
 )
+from companion.core.estimation.gnss_error import GnssErrorModel, gnss_widened_for_prior
 from companion.core.estimation.los_bias import (
     LosBiasedModel,
     LosBiasPrior,
@@ -182,8 +183,8 @@ class MeasurementStats:
 
 
 def measurement_stats(x: FloatArray, P: FloatArray | None, measurement: Measurement,
-                      offsets: FloatArray | None = None, *,
-                      los_bias: bool = False) -> MeasurementStats | None:
+                      offsets: FloatArray | None = None, *, los_bias: bool = False,
+                      gnss_error: bool = False) -> MeasurementStats | None:
     """Cubature measurement prediction (eqs. 36-38) through the measurement's ``h``;
     None when Pzz is not PD.
 
@@ -195,7 +196,7 @@ def measurement_stats(x: FloatArray, P: FloatArray | None, measurement: Measurem
             raise ValueError("need P or offsets")
         offsets = cubature_offsets(P)
     offs = offsets
-    model = measurement_model(measurement, los_bias=los_bias)
+    model = measurement_model(measurement, los_bias=los_bias, gnss_error=gnss_error)
     z_hat, Dz = mean_and_deviations_of(model.h(x + offs), model.angles)
     k = offs.shape[0]
     Pzz = symmetrise(Dz.T @ Dz / k + model.R)
@@ -221,7 +222,8 @@ class CubatureKalmanFilter:
     biases after the motion's state)."""
 
     name: str
-    model: TurnRateStateModel | ConstantVelocityModel | PinnedTurnRateCVModel | LosBiasedModel
+    model: (TurnRateStateModel | ConstantVelocityModel | PinnedTurnRateCVModel | LosBiasedModel
+            | GnssErrorModel)
     config: EstimatorConfig
 
     def initialise(self, measurement: Measurement, *, speed_m_s: float = 0.0,
@@ -231,8 +233,7 @@ class CubatureKalmanFilter:
         """State from a first measurement (:func:`measurements.initial_prior`); turn-rate
         prior if modelled."""
         c = self.config
-        x4, P4 = initial_prior(widened_for_prior(measurement, c.los_bias_sigma_rad),
-                               c.min_range_m, speed_m_s=speed_m_s,
+        x4, P4 = initial_prior(widened(measurement, c), c.min_range_m, speed_m_s=speed_m_s,
                                heading_rad=heading_rad, speed_sigma_m_s=speed_sigma_m_s,
                                heading_sigma_rad=heading_sigma_rad,
                                turn_rate_rad_s=turn_rate_rad_s,
@@ -243,8 +244,8 @@ class CubatureKalmanFilter:
             P = np.zeros((5, 5))
             P[:4, :4] = P4
             P[4, 4] = turn_rate_sigma_rad_s**2
-        if c.los_bias:
-            x, P = append_bias(x, P, c.los_bias_sigma_rad)
+        if c.error_states:
+            x, P = append_bias(x, P, c.error_prior_sigma)
         return CKFState(measurement.t_s, x, P)
 
     def los_bias(self, state: CKFState) -> LosBiasPrior | None:
@@ -270,7 +271,8 @@ class CubatureKalmanFilter:
         prior = self.predict(state, measurement.t_s)
         try:
             ms = measurement_stats(prior.x, prior.P, measurement,
-                                   los_bias=self.config.los_bias)
+                                   los_bias=self.config.los_bias,
+                                   gnss_error=self.config.gnss_error)
         except np.linalg.LinAlgError:
             ms = None
         if ms is None:
@@ -306,11 +308,22 @@ def cv_ckf(config: EstimatorConfig | None = None) -> CubatureKalmanFilter:
         c.position_noise_m2_s, c.speed_noise_m2_s3, c.heading_noise_rad2_s), c), c)
 
 
+def widened(m: Measurement, config: EstimatorConfig) -> Measurement:
+    """The first measurement as a prior sees it: widened by the error states' prior
+    (:func:`.los_bias.widened_for_prior`, :func:`.gnss_error.gnss_widened_for_prior`)."""
+    if config.los_bias:
+        return widened_for_prior(m, config.los_bias_sigma_rad)
+    return gnss_widened_for_prior(m, config.gnss_error_sigma_m)
+
+
 def with_los_bias(model: MotionModel, config: EstimatorConfig
                   ) -> TurnRateStateModel | ConstantVelocityModel | PinnedTurnRateCVModel \
-        | LosBiasedModel:
-    """``model`` with the line-of-sight bias states when ``config.los_bias``, else itself."""
+        | LosBiasedModel | GnssErrorModel:
+    """``model`` with the sensor's error states (the line-of-sight biases or the GNSS
+    error) when the config has them, else itself."""
     if config.los_bias:
         return LosBiasedModel(model, config.los_bias_noise_rad2_s)
+    if config.gnss_error:
+        return GnssErrorModel(model, config.gnss_error_sigma_m, config.gnss_error_tau_s)
     assert isinstance(model, TurnRateStateModel | ConstantVelocityModel | PinnedTurnRateCVModel)
     return model

@@ -48,6 +48,13 @@ class EstimatorConfig:
       ``LineOfSight`` measurements; 0 (the default) leaves them out, and the
       ``LineOfSight``'s own sigmas must then cover the bias.
     - ``los_bias_noise_rad2_s`` >= 0: random walk of those biases (0: constant).
+    - ``gnss_error_sigma_m`` >= 0: stationary sigma per axis of a GNSS receiver's
+      correlated position error (a first-order Gauss-Markov process of time constant
+      ``gnss_error_tau_s`` > 0). Above 0 every filter carries it as two states
+      ``[error_north_m, error_east_m]`` after its own, which a ``GnssFix``'s ``h``
+      adds to the position (:mod:`.gnss_error`); the fix's own sigma is then the
+      white part only. Not with the line-of-sight biases (one sensor's error
+      states per track).
     """
 
     position_noise_m2_s: float = 0.01
@@ -63,6 +70,8 @@ class EstimatorConfig:
     imm_cv_turn_rate_sigma_rad_s: float = 1e-3
     los_bias_sigma_rad: float = 0.0
     los_bias_noise_rad2_s: float = 0.0
+    gnss_error_sigma_m: float = 0.0
+    gnss_error_tau_s: float = 60.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -70,21 +79,39 @@ class EstimatorConfig:
             if not math.isfinite(val):
                 raise ValueError(f"{f.name} = {val} must be finite")
         for name in ("position_noise_m2_s", "min_range_m", "los_bias_sigma_rad",
-                     "los_bias_noise_rad2_s"):
+                     "los_bias_noise_rad2_s", "gnss_error_sigma_m"):
             if getattr(self, name) < 0.0:
                 raise ValueError(f"{name} must be >= 0")
         for name in ("speed_noise_m2_s3", "turn_rate_noise_rad2_s3", "heading_noise_rad2_s",
                      "imm_cv_sojourn_s", "imm_ct_sojourn_s", "imm_ct_turn_rate_noise_rad2_s3",
                      "imm_cv_heading_noise_rad2_s",
-                     "imm_cv_turn_rate_sigma_rad_s"):
+                     "imm_cv_turn_rate_sigma_rad_s", "gnss_error_tau_s"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"{name} must be > 0")
         if not 0.0 < self.gate_probability < 1.0:
             raise ValueError("gate_probability must be in (0, 1)")
         if self.los_bias_sigma_rad >= 0.5 * math.pi:
             raise ValueError("los_bias_sigma_rad must be below pi / 2")
+        if self.los_bias and self.gnss_error:
+            raise ValueError("los_bias_sigma_rad and gnss_error_sigma_m: one sensor's error "
+                             "states per track, not both")
 
     @property
     def los_bias(self) -> bool:
         """Whether the filters carry the line-of-sight bias states."""
         return self.los_bias_sigma_rad > 0.0
+
+    @property
+    def gnss_error(self) -> bool:
+        """Whether the filters carry the GNSS error states."""
+        return self.gnss_error_sigma_m > 0.0
+
+    @property
+    def error_states(self) -> bool:
+        """Whether the filters carry two sensor error states after their own."""
+        return self.los_bias or self.gnss_error
+
+    @property
+    def error_prior_sigma(self) -> float:
+        """Those states' prior sigma each (rad or m; 0 without them)."""
+        return self.los_bias_sigma_rad if self.los_bias else self.gnss_error_sigma_m

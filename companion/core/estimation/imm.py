@@ -38,6 +38,7 @@ from companion.core.estimation.ckf import (
     TurnRateStateModel,
     ckf_predict,
     measurement_stats,
+    widened,
     with_los_bias,
 )
 from companion.core.estimation.config import EstimatorConfig
@@ -47,7 +48,6 @@ from companion.core.estimation.los_bias import (
     append_bias,
     bias_of,
     replace_bias,
-    widened_for_prior,
 )
 from companion.core.estimation.measurements import check_measurement, initial_prior
 from companion.core.estimation.models import HEADING, MotionModel, non_negative_speed
@@ -118,8 +118,7 @@ class IMM:
         """Both modes from :func:`measurements.initial_prior`; mode probabilities at the
         chain's stationary distribution; CV mode's turn rate pinned at zero."""
         cfg = self.config
-        x4, P4 = initial_prior(widened_for_prior(measurement, cfg.los_bias_sigma_rad),
-                               cfg.min_range_m, speed_m_s=speed_m_s,
+        x4, P4 = initial_prior(widened(measurement, cfg), cfg.min_range_m, speed_m_s=speed_m_s,
                                heading_rad=heading_rad, speed_sigma_m_s=speed_sigma_m_s,
                                heading_sigma_rad=heading_sigma_rad,
                                turn_rate_rad_s=turn_rate_rad_s,
@@ -131,8 +130,8 @@ class IMM:
         covs[:, :4, :4] = P4
         covs[0, 4, 4] = self.config.imm_cv_turn_rate_sigma_rad_s**2
         covs[1, 4, 4] = turn_rate_sigma_rad_s**2
-        if cfg.los_bias:
-            pairs = [append_bias(means[j], covs[j], cfg.los_bias_sigma_rad) for j in range(2)]
+        if cfg.error_states:
+            pairs = [append_bias(means[j], covs[j], cfg.error_prior_sigma) for j in range(2)]
             means = np.array([p[0] for p in pairs])
             covs = np.array([p[1] for p in pairs])
         a = 1.0 / self.config.imm_cv_sojourn_s
@@ -173,7 +172,8 @@ class IMM:
         try:
             prior = self.predict(state, measurement.t_s)
             stats = [measurement_stats(prior.means[j], prior.covs[j], measurement,
-                                       los_bias=cfg.los_bias) for j in range(2)]
+                                       los_bias=cfg.los_bias, gnss_error=cfg.gnss_error)
+                     for j in range(2)]
         except np.linalg.LinAlgError:
             stats = [None, None]
         if any(s is None for s in stats):

@@ -24,6 +24,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from companion.core.estimation.gnss_error import GnssErrorModel
 from companion.core.estimation.models import MotionModel
 from companion.core.geometry import FloatArray
 from companion.core.types import LineOfSight, Measurement
@@ -66,8 +67,9 @@ class LosBiasedModel:
 
 
 def base_dim(model: MotionModel) -> int:
-    """The motion's own dimension: without the biases a :class:`LosBiasedModel` adds."""
-    return model.base_dim if isinstance(model, LosBiasedModel) else model.dim
+    """The motion's own dimension: without the error states a :class:`LosBiasedModel` or a
+    :class:`~companion.core.estimation.gnss_error.GnssErrorModel` adds."""
+    return model.base_dim if isinstance(model, LosBiasedModel | GnssErrorModel) else model.dim
 
 
 def append_bias(x: FloatArray, P: FloatArray, sigma_rad: float) -> tuple[FloatArray, FloatArray]:

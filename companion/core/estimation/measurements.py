@@ -22,7 +22,10 @@ A camera's line of sight can carry a bias of its own (the gimbal's attitude
 bias, constant over a flight): with ``los_bias=True`` a ``LineOfSight``'s ``h``
 adds the points' last two components, ``[bias_azimuth_rad, bias_depression_rad]``,
 to the geometric angles (the filters that estimate the bias carry it there,
-``EstimatorConfig.los_bias_sigma_rad``). The other kinds ignore those components.
+``EstimatorConfig.los_bias_sigma_rad``). Likewise a GNSS receiver's correlated
+error: with ``gnss_error=True`` a ``GnssFix``'s ``h`` adds the last two
+components, ``[error_north_m, error_east_m]``, to the position. The other kinds
+ignore those components.
 
 :func:`check_measurement` validates a measurement with the typed rejections of
 :mod:`companion.core.estimation.base`; :func:`measurement_model` gives what a
@@ -132,9 +135,19 @@ def biased_line_of_sight(X: FloatArray, camera_north_m: float, camera_east_m: fl
     return Z
 
 
-def measurement_model(m: Measurement, *, los_bias: bool = False) -> MeasurementModel:
+def gnss_with_error(h: Callable[[FloatArray], FloatArray], X: FloatArray) -> FloatArray:
+    """A GNSS fix's ``h`` plus the receiver's error the points carry last (its position
+    components only)."""
+    Z = h(X)
+    Z[:, :2] += X[:, -2:]
+    return Z
+
+
+def measurement_model(m: Measurement, *, los_bias: bool = False,
+                      gnss_error: bool = False) -> MeasurementModel:
     """``z``, ``R``, ``h`` and the angle components of a (valid) measurement; with
-    ``los_bias`` a line of sight's ``h`` adds the bias states (module docstring)."""
+    ``los_bias`` a line of sight's ``h`` adds the bias states, with ``gnss_error`` a GNSS
+    fix's its error states (module docstring)."""
     if isinstance(m, Detection):
         return _diagonal_model((m.range_m, m.bearing_rad), (m.sigma_range_m, m.sigma_bearing_rad),
                                (1,), partial(range_bearing, observer_north_m=m.observer_north_m,
@@ -151,9 +164,11 @@ def measurement_model(m: Measurement, *, los_bias: bool = False) -> MeasurementM
     if gnss_has_velocity(m):
         sp, sv = m.sigma_position_m, m.sigma_velocity_m_s
         return _diagonal_model((m.north_m, m.east_m, m.vel_north_m_s, m.vel_east_m_s),
-                               (sp, sp, sv, sv), (), position_velocity)
+                               (sp, sp, sv, sv), (), partial(gnss_with_error, position_velocity)
+                               if gnss_error else position_velocity)
     return _diagonal_model((m.north_m, m.east_m), (m.sigma_position_m, m.sigma_position_m), (),
-                           ground_point)
+                           partial(gnss_with_error, ground_point) if gnss_error
+                           else ground_point)
 
 
 def _diagonal_model(z: tuple[float, ...], sigmas: tuple[float, ...], angles: tuple[int, ...],

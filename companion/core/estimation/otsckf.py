@@ -77,7 +77,7 @@ from companion.core.estimation.base import (
     check_predict_time,
     gate_threshold,
 )
-from companion.core.estimation.ckf import MeasurementStats, measurement_stats
+from companion.core.estimation.ckf import MeasurementStats, measurement_stats, widened
 from companion.core.estimation.config import EstimatorConfig
 from companion.core.estimation.cubature import (
     cubature_offsets_from_factor,
@@ -91,7 +91,6 @@ from companion.core.estimation.los_bias import (
     append_bias,
     bias_of,
     replace_bias,
-    widened_for_prior,
 )
 from companion.core.estimation.measurements import check_measurement, initial_prior
 from companion.core.estimation.models import (
@@ -373,14 +372,13 @@ class OTSCKF:
         the first stage carries the two line-of-sight biases after ``[n, e, psi, v]``.
         """
         c = self.config
-        x, P = initial_prior(widened_for_prior(measurement, c.los_bias_sigma_rad),
-                             c.min_range_m, speed_m_s=speed_m_s,
+        x, P = initial_prior(widened(measurement, c), c.min_range_m, speed_m_s=speed_m_s,
                              heading_rad=heading_rad, speed_sigma_m_s=speed_sigma_m_s,
                              heading_sigma_rad=heading_sigma_rad,
                              turn_rate_rad_s=turn_rate_rad_s,
                              turn_rate_sigma_rad_s=turn_rate_sigma_rad_s)
-        if c.los_bias:
-            x, P = append_bias(x, P, c.los_bias_sigma_rad)
+        if c.error_states:
+            x, P = append_bias(x, P, c.error_prior_sigma)
         return OTSCKFState(measurement.t_s, x, np.asarray(np.linalg.cholesky(P)),
                            turn_rate_rad_s, turn_rate_sigma_rad_s**2, np.zeros(x.shape[0]))
 
@@ -454,6 +452,8 @@ class OTSCKF:
         offs = cubature_offsets_from_factor(state.Sbar)
         Y = x + offs
         Y[:, :4] = constant_turn(Y[:, :4], b, dt)
+        decay = math.exp(-dt / c.gnss_error_tau_s) if c.gnss_error else 1.0
+        Y[:, 4:] *= decay  # the GNSS error is Gauss-Markov; the line-of-sight biases stay
         m, D = mean_and_deviations(Y, HEADING)
         m[HEADING] = wrap_angle(float(m[HEADING]))
         w = np.array(solve_lower(state.Sbar.tolist(), state.V.tolist()))
@@ -468,7 +468,8 @@ class OTSCKF:
         l_bb = math.sqrt(q_bb)
         l_xb = np.zeros(n)
         l_xb[HEADING] = q_pb / l_bb
-        q_diag = np.full(n, c.los_bias_noise_rad2_s * dt)
+        q_diag = np.full(n, c.los_bias_noise_rad2_s * dt if c.los_bias
+                         else c.gnss_error_sigma_m**2 * (1.0 - decay * decay))
         q_diag[:4] = (c.position_noise_m2_s * dt, c.position_noise_m2_s * dt,
                       max(q_pp - l_xb[HEADING] ** 2, 0.0), c.speed_noise_m2_s3 * dt)
         joint = np.zeros((n + 1, 3 * n + 2))
@@ -548,7 +549,7 @@ class OTSCKF:
             prior = self.predict(state, measurement.t_s)
             offs = cubature_offsets_from_factor(prior.Sbar)
             ms = measurement_stats(prior.mean, None, measurement, offsets=offs,
-                                   los_bias=prior.xbar.shape[0] > _N)
+                                   los_bias=c.los_bias, gnss_error=c.gnss_error)
             s = None if ms is None else _bias_sensitivity(prior, ms)
         except np.linalg.LinAlgError:
             return _singular(state)

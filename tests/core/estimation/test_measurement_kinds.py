@@ -326,12 +326,14 @@ def _random_measurement(kind: int, t: float, rng: np.random.Generator, near: Tar
 @given(name=st.sampled_from(ESTIMATOR_NAMES), seed=st.integers(0, 2**31 - 1),
        steps=st.lists(st.tuples(st.floats(0.01, 5.0), st.integers(0, 4), st.floats(0.0, 100.0),
                                 st.floats(1e-3, 1.0)), min_size=1, max_size=20),
-       los_bias_deg=st.sampled_from([0.0, 1.0, 5.0]))
+       error_states=st.sampled_from([{}, {"los_bias_sigma_rad": math.radians(1.0)},
+                                     {"los_bias_sigma_rad": math.radians(5.0)},
+                                     {"gnss_error_sigma_m": 3.0, "gnss_error_tau_s": 20.0}]))
 def test_covariances_stay_symmetric_positive_definite_under_mixed_kinds(
         name: str, seed: int, steps: list[tuple[float, int, float, float]],
-        los_bias_deg: float) -> None:
-    # With the line-of-sight bias states too (every kind then goes through them).
-    est = make_estimator(name, EstimatorConfig(los_bias_sigma_rad=math.radians(los_bias_deg)))
+        error_states: dict[str, float]) -> None:
+    # With a sensor's error states too (every kind then goes through them).
+    est = make_estimator(name, EstimatorConfig(**error_states))
     rng = np.random.default_rng(seed)
     state = est.initialise(START, speed_m_s=float(rng.uniform(0, 20)),
                            heading_rad=float(rng.uniform(-math.pi, math.pi)))
