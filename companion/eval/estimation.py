@@ -10,6 +10,10 @@ with the choices the paper leaves open fixed as the README states):
   is kinematic: its phase about the true target advances at V/R = 0.125 rad/s
   (clockwise), starting due north of the target.
 * ``paper-5.1-static``: the same target and sensor, observer fixed at the origin.
+* ``stop-and-go``: sim_bridge's ``stop-and-go`` target (start 500 m N, 500 m E,
+  heading 45 deg, 8 m/s; it brakes at 1 m/s^2 to a stop at 60, 180 and 280 s,
+  stands 30, 15 and 45 s and leaves turned +90, 0 and -90 deg), the paper-5.1
+  observer orbiting it; every sensor as above.
 
 Sensors (``--sensor``; every kind measures on the same 10 Hz grid, each run
 draws all its sensor errors from the run's sensor seed):
@@ -175,6 +179,7 @@ class EstimationScenario:
 SCENARIOS: dict[str, EstimationScenario] = {
     "paper-5.1": EstimationScenario("paper-5.1"),
     "paper-5.1-static": EstimationScenario("paper-5.1-static", observer="static"),
+    "stop-and-go": EstimationScenario("stop-and-go", target="stop-and-go"),
 }
 
 

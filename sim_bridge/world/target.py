@@ -294,6 +294,84 @@ class WeavingTarget:
         return self.state_at(truth.t_s + dt_s)
 
 
+@dataclass(frozen=True, slots=True)
+class StopAndGoTarget:
+    """A vehicle that stops and starts: straight legs at ``cruise_m_s``, and at each stop
+    ``(t_brake_s, hold_s, turn_rad)`` (from ``t0_s``) it brakes at ``accel_m_s2`` to a
+    standstill, waits ``hold_s``, and leaves turned by ``turn_rad`` (as at a junction),
+    accelerating back to cruise at ``accel_m_s2``.
+
+    Position in closed form, leg by leg (constant acceleration). The heading turns
+    while the vehicle stands, so the velocity stays continuous; the turn rate is
+    reported 0 throughout. While it stands its heading is the one it stopped on.
+    """
+
+    start_north_m: float = 500.0
+    start_east_m: float = 500.0
+    heading_rad: float = math.pi / 4.0
+    cruise_m_s: float = 8.0
+    accel_m_s2: float = 1.0
+    stops: tuple[tuple[float, float, float], ...] = ((60.0, 30.0, math.pi / 2.0),
+                                                     (180.0, 15.0, 0.0),
+                                                     (280.0, 45.0, -math.pi / 2.0))
+    t0_s: float = 0.0
+    name: str = "stop-and-go"
+
+    def __post_init__(self) -> None:
+        vals = (self.start_north_m, self.start_east_m, self.heading_rad, self.cruise_m_s,
+                self.accel_m_s2, self.t0_s, *(v for stop in self.stops for v in stop))
+        if not all(math.isfinite(v) for v in vals):
+            raise ValueError("StopAndGoTarget fields must be finite")
+        if not (self.cruise_m_s > 0.0 and self.accel_m_s2 > 0.0):
+            raise ValueError("cruise_m_s and accel_m_s2 must be > 0")
+        ramp = self.cruise_m_s / self.accel_m_s2
+        free_from = 0.0
+        for t_brake, hold, _turn in self.stops:
+            if t_brake < free_from or hold < 0.0:
+                raise ValueError("stops must be in time order, each after the last one's "
+                                 "restart, with hold_s >= 0")
+            free_from = t_brake + 2.0 * ramp + hold
+
+    def state_at(self, t_s: float) -> TargetTruth:
+        if t_s < self.t0_s:
+            raise ValueError(f"t_s {t_s} before the script's start {self.t0_s}")
+        tau = t_s - self.t0_s
+        v, a = self.cruise_m_s, self.accel_m_s2
+        ramp = v / a
+        n, e, psi, clock = self.start_north_m, self.start_east_m, self.heading_rad, 0.0
+
+        def moved(d: float) -> tuple[float, float]:
+            return n + d * math.cos(psi), e + d * math.sin(psi)
+
+        for t_brake, hold, turn in self.stops:
+            if tau <= t_brake:
+                break
+            n, e = moved(v * (t_brake - clock))
+            dt = tau - t_brake
+            if dt < ramp:  # braking
+                n, e = moved(v * dt - 0.5 * a * dt * dt)
+                return TargetTruth(t_s, n, e, psi, v - a * dt, 0.0)
+            n, e = moved(0.5 * v * ramp)
+            if dt < ramp + hold:  # standing
+                return TargetTruth(t_s, n, e, psi, 0.0, 0.0)
+            psi = math.atan2(math.sin(psi + turn), math.cos(psi + turn))
+            dt -= ramp + hold
+            if dt < ramp:  # accelerating
+                n, e = moved(0.5 * a * dt * dt)
+                return TargetTruth(t_s, n, e, psi, a * dt, 0.0)
+            n, e = moved(0.5 * v * ramp)
+            clock = t_brake + 2.0 * ramp + hold
+        n, e = moved(v * (tau - clock))
+        return TargetTruth(t_s, n, e, psi, v, 0.0)
+
+    def initial(self) -> TargetTruth:
+        return self.state_at(self.t0_s)
+
+    def advance(self, truth: TargetTruth, dt_s: float) -> TargetTruth:
+        _check_dt(dt_s)
+        return self.state_at(truth.t_s + dt_s)
+
+
 # --- presets ----------------------------------------------------------------------------------
 
 
@@ -396,7 +474,7 @@ def battery_target(seed: int, duration_s: float = 300.0, speed_m_s: float = 8.0,
                              name="battery")
 
 
-PRESETS = ("static", "straight", "paper-5.1", "paper-5.3", "random", "battery")
+PRESETS = ("static", "straight", "paper-5.1", "paper-5.3", "random", "battery", "stop-and-go")
 
 
 def make_target(name: str, **kw: Any) -> TargetScript:
@@ -409,6 +487,8 @@ def make_target(name: str, **kw: Any) -> TargetScript:
         return paper_5_1_target(**kw)
     if name == "paper-5.3":
         return WeavingTarget(**kw)
+    if name == "stop-and-go":
+        return StopAndGoTarget(**kw)
     if name == "random":
         if "seed" not in kw:
             raise ValueError("the 'random' target needs seed=")

@@ -270,3 +270,16 @@ def test_a_geolocation_as_sights_meets_the_ground_at_its_point_and_learns_the_bi
         err = state_errors(track.mean, truth.state[:, :4])
         rmse[name] = math.sqrt(float(np.mean(err[keep, 0] ** 2 + err[keep, 1] ** 2)))
     assert rmse["sights"] < 0.6 * rmse["fixes"], rmse
+
+
+def test_the_stop_and_go_scenario_stops_its_target_and_every_filter_follows_it() -> None:
+    sc = replace(estimation.scenario("stop-and-go"), duration_s=130.0)
+    truth = estimation.simulate_truth(sc)
+    at = {round(float(t), 1): row for t, row in zip(truth.t_s, truth.state, strict=True)}
+    assert at[50.0][3] == 8.0 and at[80.0][3] == 0.0 and at[120.0][3] == 8.0
+    assert at[120.0][2] == pytest.approx(math.pi / 4 + math.pi / 2)  # left turned at the stop
+    summary, _ = estimation.evaluate(sc, FILTERS, runs=2, seed=3, progress=False)
+    for name in FILTERS:
+        m = summary["filters"][name]
+        assert math.isfinite(m["position_rmse_m"]) and m["position_rmse_m"] < 20.0, name
+        assert m["lost_runs"] == 0, name

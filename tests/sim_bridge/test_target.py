@@ -211,3 +211,54 @@ def test_battery_target_arbitrary_steps_agree_with_state_at(seed: int,
                                                             steps: list[float]) -> None:
     _steps_agree_with_state_at(
         make_target("battery", seed=seed, speed_m_s=15.0, max_turn_rate_rad_s=0.1), steps)
+
+
+def test_stop_and_go_brakes_stands_turns_and_leaves_with_a_continuous_velocity() -> None:
+    from sim_bridge.world.target import StopAndGoTarget
+
+    script = make_target("stop-and-go")
+    assert isinstance(script, StopAndGoTarget)
+    dt = 0.01
+    states = [script.state_at(k * dt) for k in range(40001)]  # 400 s
+    n = np.array([s.north_m for s in states])
+    e = np.array([s.east_m for s in states])
+    speed = np.array([s.speed_m_s for s in states])
+    heading = np.array([s.heading_rad for s in states])
+    # The position's rate is the stated velocity (central differences, constant-accel legs).
+    vn = np.gradient(n, dt)[1:-1]
+    ve = np.gradient(e, dt)[1:-1]
+    assert np.allclose(vn, (speed * np.cos(heading))[1:-1], atol=2e-2)
+    assert np.allclose(ve, (speed * np.sin(heading))[1:-1], atol=2e-2)
+    # Continuous: no jump in position or velocity anywhere (the heading turns at rest).
+    assert np.max(np.hypot(np.diff(n), np.diff(e))) <= 8.0 * dt + 1e-9
+    assert np.max(np.abs(np.diff(speed))) <= 1.0 * dt + 1e-9
+    # The first stop: brakes at 60 s for 8 s, stands 30 s, leaves turned 90 deg right.
+    assert script.state_at(59.0).speed_m_s == 8.0
+    assert script.state_at(64.0).speed_m_s == pytest.approx(4.0)
+    stand = [script.state_at(t) for t in (68.5, 80.0, 97.5)]
+    assert all(s.speed_m_s == 0.0 for s in stand)
+    assert len({(round(s.north_m, 9), round(s.east_m, 9)) for s in stand}) == 1
+    after = script.state_at(120.0)
+    assert after.speed_m_s == 8.0
+    assert after.heading_rad == pytest.approx(math.pi / 4 + math.pi / 2)
+    assert after.turn_rate_rad_s == 0.0
+    # It leaves at 98 s at 1 m/s^2: at 100 s, 2 m/s and 2 m from where it stood.
+    start = script.initial()
+    at_100 = script.state_at(100.0)
+    assert at_100.speed_m_s == pytest.approx(2.0)
+    assert math.hypot(at_100.north_m - stand[0].north_m,
+                      at_100.east_m - stand[0].east_m) == pytest.approx(0.5 * 1.0 * 2.0**2)
+    assert start.speed_m_s == 8.0
+
+
+def test_stop_and_go_refuses_overlapping_stops_and_bad_values() -> None:
+    from sim_bridge.world.target import StopAndGoTarget
+
+    with pytest.raises(ValueError, match="time order"):
+        StopAndGoTarget(stops=((60.0, 30.0, 0.0), (70.0, 5.0, 0.0)))  # 60 + 16 + 30 > 70
+    with pytest.raises(ValueError, match="> 0"):
+        StopAndGoTarget(accel_m_s2=0.0)
+    with pytest.raises(ValueError, match="finite"):
+        StopAndGoTarget(cruise_m_s=math.nan)
+    with pytest.raises(ValueError, match="before"):
+        StopAndGoTarget().state_at(-1.0)
