@@ -10,6 +10,9 @@ with the choices the paper leaves open fixed as the README states):
   is kinematic: its phase about the true target advances at V/R = 0.125 rad/s
   (clockwise), starting due north of the target.
 * ``paper-5.1-static``: the same target and sensor, observer fixed at the origin.
+* ``paper-5.3``: the paper's section 5.3 weaving target (8 m/s north, the east
+  velocity 4 pi cos(pi t / 250) m/s, so 8-15 m/s), the paper-5.1 observer
+  orbiting it.
 * ``stop-and-go``: sim_bridge's ``stop-and-go`` target (start 500 m N, 500 m E,
   heading 45 deg, 8 m/s; it brakes at 1 m/s^2 to a stop at 60, 180 and 280 s,
   stands 30, 15 and 45 s and leaves turned +90, 0 and -90 deg), the paper-5.1
@@ -179,6 +182,7 @@ class EstimationScenario:
 SCENARIOS: dict[str, EstimationScenario] = {
     "paper-5.1": EstimationScenario("paper-5.1"),
     "paper-5.1-static": EstimationScenario("paper-5.1-static", observer="static"),
+    "paper-5.3": EstimationScenario("paper-5.3", target="paper-5.3"),
     "stop-and-go": EstimationScenario("stop-and-go", target="stop-and-go"),
 }
 
