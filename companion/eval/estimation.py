@@ -108,6 +108,7 @@ from companion.core.estimation.ckf import TurnRateStateModel
 from companion.core.estimation.divergence import DivergenceMonitor, restart
 from companion.core.estimation.gnss_error import gnss_error_sigma
 from companion.core.estimation.los_bias import LOS_BIAS_DIM
+from companion.core.estimation.track_init import prior_kwargs, velocity_prior
 from companion.core.geometry import FloatArray, wrap_angle
 from companion.core.types import Detection, GnssFix, LineOfSight, Measurement, PositionFix
 from companion.eval.metrics import anees_band, nees, rmse, state_errors
@@ -153,6 +154,11 @@ class EstimationScenario:
     static_observer_north_m: float = 0.0
     static_observer_east_m: float = 0.0
     skip_s: float = 10.0
+    # How a track starts: "cued" (speed and heading drawn about the truth, below),
+    # "fit" (the service's: a velocity fitted to the first init_window_s of measurements)
+    # or "cold" (the first measurement and the estimator's own prior, nothing else).
+    init: Literal["cued", "fit", "cold"] = "cued"
+    init_window_s: float = 3.0
     prior_speed_sigma_m_s: float = 2.0
     prior_heading_sigma_rad: float = 0.2
     prior_turn_rate_sigma_rad_s: float = 0.05
@@ -442,13 +448,23 @@ def run_filter(name: str, detections: Sequence[Measurement | None], prior: dict[
     return Track(mean, cov, turn, turn_var, rejected, restarts)
 
 
-def draw_prior(sc: EstimationScenario, truth: Truth, rng: np.random.Generator
-               ) -> dict[str, float]:
-    """The run's prior (same for every filter): speed and heading drawn about the truth."""
+def draw_prior(sc: EstimationScenario, truth: Truth, rng: np.random.Generator,
+               measurements: Sequence[Measurement | None] = ()) -> dict[str, float]:
+    """The run's prior (same for every filter): speed and heading drawn about the truth
+    (``cued``), fitted to the measurements of the first ``init_window_s`` (``fit``,
+    :func:`companion.core.estimation.track_init.velocity_prior`, as the service starts a
+    track) or none (``cold``: the estimator's own). The draws are made whichever it is,
+    so the runs' other draws do not depend on it."""
+    speed_draw, heading_draw = (float(v) for v in rng.standard_normal(2))
+    if sc.init == "cold":
+        return {}
+    if sc.init == "fit":
+        t0 = truth.t_s[0]
+        window = [m for m in measurements if m is not None and m.t_s - t0 <= sc.init_window_s]
+        return prior_kwargs(velocity_prior(window))
     return {
-        "speed_m_s": float(truth.state[0, 3] + sc.prior_speed_sigma_m_s * rng.standard_normal()),
-        "heading_rad": float(truth.state[0, 2]
-                             + sc.prior_heading_sigma_rad * rng.standard_normal()),
+        "speed_m_s": float(truth.state[0, 3] + sc.prior_speed_sigma_m_s * speed_draw),
+        "heading_rad": float(truth.state[0, 2] + sc.prior_heading_sigma_rad * heading_draw),
         "speed_sigma_m_s": sc.prior_speed_sigma_m_s,
         "heading_sigma_rad": sc.prior_heading_sigma_rad,
         "turn_rate_rad_s": 0.0,
@@ -474,7 +490,7 @@ def run_once(sc: EstimationScenario, filters: Sequence[str], seed: int, run: int
     truth = truth if truth is not None else simulate_truth(sc)
     sensor_seed, prior_rng = _run_seeds(seed, run)
     dets = run_measurements(sc, truth, sensor_seed)
-    prior = draw_prior(sc, truth, prior_rng)
+    prior = draw_prior(sc, truth, prior_rng, dets)
     cfg = filter_config(sc, config)
     return RunResult(truth, dets,
                      {f: run_filter(f, dets, prior, cfg, truth.t_s) for f in filters})
@@ -890,6 +906,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--geo-as-sight", action="store_true",
                         help="geo: each geolocated point as the line of sight from the "
                              "observer to it, the bias estimated (sensor.geo_as_sight)")
+    parser.add_argument("--init", choices=("cued", "fit", "cold"), default="cued",
+                        help="how a track starts: cued (speed and heading about the truth, "
+                             "default), fit (a velocity fitted to the first 3 s, as the "
+                             "service does) or cold (the first measurement alone)")
     parser.add_argument("--gnss-error-tau", type=float, default=60.0,
                         help="cooperative: the filters' GNSS error time constant, s (default "
                              "60; 0: no error states, the fix's 3 m taken as white)")
@@ -925,7 +945,7 @@ def main(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.gnss_error_tau) and args.gnss_error_tau >= 0.0):
         print("companion eval estimation: --gnss-error-tau must be >= 0", file=sys.stderr)
         return 2
-    sc = scenario(args.scenario)
+    sc = replace(scenario(args.scenario), init=args.init)
     if args.sensor != "range_bearing":
         sc = replace(sc, sensor=args.sensor, altitude_m=args.altitude,
                      gimbal_bias_sigma_rad=math.radians(args.gimbal_bias_deg),

@@ -283,3 +283,21 @@ def test_the_stop_and_go_scenario_stops_its_target_and_every_filter_follows_it()
         m = summary["filters"][name]
         assert math.isfinite(m["position_rmse_m"]) and m["position_rmse_m"] < 20.0, name
         assert m["lost_runs"] == 0, name
+
+
+def test_a_track_starts_cued_fitted_or_cold_and_the_other_draws_do_not_move() -> None:
+    sc = replace(BASE, duration_s=20.0)
+    truth = estimation.simulate_truth(sc)
+    dets = estimation.run_measurements(sc, truth, 5)
+    cued = estimation.draw_prior(sc, truth, np.random.default_rng(9), dets)
+    assert cued["speed_sigma_m_s"] == sc.prior_speed_sigma_m_s
+    assert estimation.draw_prior(replace(sc, init="cold"), truth, np.random.default_rng(9),
+                                 dets) == {}
+    fit = estimation.draw_prior(replace(sc, init="fit"), truth, np.random.default_rng(9), dets)
+    # 3 s of 20 m / 0.01 rad detections of an 8 m/s target: the fit is a few m/s off at most
+    assert abs(fit["speed_m_s"] - 8.0) < 3.0 * fit["speed_sigma_m_s"]
+    # Whatever the start, the generator is drawn the same (the runs' sensor noise is not).
+    rngs = [np.random.default_rng(9) for _ in range(3)]
+    for init, rng in zip(("cued", "fit", "cold"), rngs, strict=True):
+        estimation.draw_prior(replace(sc, init=init), truth, rng, dets)
+    assert len({float(r.standard_normal()) for r in rngs}) == 1
