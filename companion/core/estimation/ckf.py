@@ -17,7 +17,9 @@ Every measurement kind goes through its model's ``h`` (:mod:`.measurements`):
   the no-bias filter the paper improves on.
 
 With ``EstimatorConfig.los_bias`` either state is followed by the camera's two
-line-of-sight biases (:mod:`.los_bias`), which a ``LineOfSight``'s ``h`` adds.
+line-of-sight biases (:mod:`.los_bias`), which a ``LineOfSight``'s ``h`` adds; with
+``gnss_error`` by a GNSS receiver's two error states (:mod:`.gnss_error`), which a
+``GnssFix``'s ``h`` adds to the position.
 """
 
 from __future__ import annotations
@@ -217,9 +219,9 @@ def _rejected(state: CKFState, reason: RejectionReason, message: str,
 
 @dataclass(frozen=True, slots=True)
 class CubatureKalmanFilter:
-    """A CKF over a motion model; ``ckf_aug`` and ``ckf_cv`` are two instances. With
-    ``config.los_bias`` the model is a :class:`LosBiasedModel` (the two line-of-sight
-    biases after the motion's state)."""
+    """A CKF over a motion model; ``ckf_aug`` and ``ckf_cv`` are two instances. With a
+    sensor's error states in the config the model is a :class:`LosBiasedModel` (the two
+    line-of-sight biases after the motion's state) or a :class:`GnssErrorModel`."""
 
     name: str
     model: (TurnRateStateModel | ConstantVelocityModel | PinnedTurnRateCVModel | LosBiasedModel
@@ -298,13 +300,13 @@ class CubatureKalmanFilter:
 
 def augmented_ckf(config: EstimatorConfig | None = None) -> CubatureKalmanFilter:
     c = config or EstimatorConfig()
-    return CubatureKalmanFilter("ckf_aug", with_los_bias(TurnRateStateModel(
+    return CubatureKalmanFilter("ckf_aug", with_error_states(TurnRateStateModel(
         c.position_noise_m2_s, c.speed_noise_m2_s3, c.turn_rate_noise_rad2_s3), c), c)
 
 
 def cv_ckf(config: EstimatorConfig | None = None) -> CubatureKalmanFilter:
     c = config or EstimatorConfig()
-    return CubatureKalmanFilter("ckf_cv", with_los_bias(ConstantVelocityModel(
+    return CubatureKalmanFilter("ckf_cv", with_error_states(ConstantVelocityModel(
         c.position_noise_m2_s, c.speed_noise_m2_s3, c.heading_noise_rad2_s), c), c)
 
 
@@ -316,8 +318,8 @@ def widened(m: Measurement, config: EstimatorConfig) -> Measurement:
     return gnss_widened_for_prior(m, config.gnss_error_sigma_m)
 
 
-def with_los_bias(model: MotionModel, config: EstimatorConfig
-                  ) -> TurnRateStateModel | ConstantVelocityModel | PinnedTurnRateCVModel \
+def with_error_states(model: MotionModel, config: EstimatorConfig
+                      ) -> TurnRateStateModel | ConstantVelocityModel | PinnedTurnRateCVModel \
         | LosBiasedModel | GnssErrorModel:
     """``model`` with the sensor's error states (the line-of-sight biases or the GNSS
     error) when the config has them, else itself."""

@@ -14,9 +14,10 @@ with any measurement kind (:func:`ckf.measurement_stats`) and re-weights by the
 Gaussian likelihoods ``N(nu; 0, Pzz)`` (in logs, so no underflow; the
 ``(2 pi)^dim`` factor is common to both modes and dropped). The gate, with the
 measurement's degrees of freedom, is applied to the smallest mode NIS. Heading
-deviations are wrapped when mixing and combining. With ``EstimatorConfig.los_bias``
-both modes carry the camera's two line-of-sight biases after ``omega``
-(:mod:`.los_bias`): the state is the modes' common one, so they mix as the rest.
+deviations are wrapped when mixing and combining. With a sensor's error states in the
+config (the camera's line-of-sight biases, :mod:`.los_bias`, or a GNSS receiver's
+error, :mod:`.gnss_error`) both modes carry them after ``omega``: the state is the
+modes' common one, so they mix as the rest.
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ from companion.core.estimation.ckf import (
     ckf_predict,
     measurement_stats,
     widened,
-    with_los_bias,
+    with_error_states,
 )
 from companion.core.estimation.config import EstimatorConfig
 from companion.core.estimation.cubature import symmetrise
@@ -57,8 +58,8 @@ from companion.core.types import Measurement, TargetEstimate
 
 @dataclass(frozen=True, slots=True)
 class IMMState:
-    """Per-mode means ``(2, n)``, covariances ``(2, n, n)`` (n = 5, 7 with the line-of-sight
-    biases) and probabilities ``(2,)``."""
+    """Per-mode means ``(2, n)``, covariances ``(2, n, n)`` (n = 5, 7 with a sensor's two
+    error states) and probabilities ``(2,)``."""
 
     t_s: float
     means: FloatArray
@@ -97,11 +98,11 @@ class IMM:
     @property
     def models(self) -> tuple[MotionModel, MotionModel]:
         c = self.config
-        return (with_los_bias(PinnedTurnRateCVModel(c.position_noise_m2_s, c.speed_noise_m2_s3,
-                                                    c.imm_cv_heading_noise_rad2_s,
-                                                    c.imm_cv_turn_rate_sigma_rad_s), c),
-                with_los_bias(TurnRateStateModel(c.position_noise_m2_s, c.speed_noise_m2_s3,
-                                                 c.imm_ct_turn_rate_noise_rad2_s3), c))
+        return (with_error_states(PinnedTurnRateCVModel(c.position_noise_m2_s, c.speed_noise_m2_s3,
+                                                        c.imm_cv_heading_noise_rad2_s,
+                                                        c.imm_cv_turn_rate_sigma_rad_s), c),
+                with_error_states(TurnRateStateModel(c.position_noise_m2_s, c.speed_noise_m2_s3,
+                                                     c.imm_ct_turn_rate_noise_rad2_s3), c))
 
     def transition(self, dt_s: float) -> FloatArray:
         """``Pi[i, j] = P(mode j at t + dt | mode i at t)`` of the two-state Markov chain."""

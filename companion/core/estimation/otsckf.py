@@ -34,8 +34,10 @@ update's Tria ``4 x (2n + m)``); on a detection both give the same state to
 round-off.
 
 A camera's two line-of-sight biases (``EstimatorConfig.los_bias``, :mod:`.los_bias`)
-go in the first stage after ``[n, e, psi, v]`` (constants of the measurement, not
-of the motion: ``B`` has no entry for them); the float paths are for four states,
+or a GNSS receiver's two error states (``gnss_error``, :mod:`.gnss_error`, decaying
+as a Gauss-Markov process) go in the first stage after ``[n, e, psi, v]`` (errors of
+the measurement, not of the motion: ``B`` has no entry for them); the float paths are
+for four states,
 so a six-state filter predicts in numpy (:meth:`OTSCKF._predict_generic`, the same
 recursion and Tria) and updates through :meth:`OTSCKF.update_generic`.
 
@@ -440,10 +442,11 @@ class OTSCKF:
         return OTSCKFState(t_s, np.array(xbar), Sbar, b, Pb_pred, np.array(U))
 
     def _predict_generic(self, state: OTSCKFState, t_s: float, dt: float) -> OTSCKFState:
-        """:meth:`predict` in numpy for a first stage beyond ``[n, e, psi, v]`` (the
-        line-of-sight biases after it: unchanged by the step, a random walk of
-        ``los_bias_noise_rad2_s``). The same recursion and the same one Tria of the
-        joint ``[b, x]`` factor; the fast path gives this at ``n = 4`` to round-off.
+        """:meth:`predict` in numpy for a first stage beyond ``[n, e, psi, v]`` (a
+        sensor's error states after it: the line-of-sight biases unchanged by the step,
+        a random walk of ``los_bias_noise_rad2_s``; the GNSS error decayed by ``exp(-dt /
+        tau)`` with the Gauss-Markov noise). The same recursion and the same one Tria of
+        the joint ``[b, x]`` factor; the fast path gives this at ``n = 4`` to round-off.
         """
         c = self.config
         n = state.xbar.shape[0]
