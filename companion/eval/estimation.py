@@ -105,8 +105,8 @@ from companion.core.camera import (
 from companion.core.estimation import ESTIMATOR_NAMES, EstimatorConfig, make_estimator
 from companion.core.estimation.base import RejectionReason
 from companion.core.estimation.ckf import TurnRateStateModel
+from companion.core.estimation.config import sensor_error_config
 from companion.core.estimation.divergence import DivergenceMonitor, restart
-from companion.core.estimation.gnss_error import gnss_error_sigma
 from companion.core.estimation.los_bias import LOS_BIAS_DIM
 from companion.core.estimation.track_init import prior_kwargs, velocity_prior
 from companion.core.geometry import FloatArray, wrap_angle
@@ -502,14 +502,10 @@ def filter_config(sc: EstimationScenario, config: EstimatorConfig | None
     taken as sights) with the line-of-sight bias states (prior ``gimbal_bias_prior_rad``,
     when above 0), a cooperative target's with the GNSS error states (``gnss_error_tau_s``
     above 0), any other as given."""
-    if sc.sensor == "cooperative" and sc.gnss_error_tau_s > 0.0:
-        return replace(config or EstimatorConfig(), gnss_error_tau_s=sc.gnss_error_tau_s,
-                       gnss_error_sigma_m=gnss_error_sigma(sc.gnss_sigma_m,
-                                                           sc.gnss_white_sigma_m))
-    sights = sc.sensor == "camera" or (sc.sensor == "geo" and sc.geo_as_sight)
-    if not sights or sc.gimbal_bias_prior_rad <= 0.0:
-        return config
-    return replace(config or EstimatorConfig(), los_bias_sigma_rad=sc.gimbal_bias_prior_rad)
+    return sensor_error_config(config, sc.sensor, sights_bias_sigma_rad=sc.gimbal_bias_prior_rad,
+                               geo_as_sight=sc.geo_as_sight, gnss_sigma_m=sc.gnss_sigma_m,
+                               gnss_white_sigma_m=sc.gnss_white_sigma_m,
+                               gnss_error_tau_s=sc.gnss_error_tau_s)
 
 
 @dataclass(frozen=True, slots=True)
@@ -695,7 +691,8 @@ def sensor_summary(sc: EstimationScenario, measurements: int, missed: int) -> di
                 "pixel_sigma_px": sc.pixel_sigma_px,
                 "gimbal_sigma_deg": math.degrees(sc.gimbal_sigma_rad),
                 "gimbal_bias_prior_deg": (math.degrees(sc.gimbal_bias_prior_rad)
-                                          if filter_config(sc, None) is not None else 0.0),
+                                          if (filter_config(sc, None) or EstimatorConfig()).los_bias
+                                          else 0.0),
                 "gimbal_bias_sigma_deg": math.degrees(sc.gimbal_bias_sigma_rad),
                 "gimbal_noise_sigma_deg": math.degrees(sc.gimbal_noise_sigma_rad),
                 "pointing": "perfect (region of interest at the true target)"}

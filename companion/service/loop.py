@@ -47,7 +47,7 @@ from companion.adapters.mavlink.modes import Personality, external_control_mode_
 from companion.adapters.mavlink.sensors import CameraDecoder, CooperativeDecoder, GeoDecoder
 from companion.adapters.mavlink.tracker import Plausibility, VehicleTracker
 from companion.core.estimation import EstimatorConfig, make_estimator
-from companion.core.estimation.gnss_error import gnss_error_sigma
+from companion.core.estimation.config import sensor_error_config
 from companion.core.geometry import GeodeticOrigin
 from companion.core.step import GuidanceLaw
 from companion.core.types import (
@@ -648,14 +648,13 @@ def estimator_config(settings: Settings) -> EstimatorConfig:
     geolocating one with ``sensor.geo_as_sight``), with the GNSS error states for a
     cooperative target (``sensor.gnss_error_tau_s`` above 0)."""
     s = settings.sensor
-    if s.kind == "cooperative" and s.gnss_error_tau_s > 0.0:
-        return EstimatorConfig(gnss_error_tau_s=s.gnss_error_tau_s,
-                               gnss_error_sigma_m=gnss_error_sigma(s.gnss_sigma_m,
-                                                                   s.gnss_white_sigma_m))
-    sights = s.kind == "camera" or (s.kind == "geo" and s.geo_as_sight)
-    if sights and s.gimbal_bias_sigma_deg > 0.0:
-        return EstimatorConfig(los_bias_sigma_rad=math.radians(s.gimbal_bias_sigma_deg))
-    return EstimatorConfig()
+    cfg = sensor_error_config(EstimatorConfig(), s.kind,
+                              sights_bias_sigma_rad=math.radians(s.gimbal_bias_sigma_deg),
+                              geo_as_sight=s.geo_as_sight, gnss_sigma_m=s.gnss_sigma_m,
+                              gnss_white_sigma_m=s.gnss_white_sigma_m,
+                              gnss_error_tau_s=s.gnss_error_tau_s)
+    assert cfg is not None
+    return cfg
 
 
 def sensor_decoder(settings: Settings, tracker: VehicleTracker

@@ -19,7 +19,9 @@ evaluation", lists the grid.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
+
+from companion.core.estimation.gnss_error import gnss_error_sigma
 
 
 @dataclass(frozen=True, slots=True)
@@ -115,3 +117,21 @@ class EstimatorConfig:
     def error_prior_sigma(self) -> float:
         """Those states' prior sigma each (rad or m; 0 without them)."""
         return self.los_bias_sigma_rad if self.los_bias else self.gnss_error_sigma_m
+
+
+def sensor_error_config(config: EstimatorConfig | None, kind: str, *, sights_bias_sigma_rad: float,
+                        geo_as_sight: bool, gnss_sigma_m: float, gnss_white_sigma_m: float,
+                        gnss_error_tau_s: float) -> EstimatorConfig | None:
+    """``config`` with the error states of a sensor ``kind`` (the service's and the
+    evaluation's one rule): a cooperative target's GNSS error states when
+    ``gnss_error_tau_s`` is above 0 (``sqrt(gnss_sigma^2 - white^2)`` of it correlated),
+    the line-of-sight biases for sights (a camera, or a geolocation taken as sights) when
+    ``sights_bias_sigma_rad`` is above 0; else ``config`` itself (None stays None: the
+    defaults)."""
+    if kind == "cooperative" and gnss_error_tau_s > 0.0:
+        return replace(config or EstimatorConfig(), gnss_error_tau_s=gnss_error_tau_s,
+                       gnss_error_sigma_m=gnss_error_sigma(gnss_sigma_m, gnss_white_sigma_m))
+    sights = kind == "camera" or (kind == "geo" and geo_as_sight)
+    if sights and sights_bias_sigma_rad > 0.0:
+        return replace(config or EstimatorConfig(), los_bias_sigma_rad=sights_bias_sigma_rad)
+    return config
