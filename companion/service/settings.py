@@ -438,8 +438,8 @@ class SensorSettings:
                                        "time constant of its GNSS position error, which the "
                                        "filter estimates as two Gauss-Markov states (0: "
                                        "it does not, and takes gnss_sigma_m as white)")
-    gnss_white_sigma_m: float = _setting(1.0, "m", _in(0.0, 1000.0, lo_open=False),
-                                         "must be in [0, 1000] m",
+    gnss_white_sigma_m: float = _setting(1.0, "m", _in(0.0, 1000.0),
+                                         "must be in (0, 1000] m",
                                          "the white part of gnss_sigma_m, what each fix "
                                          "states beside those states")
     point_camera: bool = _setting(True, "", None, "",

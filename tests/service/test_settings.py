@@ -156,3 +156,6 @@ def test_a_cooperative_track_estimates_the_receivers_correlated_error() -> None:
     assert not estimator_config(white).error_states
     dec = sensor_decoder(white, tracker)
     assert isinstance(dec, CooperativeDecoder) and dec.sigma_m == 3.0
+    # A fix stating no noise at all would be refused by every filter: not a setting.
+    with pytest.raises(SettingsError, match="gnss_white_sigma_m"):
+        settings_from_dict({"sensor": {"kind": "cooperative", "gnss_white_sigma_m": 0.0}})
