@@ -53,6 +53,7 @@ from typing import Any, Literal, Protocol
 import numpy as np
 import numpy.typing as npt
 
+from companion.core.estimation import ESTIMATOR_NAMES
 from companion.core.geometry import GRAVITY_M_S2, FloatArray
 from companion.core.guidance import (
     CommandLimits,
@@ -99,7 +100,7 @@ TrackInit = Literal["cued", "cold"]
 CUED_SPEED_SIGMA_M_S = 3.0
 CUED_HEADING_SIGMA_RAD = 0.3
 LAWS: tuple[LawName, ...] = ("mcg", "iclgl", "iclgl_sym", "lvfg", "l1")
-ESTIMATORS = ("truth", "otsckf", "ckf_aug", "ckf_cv", "imm")
+ESTIMATORS = ("truth", *ESTIMATOR_NAMES)
 CAMERA_SENSORS: tuple[SensorKind, ...] = ("camera", "geo")
 MAX_GIMBAL_SIGMA_RAD = math.radians(30.0)
 

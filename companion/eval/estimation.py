@@ -133,7 +133,7 @@ from sim_bridge.world.cooperative import GnssFix as ReceiverFix
 from sim_bridge.world.sensor import RangeBearingSensor
 from sim_bridge.world.target import TargetTruth, make_target, sample
 
-DEFAULT_FILTERS = ("otsckf", "ckf_aug", "ckf_cv", "imm")
+DEFAULT_FILTERS = ("otsckf", "otsckf_imm", "ckf_aug", "ckf_cv", "imm")
 SensorKind = Literal["range_bearing", "camera", "geo", "cooperative"]
 SENSORS: tuple[SensorKind, ...] = ("range_bearing", "camera", "geo", "cooperative")
 

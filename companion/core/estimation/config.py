@@ -43,6 +43,10 @@ class EstimatorConfig:
     - ``imm_ct_turn_rate_noise_rad2_s3`` > 0: the IMM's coordinated-turn mode ``q_b``.
     - ``imm_cv_turn_rate_sigma_rad_s`` > 0: the turn-rate spread the CV mode keeps
       (its turn rate is pinned to zero; a small floor keeps the 5x5 covariance PD).
+    - ``mm_steady_turn_rate_noise_rad2_s3``, ``mm_manoeuvre_turn_rate_noise_rad2_s3`` > 0:
+      the turn-rate bias's random walk in the two modes of ``otsckf_imm``
+      (:mod:`.otsckf_imm`): a turn held (straight, or a constant turn) and a turn changing.
+    - ``mm_steady_sojourn_s``, ``mm_manoeuvre_sojourn_s`` > 0: mean time in each of them.
     - ``los_bias_sigma_rad`` >= 0: prior sigma of a camera's line-of-sight bias
       (azimuth and depression, the gimbal's attitude bias). Above 0 every filter
       carries the two biases as constant states of its own (the last two of its
@@ -70,6 +74,11 @@ class EstimatorConfig:
     imm_cv_heading_noise_rad2_s: float = 1e-4
     imm_ct_turn_rate_noise_rad2_s3: float = 5e-4
     imm_cv_turn_rate_sigma_rad_s: float = 1e-3
+    mm_straight_sojourn_s: float = 60.0
+    mm_steady_turn_rate_noise_rad2_s3: float = 1e-6
+    mm_manoeuvre_turn_rate_noise_rad2_s3: float = 5e-4
+    mm_steady_sojourn_s: float = 60.0
+    mm_manoeuvre_sojourn_s: float = 20.0
     los_bias_sigma_rad: float = 0.0
     los_bias_noise_rad2_s: float = 0.0
     gnss_error_sigma_m: float = 0.0
@@ -87,7 +96,9 @@ class EstimatorConfig:
         for name in ("speed_noise_m2_s3", "turn_rate_noise_rad2_s3", "heading_noise_rad2_s",
                      "imm_cv_sojourn_s", "imm_ct_sojourn_s", "imm_ct_turn_rate_noise_rad2_s3",
                      "imm_cv_heading_noise_rad2_s",
-                     "imm_cv_turn_rate_sigma_rad_s", "gnss_error_tau_s"):
+                     "imm_cv_turn_rate_sigma_rad_s", "gnss_error_tau_s",
+                     "mm_steady_turn_rate_noise_rad2_s3", "mm_manoeuvre_turn_rate_noise_rad2_s3",
+                     "mm_steady_sojourn_s", "mm_manoeuvre_sojourn_s", "mm_straight_sojourn_s"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"{name} must be > 0")
         if not 0.0 < self.gate_probability < 1.0:

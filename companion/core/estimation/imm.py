@@ -81,6 +81,24 @@ def _combine(means: FloatArray, covs: FloatArray,
     return x, symmetrise(P)
 
 
+def markov_transition(sojourn_0_s: float, sojourn_1_s: float, dt_s: float
+                      ) -> tuple[tuple[float, float], tuple[float, float]]:
+    """``Pi[i][j] = P(mode j at t + dt | mode i at t)`` of a two-state continuous-time
+    Markov chain whose mean sojourn times are ``sojourn_0_s`` and ``sojourn_1_s`` (exact
+    for any ``dt_s``)."""
+    a = 1.0 / sojourn_0_s
+    c = 1.0 / sojourn_1_s
+    e = math.exp(-(a + c) * dt_s)
+    return (((c + a * e) / (a + c), a * (1.0 - e) / (a + c)),
+            (c * (1.0 - e) / (a + c), (a + c * e) / (a + c)))
+
+
+def stationary_probabilities(sojourn_0_s: float, sojourn_1_s: float) -> tuple[float, float]:
+    """The chain's stationary mode probabilities (each mode's share of the time)."""
+    return (sojourn_0_s / (sojourn_0_s + sojourn_1_s),
+            sojourn_1_s / (sojourn_0_s + sojourn_1_s))
+
+
 def _log_det(M: FloatArray) -> float:
     """``ln det M`` of a positive definite matrix (2x2 in closed form)."""
     if M.shape[0] == 2:
@@ -106,11 +124,8 @@ class IMM:
 
     def transition(self, dt_s: float) -> FloatArray:
         """``Pi[i, j] = P(mode j at t + dt | mode i at t)`` of the two-state Markov chain."""
-        a = 1.0 / self.config.imm_cv_sojourn_s
-        c = 1.0 / self.config.imm_ct_sojourn_s
-        e = math.exp(-(a + c) * dt_s)
-        pi: FloatArray = np.array([[c + a * e, a * (1.0 - e)], [c * (1.0 - e), a + c * e]])
-        return pi / (a + c)
+        return np.array(markov_transition(self.config.imm_cv_sojourn_s,
+                                          self.config.imm_ct_sojourn_s, dt_s))
 
     def initialise(self, measurement: Measurement, *, speed_m_s: float = 0.0,
                    heading_rad: float = 0.0, speed_sigma_m_s: float = 10.0,
@@ -135,9 +150,8 @@ class IMM:
             pairs = [append_bias(means[j], covs[j], cfg.error_prior_sigma) for j in range(2)]
             means = np.array([p[0] for p in pairs])
             covs = np.array([p[1] for p in pairs])
-        a = 1.0 / self.config.imm_cv_sojourn_s
-        c = 1.0 / self.config.imm_ct_sojourn_s
-        return IMMState(measurement.t_s, means, covs, np.array([c, a]) / (a + c))
+        return IMMState(measurement.t_s, means, covs, np.array(stationary_probabilities(
+            self.config.imm_cv_sojourn_s, self.config.imm_ct_sojourn_s)))
 
     def los_bias(self, state: IMMState) -> LosBiasPrior | None:
         """The line-of-sight biases' mean and covariance over the modes (None without)."""

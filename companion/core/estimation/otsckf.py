@@ -25,6 +25,11 @@ Measurement update (points redrawn from N(xbar- + U b, Pbar-))::
 Output ``x = xbar + V b``, ``Px = Pbar + Pb V V^T``, ``Pxb = V Pb``. The bias is
 scalar, so every bias "matrix" is a number.
 
+The update is the first stage (:meth:`OTSCKF.first_stage`: predict, gate, first-stage
+update), then the second (:meth:`FirstStage.bias_update`); :mod:`.otsckf_imm` puts its
+own bias stage after the same first stage, and predicts with its own ``q_b``
+(:meth:`OTSCKF.predict_with`).
+
 Measurements: a range-bearing ``Detection`` takes the float fast path below
 (2x2 blocks in closed form). Every other kind (:data:`companion.core.types.Measurement`)
 takes :meth:`OTSCKF.update_generic`: the same recursion in numpy with ``m``
@@ -64,7 +69,7 @@ the recursion uses. The arithmetic itself runs on Python floats (see below).
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from operator import mul, truediv
 
@@ -356,6 +361,113 @@ def _two_stage_state(t_s: float, xbar: list[float], Sbar: FloatArray, b: float, 
     return OTSCKFState(t_s, np.array(xbar), Sbar, b, Pb, np.array(V))
 
 
+def bias_stage_update(b: float, Pb: float, nu: Sequence[float] | FloatArray,
+                      s: Sequence[float] | FloatArray, pzz: Sequence[float] | FloatArray
+                      ) -> tuple[float, float, float]:
+    """The second stage's update from prior ``(b, Pb)``: ``C = Pzz + Pb S S^T``,
+    ``Kb = Pb S^T C^-1``, ``(b + Kb nu, (1 - Kb S) Pb, ln N(nu; 0, C))`` without the
+    ``(2 pi)^m`` factor. ``pzz`` is ``(p_rr, p_rphi, p_phiphi)`` on the range-bearing
+    path (``nu``, ``s`` pairs), an ``m x m`` matrix otherwise."""
+    if isinstance(pzz, tuple):
+        nu_r, nu_p = nu
+        s_r, s_p = s
+        p_rr, p_rp, p_pp = pzz
+        c_rr, c_rp, c_pp = p_rr + Pb * s_r * s_r, p_rp + Pb * s_r * s_p, p_pp + Pb * s_p * s_p
+        det_c = c_rr * c_pp - c_rp * c_rp
+        nis = (nu_r * nu_r * c_pp - 2.0 * nu_r * nu_p * c_rp + nu_p * nu_p * c_rr) / det_c
+        b_new, Pb_new = _bias_update(b, Pb, nu_r, nu_p, s_r, s_p, c_rr, c_rp, c_pp, det_c)
+        return b_new, Pb_new, -0.5 * (nis + math.log(det_c))
+    s_a, nu_a = np.asarray(s), np.asarray(nu)
+    C = np.asarray(pzz) + Pb * np.outer(s_a, s_a)
+    C_inv = np.linalg.inv(C)
+    Kb = Pb * (C_inv @ s_a)
+    return (b + float(Kb @ nu_a), (1.0 - float(Kb @ s_a)) * Pb,
+            -0.5 * (float(nu_a @ C_inv @ nu_a) + float(np.linalg.slogdet(C)[1])))
+
+
+@dataclass(frozen=True, slots=True)
+class BiasScalars:
+    """A measurement's information on the bias, as four numbers.
+
+    With ``Pzz`` the first stage's innovation covariance, ``nu`` the innovation at the
+    prior's bias and ``S = H U``: ``g = S^T Pzz^-1 S``, ``h = S^T Pzz^-1 nu``,
+    ``r = nu^T Pzz^-1 nu``, ``log_det_pzz = ln det Pzz``. Then for a bias prior
+    ``N(b0, P)`` whose mean lies ``d`` below the prior's (``nu_d = nu + S d``),
+    Sherman-Morrison gives the second stage in scalars (:meth:`update`).
+    """
+
+    g: float
+    h: float
+    r: float
+    log_det_pzz: float
+
+    def update(self, b0: float, P: float, d: float) -> tuple[float, float, float]:
+        """``(b, P, ln N(nu_d; 0, Pzz + P S S^T))`` after the update from ``N(b0, P)``,
+        the ``(2 pi)^m`` factor left out: ``den = 1 + P g``, ``b = b0 + P (h + g d) /
+        den``, ``P / den``, NIS ``r + 2 d h + d^2 g - P (h + g d)^2 / den``."""
+        den = 1.0 + P * self.g
+        k = self.h + self.g * d
+        nis = self.r + d * (2.0 * self.h + d * self.g) - P * k * k / den
+        return b0 + P * k / den, P / den, -0.5 * (nis + self.log_det_pzz + math.log(den))
+
+
+@dataclass(frozen=True, slots=True)
+class FirstStage:
+    """A measurement through the first stage: what the second stage needs and the state
+    it completes (:meth:`OTSCKF.first_stage`).
+
+    ``nu``: the innovation at ``x = xbar- + U b`` (wrapped); ``s``: ``S = H U``;
+    ``pzz``: the first stage's innovation covariance (R included), as
+    :func:`bias_stage_update` takes them; ``nis``: on the full state's ``C``.
+    """
+
+    t_s: float
+    prior: OTSCKFState
+    xbar: list[float]
+    V: list[float]
+    Sbar: FloatArray
+    nu: Sequence[float] | FloatArray
+    s: Sequence[float] | FloatArray
+    pzz: Sequence[float] | FloatArray
+    nis: float
+
+    def bias_update(self, b: float, Pb: float) -> tuple[float, float]:
+        """The second stage from prior ``(b, Pb)`` (the OTSCKF's: the prior's own)."""
+        b_new, Pb_new, _ = bias_stage_update(b, Pb, self.nu, self.s, self.pzz)
+        return b_new, Pb_new
+
+    def bias_scalars(self) -> BiasScalars:
+        """What any second stage needs of this update, as numbers (:class:`BiasScalars`)."""
+        if isinstance(self.pzz, tuple):
+            nu_r, nu_p = self.nu
+            s_r, s_p = self.s
+            p_rr, p_rp, p_pp = self.pzz
+            det = p_rr * p_pp - p_rp * p_rp
+            # e = Pzz^-1 nu and a = Pzz^-1 S, in closed form.
+            e_r, e_p = (p_pp * nu_r - p_rp * nu_p) / det, (p_rr * nu_p - p_rp * nu_r) / det
+            a_r, a_p = (p_pp * s_r - p_rp * s_p) / det, (p_rr * s_p - p_rp * s_r) / det
+            return BiasScalars(s_r * a_r + s_p * a_p, s_r * e_r + s_p * e_p,
+                               nu_r * e_r + nu_p * e_p, math.log(det))
+        pzz, s_a, nu_a = np.asarray(self.pzz), np.asarray(self.s), np.asarray(self.nu)
+        inv = np.linalg.inv(pzz)
+        a = inv @ s_a
+        return BiasScalars(float(s_a @ a), float(a @ nu_a), float(nu_a @ inv @ nu_a),
+                           float(np.linalg.slogdet(pzz)[1]))
+
+    def state(self, b: float, Pb: float) -> OTSCKFState:
+        """The updated state with the second stage's ``(b, Pb)`` (once per stage: it takes
+        over this stage's arrays)."""
+        return _two_stage_state(self.t_s, self.xbar, self.Sbar, b, Pb, self.V)
+
+
+def _completed(stage: FirstStage | UpdateResult[OTSCKFState]) -> UpdateResult[OTSCKFState]:
+    """The OTSCKF's second stage on its own prior bias, or the first stage's rejection."""
+    if isinstance(stage, UpdateResult):
+        return stage
+    b_new, Pb_new = stage.bias_update(stage.prior.b, stage.prior.Pb)
+    return UpdateResult(stage.state(b_new, Pb_new), True, None, stage.nis)
+
+
 @dataclass(frozen=True, slots=True)
 class OTSCKF:
     """The OTSCKF (``otsckf``); see the module docstring for the recursion."""
@@ -397,11 +509,17 @@ class OTSCKF:
                            state.Pb, state.V.copy())
 
     def predict(self, state: OTSCKFState, t_s: float) -> OTSCKFState:
+        return self.predict_with(state, t_s, self.config.turn_rate_noise_rad2_s3)
+
+    def predict_with(self, state: OTSCKFState, t_s: float, turn_rate_noise_rad2_s3: float
+                     ) -> OTSCKFState:
+        """:meth:`predict` with the bias's random walk ``turn_rate_noise_rad2_s3`` instead
+        of the config's (:mod:`.otsckf_imm` predicts with its modes' mixture)."""
         dt = check_predict_time(state.t_s, t_s)
         if dt == 0.0:
             return state
         if state.xbar.shape[0] != _N:
-            return self._predict_generic(state, t_s, dt)
+            return self._predict_generic(state, t_s, dt, turn_rate_noise_rad2_s3)
         c = self.config
         b, Pb = state.b, state.Pb
         S = state.Sbar.tolist()
@@ -413,7 +531,7 @@ class OTSCKF:
         w = _plus_minus(solve_lower(S, V))
         B = constant_turn_bias_jacobian_terms(x[SPEED], x[HEADING], b, dt)
         Ubar = [bi + _HALF_INV_SQRT_N * _dot(Di, w) for bi, Di in zip(B, D, strict=True)]
-        q_pp, q_pb, q_bb = turn_rate_noise(dt, c.turn_rate_noise_rad2_s3)
+        q_pp, q_pb, q_bb = turn_rate_noise(dt, turn_rate_noise_rad2_s3)
         Pb_pred = Pb + q_bb
         gain = Pb / Pb_pred
         U = [u * gain for u in Ubar]
@@ -441,7 +559,8 @@ class OTSCKF:
         xbar[HEADING] = _wrapped_heading_bar(xbar[HEADING], U[HEADING], b)
         return OTSCKFState(t_s, np.array(xbar), Sbar, b, Pb_pred, np.array(U))
 
-    def _predict_generic(self, state: OTSCKFState, t_s: float, dt: float) -> OTSCKFState:
+    def _predict_generic(self, state: OTSCKFState, t_s: float, dt: float,
+                         turn_rate_noise_rad2_s3: float) -> OTSCKFState:
         """:meth:`predict` in numpy for a first stage beyond ``[n, e, psi, v]`` (a
         sensor's error states after it: the line-of-sight biases unchanged by the step,
         a random walk of ``los_bias_noise_rad2_s``; the GNSS error decayed by ``exp(-dt /
@@ -463,7 +582,7 @@ class OTSCKF:
         B = np.zeros(n)
         B[:4] = constant_turn_bias_jacobian_terms(float(x[SPEED]), float(x[HEADING]), b, dt)
         Ubar = B + (D.T @ np.concatenate((w, -w))) * (0.5 / math.sqrt(n))
-        q_pp, q_pb, q_bb = turn_rate_noise(dt, c.turn_rate_noise_rad2_s3)
+        q_pp, q_pb, q_bb = turn_rate_noise(dt, turn_rate_noise_rad2_s3)
         Pb_pred = Pb + q_bb
         U = Ubar * (Pb / Pb_pred)
         U[HEADING] += q_pb / Pb_pred
@@ -491,18 +610,35 @@ class OTSCKF:
                ) -> UpdateResult[OTSCKFState]:
         """A range-bearing detection on the float fast path, any other kind (and any
         measurement with the line-of-sight biases in the state) on the generic."""
-        if isinstance(measurement, Detection) and state.xbar.shape[0] == _N:
-            return self._update_range_bearing(state, measurement)
-        return self.update_generic(state, measurement)
+        return _completed(self.first_stage(state, measurement,
+                                           self.config.turn_rate_noise_rad2_s3))
 
-    def _update_range_bearing(self, state: OTSCKFState, detection: Detection
-                              ) -> UpdateResult[OTSCKFState]:
+    def update_generic(self, state: OTSCKFState, measurement: Measurement
+                       ) -> UpdateResult[OTSCKFState]:
+        """:meth:`update` on the numpy path whatever the measurement (on a detection it
+        gives the fast path's state to round-off)."""
+        return _completed(self._first_stage_generic(state, measurement,
+                                                    self.config.turn_rate_noise_rad2_s3))
+
+    def first_stage(self, state: OTSCKFState, measurement: Measurement,
+                    turn_rate_noise_rad2_s3: float
+                    ) -> FirstStage | UpdateResult[OTSCKFState]:
+        """Predict to the measurement (with that bias random walk), gate it on the full
+        state's innovation, and update the first stage; the second stage is the caller's
+        (:meth:`FirstStage.bias_update`). A rejection is returned as the update's result."""
+        if isinstance(measurement, Detection) and state.xbar.shape[0] == _N:
+            return self._first_stage_range_bearing(state, measurement, turn_rate_noise_rad2_s3)
+        return self._first_stage_generic(state, measurement, turn_rate_noise_rad2_s3)
+
+    def _first_stage_range_bearing(self, state: OTSCKFState, detection: Detection,
+                                   turn_rate_noise_rad2_s3: float
+                                   ) -> FirstStage | UpdateResult[OTSCKFState]:
         c = self.config
         rej = check_detection(detection, state.t_s, c.min_range_m)
         if rej is not None:
             return UpdateResult(state, False, rej, math.nan)
         try:
-            prior = self.predict(state, detection.t_s)
+            prior = self.predict_with(state, detection.t_s, turn_rate_noise_rad2_s3)
             S = prior.Sbar.tolist()
             U = prior.V.tolist()
             b, Pb = prior.b, prior.Pb
@@ -530,15 +666,12 @@ class OTSCKF:
         if nis > gate:
             return _gated(state, nis, gate, c.gate_probability)
         V, Sbar = _bias_free_update(xbar, U, S, moments, del_r, del_p, s_r, s_p, b, detection)
-        b_new, Pb_new = _bias_update(b, Pb, nu_r, nu_p, s_r, s_p, c_rr, c_rp, c_pp, det_c)
-        if xbar[SPEED] + V[SPEED] * b_new < 0.0:
-            _reverse_speed(xbar, V, Sbar)
-        xbar[HEADING] = _wrapped_heading_bar(xbar[HEADING], V[HEADING], b_new)
-        return UpdateResult(OTSCKFState(detection.t_s, np.array(xbar), Sbar, b_new, Pb_new,
-                                        np.array(V)), True, None, nis)
+        return FirstStage(detection.t_s, prior, xbar, V, Sbar, (nu_r, nu_p), (s_r, s_p),
+                          (p_rr, p_rp, p_pp), nis)
 
-    def update_generic(self, state: OTSCKFState, measurement: Measurement
-                       ) -> UpdateResult[OTSCKFState]:
+    def _first_stage_generic(self, state: OTSCKFState, measurement: Measurement,
+                             turn_rate_noise_rad2_s3: float
+                             ) -> FirstStage | UpdateResult[OTSCKFState]:
         """The two-stage update for any measurement kind (module docstring), in numpy.
 
         ``H U = Delta^T Sbar^-1 U`` with ``Delta = (Dz_+ - Dz_-) / (2 sqrt n)`` (as on
@@ -549,7 +682,7 @@ class OTSCKF:
         if rej is not None:
             return UpdateResult(state, False, rej, math.nan)
         try:
-            prior = self.predict(state, measurement.t_s)
+            prior = self.predict_with(state, measurement.t_s, turn_rate_noise_rad2_s3)
             offs = cubature_offsets_from_factor(prior.Sbar)
             ms = measurement_stats(prior.mean, None, measurement, offsets=offs,
                                    los_bias=c.los_bias, gnss_error=c.gnss_error)
@@ -567,11 +700,7 @@ class OTSCKF:
         if nis > gate:
             return _gated(state, nis, gate, c.gate_probability, ms.dof)
         xbar, V, Sbar = _generic_bias_free_update(prior, offs, ms, s)
-        Kb = prior.Pb * (C_inv @ s)
-        b_new = prior.b + float(Kb @ nu)
-        Pb_new = (1.0 - float(Kb @ s)) * prior.Pb
-        return UpdateResult(_two_stage_state(measurement.t_s, xbar, Sbar, b_new, Pb_new, V),
-                            True, None, nis)
+        return FirstStage(measurement.t_s, prior, xbar, V, Sbar, nu, s, ms.Pzz, nis)
 
     def estimate(self, state: OTSCKFState) -> TargetEstimate:
         """``x = xbar + V b``, ``Px = Sbar Sbar^T + Pb V V^T`` (symmetric by construction).

@@ -1,4 +1,4 @@
-"""Estimators by name: ``otsckf``, ``ckf_aug``, ``ckf_cv``, ``imm``."""
+"""Estimators by name: ``otsckf``, ``otsckf_imm``, ``ckf_aug``, ``ckf_cv``, ``imm``."""
 
 from __future__ import annotations
 
@@ -10,11 +10,13 @@ from companion.core.estimation.ckf import augmented_ckf, cv_ckf
 from companion.core.estimation.config import EstimatorConfig
 from companion.core.estimation.imm import imm
 from companion.core.estimation.otsckf import otsckf
+from companion.core.estimation.otsckf_imm import otsckf_imm
 
-EstimatorName = Literal["otsckf", "ckf_aug", "ckf_cv", "imm"]
+EstimatorName = Literal["otsckf", "otsckf_imm", "ckf_aug", "ckf_cv", "imm"]
 
 _BUILDERS: dict[str, Callable[[EstimatorConfig | None], Any]] = {
     "otsckf": otsckf,
+    "otsckf_imm": otsckf_imm,
     "ckf_aug": augmented_ckf,
     "ckf_cv": cv_ckf,
     "imm": imm,

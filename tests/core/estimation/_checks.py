@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -17,3 +18,19 @@ def assert_estimate_invariants(e: TargetEstimate) -> None:
     assert np.linalg.eigvalsh(P).min() > 0.0
     assert e.turn_rate_var >= 0.0
     assert -math.pi < e.heading_rad <= math.pi
+
+
+def states_equal(a: Any, b: Any) -> bool:
+    """Two filter states field by field, arrays exactly, states within states alike."""
+    for f in a.__dataclass_fields__:
+        va, vb = getattr(a, f), getattr(b, f)
+        if isinstance(va, np.ndarray):
+            if not np.array_equal(va, vb):
+                return False
+        elif hasattr(va, "__dataclass_fields__"):
+            if not states_equal(va, vb):
+                return False
+        elif va != vb:
+            return False
+    return True
+

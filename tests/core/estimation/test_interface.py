@@ -21,7 +21,7 @@ from companion.core.estimation import (
 )
 from companion.core.estimation.base import gate_threshold
 from companion.core.types import Detection
-from tests.core.estimation._checks import assert_estimate_invariants
+from tests.core.estimation._checks import assert_estimate_invariants, states_equal
 
 BASE = Detection(t_s=10.0, range_m=600.0, bearing_rad=0.7, sigma_range_m=20.0,
                  sigma_bearing_rad=0.01, observer_north_m=0.0, observer_east_m=0.0)
@@ -41,17 +41,6 @@ def _started(name: str) -> tuple[Any, Any]:
 
 def _snapshot(state: Any) -> Any:
     return copy.deepcopy(state)
-
-
-def _same(a: Any, b: Any) -> bool:
-    for f in a.__dataclass_fields__:
-        va, vb = getattr(a, f), getattr(b, f)
-        if isinstance(va, np.ndarray):
-            if not np.array_equal(va, vb):
-                return False
-        elif va != vb:
-            return False
-    return True
 
 
 BAD_INPUTS: list[tuple[str, dict[str, float], RejectionReason]] = [
@@ -82,7 +71,7 @@ def test_bad_input_is_rejected_with_its_reason_and_state_unchanged(
     assert res.rejection.reason is reason, res.rejection
     assert res.rejection.message
     assert res.state is state
-    assert _same(state, before)
+    assert states_equal(state, before)
     if reason is RejectionReason.GATED:
         assert res.nis > gate_threshold(0.999)
     # The filter still works afterwards.
@@ -97,7 +86,7 @@ def test_update_and_predict_never_mutate_their_inputs(name: str) -> None:
     est.predict(state, 12.0)
     est.update(state, det)
     est.estimate(state)
-    assert _same(state, before)
+    assert states_equal(state, before)
 
 
 @pytest.mark.parametrize("name", ESTIMATOR_NAMES)
@@ -138,7 +127,7 @@ def test_initialise_from_a_detection(name: str) -> None:
 
 
 def test_registry_and_config_validation() -> None:
-    assert set(ESTIMATOR_NAMES) == {"otsckf", "ckf_aug", "ckf_cv", "imm"}
+    assert set(ESTIMATOR_NAMES) == {"otsckf", "otsckf_imm", "ckf_aug", "ckf_cv", "imm"}
     for name in ESTIMATOR_NAMES:
         assert make_estimator(name).name == name
     with pytest.raises(ValueError, match="unknown estimator"):

@@ -55,12 +55,9 @@ def _fly(name: str, config: EstimatorConfig, duration_s: float = 400.0
             errs.append(math.hypot(e.mean[0] - target[0], e.mean[1] - target[1]))
     assert state is not None
     bias = None
-    if config.los_bias:  # the states' last two components, whichever filter
-        if hasattr(state, "means"):  # the IMM: its likelier mode
-            x = state.means[int(np.argmax(state.probs))]
-        else:
-            x = state.x if hasattr(state, "x") else state.mean
-        bias = np.asarray(x)[-2:]
+    learnt = est.los_bias(state)  # None without the bias states
+    if learnt is not None:
+        bias = np.asarray(learnt[0])
     return float(np.sqrt(np.mean(np.square(errs)))), bias
 
 
@@ -89,7 +86,7 @@ def test_biased_otsckf_generic_predict_is_the_fast_path_at_four_states() -> None
         assert res.accepted
         s = res.state
     fast = f.predict(s, s.t_s + 0.7)
-    generic = f._predict_generic(s, s.t_s + 0.7, 0.7)
+    generic = f._predict_generic(s, s.t_s + 0.7, 0.7, f.config.turn_rate_noise_rad2_s3)
     assert np.allclose(fast.xbar, generic.xbar, atol=1e-10)
     assert np.allclose(fast.bias_free_covariance, generic.bias_free_covariance, atol=1e-9)
     assert np.allclose(fast.V, generic.V, atol=1e-10)

@@ -33,7 +33,7 @@ from companion.core.types import (
     PositionFix,
     TargetEstimate,
 )
-from tests.core.estimation._checks import assert_estimate_invariants
+from tests.core.estimation._checks import assert_estimate_invariants, states_equal
 from tests.core.estimation._scenario import orbit_detections
 from tests.core.estimation.test_measurements import BAD, DET, FIX, GNSS, GNSS_NO_VEL, LOS
 
@@ -224,14 +224,6 @@ def _bad_case_measurement(m: Measurement, t_s: float) -> Measurement:
     return m if math.isnan(m.t_s) else _at(m, t_s)
 
 
-def _snapshot_equal(a: Any, b: Any) -> bool:
-    for f in a.__dataclass_fields__:
-        va, vb = getattr(a, f), getattr(b, f)
-        if not (np.array_equal(va, vb) if isinstance(va, np.ndarray) else va == vb):
-            return False
-    return True
-
-
 @pytest.mark.parametrize("name", ESTIMATOR_NAMES)
 def test_bad_measurements_of_every_kind_are_rejected_with_their_reason(name: str) -> None:
     est, state = _started(name)
@@ -242,7 +234,7 @@ def test_bad_measurements_of_every_kind_are_rejected_with_their_reason(name: str
         assert not res.accepted, case
         assert res.rejection is not None and res.rejection.reason is reason, (case, res.rejection)
         assert res.state is state
-        assert _snapshot_equal(state, before)
+        assert states_equal(state, before)
     for m in (LOS, FIX, GNSS):  # older than the estimate
         res = est.update(state, _at(m, state.t_s - 0.5))
         assert res.rejection is not None
