@@ -294,8 +294,10 @@ def offline(duration_s: float, seed: int, guidance: str = "auto", inside: str = 
     """
     from companion.eval.closed_loop import LawName, run
     from companion.eval.guidance import Options, scenario_cases
+    from companion.service.settings import TrackingSettings
 
-    case = scenario_cases("paper-5.3", Options(estimator="otsckf",
+    # The estimator the service flies by default (tracking.estimator).
+    case = scenario_cases("paper-5.3", Options(estimator=TrackingSettings().estimator,
                                                wind_ne_m_s=wind_ne_m_s,
                                                dynamics=dynamics,
                                                turn_rate_ratio=turn_rate_ratio))[0].config

@@ -47,6 +47,7 @@ from companion.core.coordination import (
     phase_rate_rad_s,
     ring_phase_errors_rad,
 )
+from companion.core.estimation import ESTIMATOR_NAMES
 from companion.core.guidance import (
     CommandLimits,
     IclglGains,
@@ -350,9 +351,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--uavs", type=int, default=3, help="number of UAVs (default 3)")
     parser.add_argument("--law", choices=(*COORD_LAWS, "all"), default="all",
                         help="coordination law, or all of them side by side (default all)")
-    parser.add_argument("--estimator", choices=("truth", "otsckf"), default="truth",
-                        help="each UAV's target estimate: the truth, or its own OTSCKF "
-                             "(default truth)")
+    parser.add_argument("--estimator", choices=("truth", *ESTIMATOR_NAMES), default="truth",
+                        help="each UAV's target estimate: the truth, or its own estimator "
+                             "fed by its own sensor (default truth)")
     parser.add_argument("--delay-s", type=float, default=0.0, help="peer message delay, s")
     parser.add_argument("--loss", type=float, default=0.0, help="peer message loss probability")
     parser.add_argument("--drop-uav", type=_drop, default=None, metavar="N@T",

@@ -104,7 +104,7 @@ class OriginSettings:
 class TrackingSettings:
     rate_hz: float = _setting(20.0, "Hz", _in(0.0, 200.0), "must be in (0, 200] Hz",
                               "tracking loop rate")
-    estimator: EstimatorName = _setting("otsckf", "", None, "", "target estimator")
+    estimator: EstimatorName = _setting("otsckf_imm", "", None, "", "target estimator")
     guidance: GuidanceSetting = _setting("auto", "", None, "",
                                          "standoff guidance law: 'auto' (default) is 'mcg' "
                                          "alone and 'iclgl' with the swarm on (MCG's capture "

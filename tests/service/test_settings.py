@@ -35,7 +35,7 @@ def test_the_example_config_loads_and_documents_every_setting() -> None:
 def test_defaults() -> None:
     s = settings_from_dict({})
     assert (s.tracking.rate_hz, s.tracking.estimator, s.tracking.guidance) == (
-        20.0, "otsckf", "auto")
+        20.0, "otsckf_imm", "auto")
     assert s.vehicle.compid == 191 and s.vehicle.heartbeat_timeout_s == 3.0
     assert s.tracking.iclgl_inside == "symmetric"
 

@@ -36,7 +36,8 @@ def _fed(dets: list[Detection]) -> Track:
 
 def _mean(track: Track) -> np.ndarray:
     assert track.filter_state is not None
-    return np.asarray(track.filter_state.mean, dtype=float)
+    e = track.estimator.estimate(track.filter_state)
+    return np.append(e.mean, e.turn_rate_rad_s)
 
 
 def test_late_detections_give_the_estimate_of_the_same_detections_in_order() -> None:

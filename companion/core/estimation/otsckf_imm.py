@@ -50,9 +50,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 
-import numpy as np
-from scipy.linalg import expm
-
 from companion.core.estimation.base import UpdateResult
 from companion.core.estimation.config import EstimatorConfig
 from companion.core.estimation.imm import markov_transition
@@ -123,14 +120,58 @@ def transition(modes: Sequence[BiasMode], dt_s: float) -> tuple[tuple[float, ...
     return _transition(tuple(m.sojourn_s for m in modes), dt_s)
 
 
+TAYLOR_MAX_EXIT = 0.01  # largest exit rate x interval up to which the series is cut at T^3
+
+
+def _matmul(a: list[list[float]], b: list[list[float]]) -> list[list[float]]:
+    k = len(a)
+    return [[sum(a[i][m] * b[m][j] for m in range(k)) for j in range(k)] for i in range(k)]
+
+
+@lru_cache(maxsize=8)
+def _generator_powers(sojourns_s: tuple[float, ...]) -> tuple[list[list[float]], ...]:
+    """``G``, ``G^2``, ``G^3`` of the chain (``G_ii = -1 / sojourn_i``, the rest shared)."""
+    k = len(sojourns_s)
+    G = [[-1.0 / s if i == j else 1.0 / (s * (k - 1)) for j in range(k)]
+         for i, s in enumerate(sojourns_s)]
+    G2 = _matmul(G, G)
+    return G, G2, _matmul(G2, G)
+
+
 @lru_cache(maxsize=64)
 def _transition(sojourns_s: tuple[float, ...], dt_s: float) -> tuple[tuple[float, ...], ...]:
+    """By uniformisation, ``exp(G dt) = sum_k Poisson(k; L dt) M^k`` with ``M = I + G / L``
+    and ``L`` the largest exit rate (every term non-negative: no cancellation), summed
+    until the Poisson tail is below 1e-13; on floats (the service predicts over
+    intervals of every length, which the cache does not hold)."""
     k = len(sojourns_s)
     if k == 2:
         return markov_transition(sojourns_s[0], sojourns_s[1], dt_s)
-    G = np.array([[-1.0 / s if i == j else 1.0 / (s * (k - 1)) for j in range(k)]
-                  for i, s in enumerate(sojourns_s)])
-    return tuple(tuple(float(v) for v in row) for row in expm(G * dt_s))
+    rates = [1.0 / s for s in sojourns_s]
+    top = max(rates)
+    lt = top * dt_s
+    if lt <= TAYLOR_MAX_EXIT:
+        # I + G T + (G T)^2 / 2 + (G T)^3 / 6: beyond, (L T)^4 / 24 < 5e-10.
+        G1, G2, G3 = _generator_powers(sojourns_s)
+        h2, h3 = dt_s * dt_s / 2.0, dt_s * dt_s * dt_s / 6.0
+        return tuple(tuple((1.0 if i == j else 0.0) + G1[i][j] * dt_s + G2[i][j] * h2
+                           + G3[i][j] * h3 for j in range(k)) for i in range(k))
+    M = [[1.0 - r / top if i == j else r / (top * (k - 1)) for j in range(k)]
+         for i, r in enumerate(rates)]
+    weight = math.exp(-lt)
+    power = [[1.0 if i == j else 0.0 for j in range(k)] for i in range(k)]
+    out = [[weight * v for v in row] for row in power]
+    tail = 1.0 - weight
+    n = 0
+    while tail > 1e-13 and n < 10_000:
+        n += 1
+        power = _matmul(power, M)
+        weight *= lt / n
+        tail -= weight
+        for i in range(k):
+            for j in range(k):
+                out[i][j] += weight * power[i][j]
+    return tuple(tuple(row) for row in out)
 
 
 @dataclass(frozen=True, slots=True)

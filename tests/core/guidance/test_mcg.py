@@ -173,7 +173,11 @@ def test_any_finite_input_gives_a_finite_limited_command(
         assert math.isfinite(out.radius_cmd_m) and out.radius_cmd_m >= R
         cmd = make_command(0.0, out.lateral_accel_m_s2, va, limits)
         assert cmd.is_finite() and abs(cmd.bank_rad) <= limits.bank_limit_rad
-    c = math.hypot(wind[0] - target.vel_north_m_s, wind[1] - target.vel_east_m_s)
+    # Outrun is judged on the target MCG flies about (low-passed, carried along its turn),
+    # not on the input: a turning target's velocity there has rotated.
+    flown = out.memory.target
+    assert flown is not None
+    c = math.hypot(wind[0] - flown.vel_north_m_s, wind[1] - flown.vel_east_m_s)
     if c < va * 0.999:
         assert not out.outrun
 
