@@ -63,7 +63,7 @@ from companion.core.types import Measurement, TargetEstimate
 
 # A mode's probability never falls below this: one at exactly 0 never recovers.
 MIN_MODE_PROBABILITY = 1e-9
-PINNED_Q = 1e-12  # a pinned mode's random walk in the first stage (0 has no factor)
+MIN_Q = 1e-12  # the first stage's least bias random walk, rad^2/s^3 (0 has no factor)
 
 
 @dataclass(frozen=True, slots=True)
@@ -140,10 +140,11 @@ def _generator_powers(sojourns_s: tuple[float, ...]) -> tuple[list[list[float]],
 
 @lru_cache(maxsize=64)
 def _transition(sojourns_s: tuple[float, ...], dt_s: float) -> tuple[tuple[float, ...], ...]:
-    """By uniformisation, ``exp(G dt) = sum_k Poisson(k; L dt) M^k`` with ``M = I + G / L``
-    and ``L`` the largest exit rate (every term non-negative: no cancellation), summed
-    until the Poisson tail is below 1e-13; on floats (the service predicts over
-    intervals of every length, which the cache does not hold)."""
+    """``exp(G dt)`` on floats (the service predicts over intervals of every length, which
+    the cache does not hold): for ``L dt <= TAYLOR_MAX_EXIT`` (``L`` the largest exit
+    rate) the series to ``dt^3``; beyond, by uniformisation, ``sum_k Poisson(k; L dt)
+    M^k`` with ``M = I + G / L`` (every term non-negative: no cancellation), summed until
+    the Poisson tail is below 1e-13."""
     k = len(sojourns_s)
     if k == 2:
         return markov_transition(sojourns_s[0], sojourns_s[1], dt_s)
@@ -247,7 +248,8 @@ class OTSCKFIMM:
         t = state.two_stage
         # The first stage is x given b: the mixing changes b's law, not that.
         two = OTSCKFState(t.t_s, t.xbar, t.Sbar, b, Pb, t.V)
-        return pred, b0, [P + m.q * dt_s for P, m in zip(P0, modes, strict=True)], two, q_mix
+        return pred, b0, [P + m.q * dt_s for P, m in zip(P0, modes, strict=True)], two, \
+            max(q_mix, MIN_Q)
 
     def predict(self, state: OTSCKFIMMState, t_s: float) -> OTSCKFIMMState:
         dt = t_s - state.t_s

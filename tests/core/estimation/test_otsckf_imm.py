@@ -95,3 +95,25 @@ def test_bad_modes_are_refused() -> None:
         OTSCKFIMM(EstimatorConfig(), modes=(BiasMode(1e-4, 10.0),))
     with pytest.raises(ValueError, match="sojourn"):
         OTSCKFIMM(EstimatorConfig(), modes=(BiasMode(1e-4, 10.0), BiasMode(1e-4, 0.0)))
+
+
+def test_modes_without_a_random_walk_still_predict() -> None:
+    # Every mode pinned or q = 0: the first stage still gets a (tiny) bias walk.
+    est = OTSCKFIMM(EstimatorConfig(), modes=(BiasMode(0.0, 60.0, 1e-3), BiasMode(0.0, 20.0)))
+    data = orbit_detections(seed=2, duration_s=5.0)
+    state = est.initialise(data[0][1], speed_m_s=8.0)
+    for _, det in data[1:]:
+        res = est.update(state, det)
+        state = res.state if res.accepted else est.predict(state, det.t_s)
+    assert est.estimate(state).is_finite()
+
+
+def test_long_intervals_use_the_exact_chain() -> None:
+    modes = (BiasMode(0.0, 60.0, 1e-3), BiasMode(1e-6, 60.0), BiasMode(2e-3, 10.0))
+    # Far beyond every sojourn: each row is the stationary distribution.
+    pi = np.array(transition(modes, 5000.0))
+    assert np.allclose(pi, np.array([[60.0, 60.0, 10.0]]) / 130.0, atol=1e-9)
+    # The series (0.099 s, 0.002 s) and the uniformisation (0.101 s) are one semigroup
+    # where the one hands over to the other.
+    a = np.array(transition(modes, 0.099)) @ np.array(transition(modes, 0.002))
+    assert np.allclose(a, np.array(transition(modes, 0.101)), rtol=0.0, atol=1e-9)
